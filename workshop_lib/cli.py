@@ -1,0 +1,198 @@
+"""Command line: ``python -m workshop_lib COMMAND ...``.
+
+Every user-facing failure is a WorkshopError: it is printed as one line on stderr and the
+command exits with code 2, leaving no output file behind.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .errors import WorkshopError
+
+#: Modules that add further sub-commands: each defines ``register(subparsers)``.
+COMMAND_MODULES = []
+
+#: npz array name -> (Results attribute, description with units), in the order written.
+RUN_ARRAYS = {
+    "time": ("time", "s, shape (N,)"),
+    "emg": ("emg", "normalised EMG envelopes, flexor and extensor, (N, 2)"),
+    "activation": ("activation", "active state of the flexor and extensor groups, (N, 2)"),
+    "muscle_activation": ("muscle_activation", "activation of each muscle, (N, 43)"),
+    "l_norm": ("l_norm", "normalised fibre length, (N, 43)"),
+    "force_length": ("force_length", "force-length factor, (N, 43)"),
+    "muscle_force": ("muscle_force", "N, (N, 43)"),
+    "torque_flexion_muscles": ("torque_flexion_muscles", "N·m per muscle, + flexion, (N, 43)"),
+    "torque_deviation_muscles": ("torque_deviation_muscles",
+                                 "N·m per muscle, + abduction, (N, 43)"),
+    "torque_flexion": ("torque_flexion", "N·m, + flexion, (N,)"),
+    "torque_deviation": ("torque_deviation", "N·m, + abduction, (N,)"),
+    "stiffness_flexion_fd": ("stiffness_flexion_fd",
+                             "original finite-difference estimate, N·m² per unit l̄, (N-1,)"),
+    "stiffness_deviation_fd": ("stiffness_deviation_fd", "same, about deviation, (N-1,)"),
+    "stiffness_flexion_analytic": ("stiffness_flexion_analytic",
+                                   "Σ L²·∂F/∂l − Σ F·dL/dθ, N·m/rad, (N,)"),
+    "stiffness_deviation_analytic": ("stiffness_deviation_analytic",
+                                     "Σ L²·∂F/∂l (no geometric term), N·m/rad, (N,)"),
+    "stiffness_flexion_short_range": ("stiffness_flexion_short_range",
+                                      "Σ L²·23·F/l0M, N·m/rad, (N,)"),
+    "stiffness_deviation_short_range": ("stiffness_deviation_short_range",
+                                        "Σ L²·23·F/l0M, N·m/rad, (N,)"),
+}
+#: CSV columns: one row per sample; the N-1 finite-difference values fill rows 1..N-1
+#: (the value between samples i and i+1 sits on row i, as the original plotted it) and the
+#: last row is empty.
+CSV_COLUMNS = (
+    "time", "torque_flexion", "torque_deviation", "stiffness_flexion_fd",
+    "stiffness_deviation_fd", "stiffness_flexion_analytic", "stiffness_deviation_analytic",
+    "stiffness_flexion_short_range", "stiffness_deviation_short_range",
+)
+
+
+def build_parser():
+    parser = argparse.ArgumentParser(
+        prog="python -m workshop_lib",
+        description="wrist-torque workbook: an EMG-driven model of 43 forearm and hand "
+                    "muscles that predicts wrist torques and stiffness.")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    subparsers.required = True
+
+    run = subparsers.add_parser(
+        "run", help="run the whole model on a dataset and save every result",
+        description="Run the model (EMG envelopes, activation, fibre length, force-length, "
+                    "force, torques, stiffness) on one subject's data and save the results.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="arrays in the .npz file:\n" + "\n".join(
+            f"  {name:34s} {description}" for name, (_, description) in RUN_ARRAYS.items())
+        + "\n  muscles                            the 43 muscle names, column order"
+        + "\n  wrist_angle                        rad, + flexion, (N,) (absent without a cue)"
+        + "\n\ncolumns of the .csv file: " + ", ".join(CSV_COLUMNS))
+    run.add_argument("--data", metavar="DIR",
+                     help="folder with the nine input files (default: $WORKSHOP_DATA, "
+                          "else ./Input_data)")
+    run.add_argument("--model", default="solution",
+                     help="which exercise functions to run: 'solution' (default), "
+                          "'student' (workshop_lib/exercises.py) or a path to a .py file")
+    run.add_argument("--matlab-compatible", action="store_true",
+                     help="reproduce the original MATLAB activation quirk (activation branch "
+                          "only when both groups rise) to match last year's figures")
+    run.add_argument("--out", required=True, metavar="FILE",
+                     help="output file: .npz (every array) or .csv (time, torques, "
+                          "stiffness)")
+    run.set_defaults(handler=command_run)
+
+    for module_name in COMMAND_MODULES:
+        importlib.import_module(module_name).register(subparsers)
+    return parser
+
+
+def main(argv=None):
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.handler(args) or 0
+    except WorkshopError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+
+
+def _output_path(path_text):
+    path = Path(path_text)
+    if path.suffix.lower() not in (".npz", ".csv"):
+        raise WorkshopError(f"{path}: --out must end in .npz or .csv, got "
+                            f"'{path.suffix or 'no extension'}'")
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise WorkshopError(f"{path}: output folder {folder} does not exist")
+    return path
+
+
+def write_atomically(path, write):
+    """Call ``write(file_object)`` on a temporary file beside ``path``, then rename it over.
+
+    An error or an interruption leaves ``path`` as it was (absent, or the previous file).
+    """
+    path = Path(path)
+    handle = tempfile.NamedTemporaryFile(dir=path.parent or ".", prefix=f".{path.name}.",
+                                         suffix=".tmp", delete=False)
+    try:
+        with handle:
+            write(handle)
+        os.replace(handle.name, path)
+    except BaseException:
+        try:
+            os.unlink(handle.name)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def results_arrays(results):
+    """The .npz arrays of :data:`RUN_ARRAYS` for one Results."""
+    arrays = {name: np.asarray(getattr(results, attribute))
+              for name, (attribute, _) in RUN_ARRAYS.items()}
+    arrays["muscles"] = np.array(results.muscles)
+    if results.wrist_angle is not None:
+        arrays["wrist_angle"] = results.wrist_angle
+    return arrays
+
+
+def results_table(results):
+    """N x len(CSV_COLUMNS) table of the CSV columns (NaN pads the N-1 series)."""
+    n = results.time.shape[0]
+    table = np.full((n, len(CSV_COLUMNS)), np.nan)
+    for column, name in enumerate(CSV_COLUMNS):
+        values = np.asarray(getattr(results, RUN_ARRAYS[name][0]))
+        table[: values.shape[0], column] = values
+    return table
+
+
+def command_run(args):
+    from .data import load_dataset, resolve_data_dir
+    from .model import get_model_functions
+    from .pipeline import simulate
+
+    out = _output_path(args.out)
+    started = time.perf_counter()
+    dataset = load_dataset(args.data)
+    functions = get_model_functions(args.model)
+    results = simulate(dataset, functions, matlab_compatible=args.matlab_compatible)
+
+    if out.suffix.lower() == ".npz":
+        arrays = results_arrays(results)
+        write_atomically(out, lambda handle: np.savez(handle, **arrays))
+    else:
+        table = results_table(results)
+        write_atomically(out, lambda handle: np.savetxt(
+            handle, table, delimiter=",", header=",".join(CSV_COLUMNS), comments="",
+            fmt="%.10g"))
+    elapsed = time.perf_counter() - started
+
+    flex, dev = results.torque_flexion, results.torque_deviation
+    print(f"data:    {dataset.source or resolve_data_dir(args.data)} "
+          f"({dataset.n_samples} samples, {dataset.time[-1] - dataset.time[0]:.3f} s)")
+    for note in dataset.notes:
+        print(f"note:    {note}")
+    print(f"model:   {functions.origin}"
+          f"{' (MATLAB-compatible activation)' if args.matlab_compatible else ''}")
+    print(f"torque:  flexion peak {flex.max():+.3f} N·m at {results.time[flex.argmax()]:.3f} s, "
+          f"extension peak {flex.min():+.3f} N·m at {results.time[flex.argmin()]:.3f} s")
+    print(f"         deviation range {dev.min():+.3f} to {dev.max():+.3f} N·m")
+    print(f"stiffness (flexion, N·m/rad): analytic peak "
+          f"{np.max(results.stiffness_flexion_analytic):.3f}, short-range peak "
+          f"{np.max(results.stiffness_flexion_short_range):.3f}")
+    for note in results.notes:
+        print(f"note:    {note}")
+    print(f"wrote:   {out} in {elapsed:.2f} s")
+    return 0

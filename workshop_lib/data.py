@@ -1,0 +1,394 @@
+"""Load and validate the workshop's nine input files.
+
+Where the data is looked for, in order: the ``path`` argument, the environment variable
+``WORKSHOP_DATA``, then ``./Input_data``. The files are read with libraries made for them:
+scipy.io for MAT v5, h5py for MAT v7.3 (HDF5) and mat-io for the MATLAB ``string`` array of
+Muscle_list.mat. Every problem becomes a one-line :class:`DataError` that names the file, the
+variable, what was expected and what was found.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import DataError
+from .muscles import ALL_MUSCLES
+
+#: Environment variable that points the loader at a data folder.
+DATA_ENV_VAR = "WORKSHOP_DATA"
+#: Default data folder, relative to the current directory.
+DEFAULT_DATA_DIR = "Input_data"
+
+N_MUSCLES = len(ALL_MUSCLES)
+N_EMG_CHANNELS = 12
+
+#: file name -> (variable, description) for the MAT v5 files of the MSK model.
+MSK_FILES = {
+    "Muscle_list.mat": ("Muscle_list", "1x43 MATLAB string array of muscle names"),
+    "Muscle_properties.mat": ("Muscle_properties", "3x43 rows F0M (N), l0M (m), lsT (m)"),
+    "time.mat": ("time", "Nx1 time in s"),
+    "lMT.mat": ("LMT_lengths", "Nx43 muscle-tendon lengths in m"),
+    "L_flex.mat": ("L_flex", "Nx43 moment arms about flexion in m"),
+    "L_dev.mat": ("L_dev", "Nx43 moment arms about deviation in m"),
+}
+#: file name -> description, for the MAT v7.3 EMG recordings (struct RecInfo).
+EMG_FILES = {
+    "Raw_EMG.mat": "raw EMG of the task",
+    "FlexionMVC.mat": "flexion maximal voluntary contraction",
+    "ExtensionMVC.mat": "extension maximal voluntary contraction",
+}
+#: Every file a data folder must hold.
+REQUIRED_FILES = tuple(MSK_FILES) + tuple(EMG_FILES)
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """One subject's validated inputs, as named arrays (N samples, 43 muscles, 12 channels).
+
+    Attributes
+    ----------
+    muscles : tuple of str
+        Muscle names, in the column order of every N x 43 array.
+    F0M, l0M, lsT : ndarray, shape (43,)
+        Maximal isometric force (N), optimal fibre length (m), tendon slack length (m).
+    time : ndarray, shape (N,)
+        Sample times (s), strictly increasing.
+    lMT, L_flex, L_dev : ndarray, shape (N, 43)
+        Muscle-tendon lengths (m); moment arms (m) about wrist flexion (+)/extension (-) and
+        about deviation, abduction (+)/adduction (-).
+    emg_raw : ndarray, shape (N, 12)
+        Raw EMG of the task, one column per armband channel.
+    mvc_flexion_raw, mvc_extension_raw : ndarray, shape (M, 12)
+        Raw EMG of the flexion and extension maximal voluntary contractions.
+    labels : ndarray, shape (K, 2)
+        The cues the subject followed (column 0 deviation, column 1 flexion), in % of range.
+    source : str
+        Where the data was read from.
+    """
+
+    muscles: tuple
+    F0M: np.ndarray
+    l0M: np.ndarray
+    lsT: np.ndarray
+    time: np.ndarray
+    lMT: np.ndarray
+    L_flex: np.ndarray
+    L_dev: np.ndarray
+    emg_raw: np.ndarray
+    mvc_flexion_raw: np.ndarray
+    mvc_extension_raw: np.ndarray
+    labels: np.ndarray
+    source: str = ""
+    notes: tuple = field(default=())
+    #: Quantities derived from the data alone (EMG envelopes, geometry), computed once by
+    #: the pipeline and reused by every later run on this dataset (sliders, checks, grading).
+    derived: dict = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def n_samples(self):
+        return self.time.shape[0]
+
+    @property
+    def dt(self):
+        """Time steps between consecutive samples (s), shape (N-1,)."""
+        return np.diff(self.time)
+
+    @property
+    def sampling_rate_hz(self):
+        """Sampling rate (Hz) derived from ``time`` (the EMG shares the time base)."""
+        return 1.0 / float(np.median(np.diff(self.time)))
+
+    def muscle_index(self, name):
+        """Column of muscle ``name`` in the N x 43 arrays."""
+        try:
+            return self.muscles.index(name)
+        except ValueError:
+            raise KeyError(f"no muscle named {name!r} in this dataset") from None
+
+
+def resolve_data_dir(path=None):
+    """Return the folder to read: ``path``, else $WORKSHOP_DATA, else ./Input_data."""
+    if path is not None:
+        return Path(path)
+    env = os.environ.get(DATA_ENV_VAR)
+    if env:
+        return Path(env)
+    return Path(DEFAULT_DATA_DIR)
+
+
+def load_dataset(path=None):
+    """Load and validate the nine workshop files from a data folder.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        The data folder. Default: $WORKSHOP_DATA, else ``./Input_data``.
+
+    Returns
+    -------
+    Dataset
+
+    Raises
+    ------
+    DataError
+        One line naming the file, the variable, what was expected and what was found.
+    """
+    folder = resolve_data_dir(path)
+    if not folder.is_dir():
+        raise DataError(f"{folder}: data folder not found (expected a folder holding "
+                        f"{', '.join(REQUIRED_FILES)})")
+
+    muscles = _read_muscle_list(folder / "Muscle_list.mat")
+    properties = _read_v5_array(folder / "Muscle_properties.mat", "Muscle_properties")
+    _expect_shape(folder / "Muscle_properties.mat", "Muscle_properties", properties,
+                  (3, N_MUSCLES), "3x43 (rows F0M, l0M, lsT)")
+    time = _read_v5_array(folder / "time.mat", "time")
+    if time.ndim != 2 or 1 not in time.shape or time.size < 2:
+        raise DataError(f"{folder / 'time.mat'}: variable 'time' has shape "
+                        f"{_fmt_shape(time.shape)}, expected Nx1 with N >= 2")
+    time = time.reshape(-1)
+    n = time.shape[0]
+    arrays = {}
+    for file_name, variable in (("lMT.mat", "LMT_lengths"), ("L_flex.mat", "L_flex"),
+                                ("L_dev.mat", "L_dev")):
+        value = _read_v5_array(folder / file_name, variable)
+        _expect_shape(folder / file_name, variable, value, (n, N_MUSCLES),
+                      f"{n}x43 (N from time.mat)")
+        arrays[variable] = value
+
+    emg_raw, labels = _read_recording(folder / "Raw_EMG.mat", "EMGraw")
+    if emg_raw.shape[0] != n:
+        raise DataError(f"{folder / 'Raw_EMG.mat'}: variable 'RecInfo.EMGraw' has "
+                        f"{emg_raw.shape[0]} samples, expected {n} (N from time.mat)")
+    mvc_flexion, _ = _read_recording(folder / "FlexionMVC.mat", "EMGraw")
+    mvc_extension, _ = _read_recording(folder / "ExtensionMVC.mat", "EMGraw")
+
+    checks = [("Muscle_properties.mat", "Muscle_properties", properties),
+              ("time.mat", "time", time),
+              ("lMT.mat", "LMT_lengths", arrays["LMT_lengths"]),
+              ("L_flex.mat", "L_flex", arrays["L_flex"]),
+              ("L_dev.mat", "L_dev", arrays["L_dev"])]
+    for file_name, variable, value in checks:
+        _expect_finite(folder / file_name, variable, value)
+    if np.any(properties <= 0):
+        row, col = np.argwhere(properties <= 0)[0]
+        raise DataError(f"{folder / 'Muscle_properties.mat'}: variable 'Muscle_properties' "
+                        f"row {row + 1} ({('F0M', 'l0M', 'lsT')[row]}) of {muscles[col]} is "
+                        f"{properties[row, col]!r}, expected a positive value")
+    steps = np.diff(time)
+    if np.any(steps <= 0):
+        i = int(np.argmax(steps <= 0))
+        raise DataError(f"{folder / 'time.mat'}: variable 'time' is not strictly increasing: "
+                        f"sample {i + 2} ({time[i + 1]!r} s) follows {time[i]!r} s")
+
+    return Dataset(
+        muscles=muscles,
+        F0M=properties[0].copy(), l0M=properties[1].copy(), lsT=properties[2].copy(),
+        time=time,
+        lMT=arrays["LMT_lengths"], L_flex=arrays["L_flex"], L_dev=arrays["L_dev"],
+        emg_raw=emg_raw, mvc_flexion_raw=mvc_flexion, mvc_extension_raw=mvc_extension,
+        labels=labels, source=str(folder),
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Readers: each turns every library failure into a DataError naming the file and variable.
+
+def _fmt_shape(shape):
+    return "x".join(str(s) for s in shape) if shape else "scalar"
+
+
+def _expect_shape(path, variable, value, shape, description):
+    if value.shape != shape:
+        raise DataError(f"{path}: variable '{variable}' has shape {_fmt_shape(value.shape)}, "
+                        f"expected {description}")
+
+
+def _expect_finite(path, variable, value):
+    bad = ~np.isfinite(value)
+    if bad.any():
+        where = tuple(int(i) + 1 for i in np.argwhere(bad)[0])
+        raise DataError(f"{path}: variable '{variable}' holds a non-finite value "
+                        f"({value[tuple(i - 1 for i in where)]!r} at 1-based index {where}), "
+                        f"expected finite numbers")
+
+
+def _require_file(path, what):
+    if not path.is_file():
+        raise DataError(f"{path}: file not found (expected {what})")
+
+
+def _read_v5_array(path, variable):
+    """Read one numeric variable of a MAT v5 file as a float64 array."""
+    import scipy.io
+
+    description = MSK_FILES.get(path.name, (variable, "a numeric array"))[1]
+    _require_file(path, f"variable '{variable}': {description}")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            contents = scipy.io.loadmat(str(path), variable_names=[variable])
+    except NotImplementedError:
+        raise DataError(f"{path}: is a MAT v7.3 (HDF5) file, expected MAT v5 holding "
+                        f"'{variable}' ({description})") from None
+    except Exception as error:  # scipy raises ValueError, TypeError, OSError... on bad bytes
+        raise DataError(f"{path}: not a readable MAT file or truncated "
+                        f"({type(error).__name__}: {_first_line(error)}); expected variable "
+                        f"'{variable}' ({description})") from None
+    if variable not in contents:
+        found = ", ".join(_v5_variable_names(path)) or "none"
+        raise DataError(f"{path}: variable '{variable}' not found (found: {found}); "
+                        f"expected {description}")
+    value = contents[variable]
+    if not isinstance(value, np.ndarray) or value.dtype.kind not in "fiub":
+        raise DataError(f"{path}: variable '{variable}' is of type "
+                        f"{getattr(value, 'dtype', type(value).__name__)}, expected a numeric "
+                        f"array ({description})")
+    return np.asarray(value, dtype=np.float64)
+
+
+def _v5_variable_names(path):
+    import scipy.io
+
+    try:
+        return [name for name, _, _ in scipy.io.whosmat(str(path))]
+    except Exception:
+        return []
+
+
+def _first_line(error):
+    text = str(error).strip().splitlines()
+    return text[0] if text else "no details"
+
+
+def _read_muscle_list(path):
+    """Read Muscle_list: a MATLAB string array (mat-io), a char matrix or a cellstr."""
+    import matio
+
+    variable = "Muscle_list"
+    _require_file(path, "variable 'Muscle_list': 1x43 MATLAB string array of muscle names")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            contents = matio.load_from_mat(str(path), variable_names=[variable])
+    except Exception as error:
+        raise DataError(f"{path}: not a readable MAT file or truncated "
+                        f"({type(error).__name__}: {_first_line(error)}); expected variable "
+                        f"'Muscle_list' (1x43 string array of muscle names)") from None
+    if not contents or variable not in contents:
+        raise DataError(f"{path}: variable 'Muscle_list' not found; expected a 1x43 string "
+                        f"array of muscle names")
+    names = _names_from_matlab(contents[variable])
+    if names is None:
+        raise DataError(f"{path}: variable 'Muscle_list' is of type "
+                        f"{type(contents[variable]).__name__}, expected a 1x43 string array "
+                        f"of muscle names")
+    if len(names) != N_MUSCLES:
+        raise DataError(f"{path}: variable 'Muscle_list' holds {len(names)} names, "
+                        f"expected 43")
+    seen = set()
+    for name in names:
+        if name in seen:
+            raise DataError(f"{path}: variable 'Muscle_list' names {name!r} twice, expected "
+                            f"43 distinct muscle names")
+        seen.add(name)
+    unknown = [name for name in names if name not in ALL_MUSCLES]
+    if unknown:
+        raise DataError(f"{path}: variable 'Muscle_list' holds unknown muscle name "
+                        f"{unknown[0]!r}, expected the 43 muscles of the wrist model "
+                        f"({ALL_MUSCLES[0]} ... {ALL_MUSCLES[-1]})")
+    return tuple(names)
+
+
+def _names_from_matlab(value):
+    """Turn a string array, char matrix or cell array from mat-io into a list of str."""
+    array = np.asarray(value)
+    if array.dtype.kind in "UT" or array.dtype == object or "StringDType" in str(array.dtype):
+        names = []
+        for item in array.reshape(-1):
+            if isinstance(item, np.ndarray):
+                if item.size != 1 and item.dtype.kind != "U":
+                    return None
+                item = "".join(str(x) for x in item.reshape(-1))
+            if not isinstance(item, str):
+                item = str(item)
+            names.append(item.strip())
+        return names
+    return None
+
+
+def _read_recording(path, variable):
+    """Read ``RecInfo.<variable>`` and ``RecInfo.Labels`` of an EMG recording.
+
+    MAT v7.3 files are HDF5 (h5py); MATLAB stores arrays column-major, so h5py sees them
+    transposed. A MAT v5 file with the same struct is accepted too (scipy.io).
+    Returns (samples x 12 array, labels K x 2 array or None).
+    """
+    import h5py
+
+    what = f"MAT v7.3 struct RecInfo with EMGraw (Nx12) and Labels: {EMG_FILES.get(path.name, 'an EMG recording')}"
+    _require_file(path, what)
+    if h5py.is_hdf5(str(path)):
+        try:
+            with h5py.File(path, "r") as handle:
+                if "RecInfo" not in handle:
+                    raise DataError(f"{path}: variable 'RecInfo' not found (found: "
+                                    f"{', '.join(k for k in handle if not k.startswith('#')) or 'none'}); "
+                                    f"expected {what}")
+                rec = handle["RecInfo"]
+                if not isinstance(rec, h5py.Group) or variable not in rec:
+                    raise DataError(f"{path}: variable 'RecInfo.{variable}' not found; "
+                                    f"expected {what}")
+                emg = np.asarray(rec[variable][()], dtype=np.float64).T
+                labels = (np.asarray(rec["Labels"][()], dtype=np.float64).T
+                          if "Labels" in rec else None)
+        except DataError:
+            raise
+        except Exception as error:  # h5py raises OSError/KeyError/TypeError on broken files
+            raise DataError(f"{path}: not a readable MAT v7.3 file or truncated "
+                            f"({type(error).__name__}: {_first_line(error)}); expected "
+                            f"{what}") from None
+    else:
+        emg, labels = _read_recording_v5(path, variable, what)
+    name = f"RecInfo.{variable}"
+    if emg.ndim != 2 or emg.shape[1] != N_EMG_CHANNELS or emg.shape[0] < 16:
+        raise DataError(f"{path}: variable '{name}' has shape {_fmt_shape(emg.shape)}, "
+                        f"expected Nx12 (12 armband channels, N >= 16 samples)")
+    _expect_finite(path, name, emg)
+    if labels is not None:
+        if labels.ndim != 2 or labels.shape[1] != 2:
+            raise DataError(f"{path}: variable 'RecInfo.Labels' has shape "
+                            f"{_fmt_shape(labels.shape)}, expected Kx2 (deviation, flexion cues)")
+        _expect_finite(path, "RecInfo.Labels", labels)
+    return emg, labels
+
+
+def _read_recording_v5(path, variable, what):
+    import scipy.io
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            contents = scipy.io.loadmat(str(path), squeeze_me=False, struct_as_record=True)
+    except Exception as error:
+        raise DataError(f"{path}: not a readable MAT file or truncated "
+                        f"({type(error).__name__}: {_first_line(error)}); expected "
+                        f"{what}") from None
+    rec = contents.get("RecInfo")
+    if rec is None:
+        raise DataError(f"{path}: variable 'RecInfo' not found; expected {what}")
+    if not isinstance(rec, np.ndarray) or rec.dtype.names is None or variable not in rec.dtype.names:
+        raise DataError(f"{path}: variable 'RecInfo.{variable}' not found; expected {what}")
+    try:
+        emg = np.asarray(rec[variable][0, 0], dtype=np.float64)
+        labels = (np.asarray(rec["Labels"][0, 0], dtype=np.float64)
+                  if "Labels" in rec.dtype.names else None)
+    except (TypeError, ValueError):
+        raise DataError(f"{path}: variable 'RecInfo.{variable}' is not numeric; "
+                        f"expected {what}") from None
+    return emg, labels

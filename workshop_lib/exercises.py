@@ -1,0 +1,119 @@
+"""The student's room: the four functions of the workshop that you write.
+
+Edit the four functions below, one per section of the handout. Each must work elementwise on a
+scalar, on a vector of the 2 muscle groups, and on an N x 43 matrix, with NumPy broadcasting:
+use arithmetic on whole arrays and ``np.where`` for choices, never ``if`` on an array (the
+Python form of the handout's "use .* and ./ rather than * and /").
+
+After each exercise, run its check cell in the notebook, e.g. ``check("force_length_factor")``.
+"""
+
+import numpy as np  # noqa: F401  (you will need it)
+
+
+def activation_increment(emg, a, dt):
+    r"""Increment of the muscle active state over one time step (section 1.2).
+
+    Handout: activation_function.m. First-order activation dynamics, explicit Euler step:
+
+    .. math::
+        \Delta a = \frac{e - a}{\tau(e, a)}\,\Delta t, \qquad
+        \tau = \begin{cases} \tau_{act}\,(0.5 + 1.5a) & e > a \\
+                             \tau_{deact} / (0.5 + 1.5a) & e \le a \end{cases}
+
+    with :math:`\tau_{act} = 0.01` s and :math:`\tau_{deact} = 0.04` s.
+
+    Parameters
+    ----------
+    emg : float or ndarray
+        Normalised EMG envelope e (dimensionless, 0-1), e.g. shape (2,) for the two groups.
+    a : float or ndarray
+        Active state a at the start of the step (dimensionless, 0-1), same shape as ``emg``.
+    dt : float
+        Time step (s).
+
+    Returns
+    -------
+    float or ndarray
+        The increment da (dimensionless), same shape as ``emg`` and ``a``.
+    """
+    raise NotImplementedError(
+        "Student exercise: activation_increment (section 1.2, activation dynamics) is not "
+        "implemented yet: edit workshop_lib/exercises.py, function activation_increment")
+
+
+def normalized_fibre_length(lMT, lsT, l0M):
+    r"""Normalised fibre length with a rigid tendon (section 2).
+
+    Handout: get_muscle_length_function.m. The tendon keeps its slack length, so the fibre
+    takes the rest of the muscle-tendon length:
+
+    .. math:: \bar{l} = \frac{l^{MT} - l_s^T}{l_0^M}
+
+    Parameters
+    ----------
+    lMT : float or ndarray
+        Muscle-tendon length (m), e.g. shape (N, 43).
+    lsT : float or ndarray
+        Tendon slack length (m), e.g. shape (43,).
+    l0M : float or ndarray
+        Optimal fibre length (m), e.g. shape (43,).
+
+    Returns
+    -------
+    float or ndarray
+        Normalised fibre length l̄ (dimensionless), broadcast shape of the inputs.
+    """
+    raise NotImplementedError(
+        "Student exercise: normalized_fibre_length (section 2, normalised fibre length) is not "
+        "implemented yet: edit workshop_lib/exercises.py, function normalized_fibre_length")
+
+
+def force_length_factor(l_norm, a):
+    r"""Active force-length factor with an activation-dependent optimum (section 3).
+
+    Handout: F_L_function.m. A Gaussian around an optimal length that moves with activation:
+
+    .. math::
+        F_{FL} = \exp\!\left(-\left(\frac{\bar{l} - l_0(a)}{0.45}\right)^2\right), \qquad
+        l_0(a) = 1 + 0.15\,(1 - a)
+
+    Parameters
+    ----------
+    l_norm : float or ndarray
+        Normalised fibre length l̄ (dimensionless), e.g. shape (N, 43).
+    a : float or ndarray
+        Active state of each muscle (dimensionless, 0-1), same shape as ``l_norm``.
+
+    Returns
+    -------
+    float or ndarray
+        The force-length factor F_FL (dimensionless, 0-1), broadcast shape of the inputs.
+    """
+    raise NotImplementedError(
+        "Student exercise: force_length_factor (section 3, force-length factor) is not "
+        "implemented yet: edit workshop_lib/exercises.py, function force_length_factor")
+
+
+def muscle_torques(L, F_M):
+    r"""Torque that each muscle produces about a joint axis, not summed (section 5).
+
+    Handout: get_Torque_function.m.
+
+    .. math:: T_m = L_m \, F^M_m
+
+    Parameters
+    ----------
+    L : float or ndarray
+        Moment arm (m) about the axis, e.g. shape (N, 43); + flexion (or abduction).
+    F_M : float or ndarray
+        Muscle force (N), same shape as ``L``.
+
+    Returns
+    -------
+    float or ndarray
+        Per-muscle torque (N·m), same shape as ``L``: do not sum over muscles here.
+    """
+    raise NotImplementedError(
+        "Student exercise: muscle_torques (section 5, joint torque) is not implemented yet: "
+        "edit workshop_lib/exercises.py, function muscle_torques")

@@ -1,0 +1,94 @@
+r"""Three estimates of wrist joint stiffness from the model's muscle forces.
+
+Sign and units. Torques are positive in flexion (and in abduction for deviation); the wrist
+angle θ is positive in flexion; the moment arm obeys virtual work, L = -dl^{MT}/dθ. Joint
+stiffness is the restoring stiffness K = -dT/dθ (N·m/rad), positive when a flexion
+perturbation is resisted. With T = Σ L·F^M and a rigid tendon (dl^M = dl^{MT}):
+
+.. math:: K = \sum_m L_m^2\,k_m \;-\; \sum_m F^M_m\,\frac{dL_m}{d\theta}
+
+where k_m = ∂F^M/∂l^M (N/m) is the muscle's own stiffness at fixed activation.
+
+(a) ``finite_difference``: the original MATLAB estimate, K_m = ΔF^M/Δl̄ between consecutive
+    samples (undefined where |Δl̄| < 6e-6), joint Σ L[1:]²·K_m ignoring undefined terms. Kept to
+    reproduce last year's figures; it is noisy and biased: ΔF^M mixes the force change caused
+    by activation with the one caused by length, dividing by a tiny Δl̄ blows that up, and
+    l̄ is normalised, so the result is in N·m² per unit normalised length, not N·m/rad.
+(b) ``analytic``: k_m = F0M·a·(∂F_FL/∂l̄)/l0M from the model's own force-length function at
+    fixed activation, plus the geometric term -Σ F^M dL/dθ when θ(t) is known. A Gaussian
+    F_FL gives negative k_m on its descending limb, as the model says.
+(c) ``short_range``: the short-range stiffness of the literature, k_m = γ·F^M/l0M with
+    γ = 23 (Cui et al. 2008), through Σ L²·k_m.
+"""
+
+import numpy as np
+
+#: |Δl̄| below which the original finite-difference estimate is undefined.
+FD_MIN_LENGTH_STEP = 6e-6
+#: Dimensionless short-range stiffness factor γ (Cui et al. 2008).
+SHORT_RANGE_GAMMA = 23.0
+#: Step in l̄ for the central difference of the force-length function.
+FL_DERIVATIVE_STEP = 1e-5
+#: Degree of the Chebyshev fit of each moment arm against the wrist angle.
+MOMENT_ARM_FIT_DEGREE = 8
+
+
+def finite_difference_muscle_stiffness(F_M, l_norm):
+    """Original estimate: ΔF^M/Δl̄ between samples (N per unit l̄), shape (N-1, 43).
+
+    NaN where |Δl̄| < 6e-6 (undefined).
+    """
+    dF = np.diff(F_M, axis=0)
+    dl = np.diff(l_norm, axis=0)
+    defined = np.abs(dl) >= FD_MIN_LENGTH_STEP
+    out = np.full(dF.shape, np.nan)
+    np.divide(dF, dl, out=out, where=defined)
+    return out
+
+
+def finite_difference_joint_stiffness(L, muscle_stiffness):
+    """Σ over muscles of L[1:]²·K, ignoring undefined terms (MATLAB nansum), shape (N-1,)."""
+    return np.nansum(L[1:] ** 2 * muscle_stiffness, axis=1)
+
+
+def force_length_slope(force_length_factor, l_norm, activation, step=FL_DERIVATIVE_STEP):
+    """∂F_FL/∂l̄ at fixed activation, by a central difference of the plugged-in function."""
+    upper = force_length_factor(l_norm + step, activation)
+    lower = force_length_factor(l_norm - step, activation)
+    return (np.asarray(upper) - np.asarray(lower)) / (2 * step)
+
+
+def analytic_muscle_stiffness(F0M, l0M, activation, fl_slope):
+    """k = ∂F^M/∂l^M = F0M·a·(∂F_FL/∂l̄)/l0M (N/m), shape (N, 43)."""
+    return F0M * activation * fl_slope / l0M
+
+
+def short_range_muscle_stiffness(F_M, l0M, gamma=SHORT_RANGE_GAMMA):
+    """k = γ·F^M/l0M (N/m), shape (N, 43)."""
+    return gamma * F_M / l0M
+
+
+def moment_arm_slope(L, angle, degree=MOMENT_ARM_FIT_DEGREE):
+    """dL/dθ (m/rad) of each muscle, from a Chebyshev fit of L against θ, shape (N, 43).
+
+    L depends on the wrist angle alone in this task (deviation held at 0), so one smooth fit
+    per muscle over the angles visited gives a derivative free of the sample-to-sample noise
+    that dL/dt ÷ dθ/dt would have where the wrist is still.
+    """
+    low, high = float(angle.min()), float(angle.max())
+    if high - low < 1e-6:
+        return np.zeros_like(L)
+    x = (2 * angle - (low + high)) / (high - low)
+    cheb = np.polynomial.chebyshev
+    coefficients, *_ = np.linalg.lstsq(cheb.chebvander(x, degree), L, rcond=None)
+    slope_coefficients = cheb.chebder(coefficients) * (2 / (high - low))
+    # Vandermonde @ coefficients evaluates all 43 fits in one matrix product.
+    return cheb.chebvander(x, degree - 1) @ slope_coefficients
+
+
+def joint_stiffness(L, muscle_stiffness, F_M=None, dL_dtheta=None):
+    """K = Σ L²·k − Σ F^M·dL/dθ (N·m/rad), shape (N,); the second sum only when given."""
+    K = np.sum(L ** 2 * muscle_stiffness, axis=1)
+    if F_M is not None and dL_dtheta is not None:
+        K = K - np.sum(F_M * dL_dtheta, axis=1)
+    return K
