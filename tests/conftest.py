@@ -1,0 +1,54 @@
+"""Shared fixtures: the real workshop dataset when it is at hand.
+
+The dataset is found through the loader's own setting, $WORKSHOP_DATA; when that is unset and
+``../shared/Input_data`` exists beside the repository (developer machines and CI), it is
+pointed there for the whole session.
+"""
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+SHARED_INPUT_DATA = REPO_ROOT.parent / "shared" / "Input_data"
+
+if not os.environ.get("WORKSHOP_DATA") and SHARED_INPUT_DATA.is_dir():
+    os.environ["WORKSHOP_DATA"] = str(SHARED_INPUT_DATA)
+
+REAL_DATA_DIR = Path(os.environ["WORKSHOP_DATA"]) if os.environ.get("WORKSHOP_DATA") else None
+REAL_DATA_MISSING = (
+    "the workshop's dataset is not available: set WORKSHOP_DATA to its Input_data folder "
+    "(or place ../shared/Input_data beside the repository)")
+
+
+def real_data_available():
+    return REAL_DATA_DIR is not None and (REAL_DATA_DIR / "Raw_EMG.mat").is_file()
+
+
+@pytest.fixture(scope="session")
+def real_data_dir():
+    if not real_data_available():
+        pytest.skip(REAL_DATA_MISSING)
+    return REAL_DATA_DIR
+
+
+@pytest.fixture(scope="session")
+def real_dataset(real_data_dir):
+    from workshop_lib import load_dataset
+
+    return load_dataset(real_data_dir)
+
+
+@pytest.fixture(scope="session")
+def solution_functions():
+    from workshop_lib import get_model_functions
+
+    return get_model_functions("solution")
+
+
+@pytest.fixture(scope="session")
+def real_results(real_dataset, solution_functions):
+    from workshop_lib import simulate
+
+    return simulate(real_dataset, solution_functions)
