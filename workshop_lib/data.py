@@ -111,14 +111,23 @@ class Dataset:
             raise KeyError(f"no muscle named {name!r} in this dataset") from None
 
 
+#: The project's own Input_data folder (beside workshop_lib/), for notebooks run from notebooks/.
+PROJECT_DATA_DIR = Path(__file__).resolve().parents[1] / DEFAULT_DATA_DIR
+
+
 def resolve_data_dir(path=None):
-    """Return the folder to read: ``path``, else $WORKSHOP_DATA, else ./Input_data."""
+    """Return the folder to read: ``path``, else $WORKSHOP_DATA, else ./Input_data.
+
+    When the current directory has no Input_data/ (a notebook runs in notebooks/), the
+    project's own Input_data/ beside workshop_lib/ is used.
+    """
     if path is not None:
         return Path(path)
     env = os.environ.get(DATA_ENV_VAR)
     if env:
         return Path(env)
-    return Path(DEFAULT_DATA_DIR)
+    local = Path(DEFAULT_DATA_DIR)
+    return local if local.is_dir() else PROJECT_DATA_DIR
 
 
 def load_dataset(path=None):
