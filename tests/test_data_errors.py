@@ -170,8 +170,11 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("case_id, break_it, file_name, variable, phrase", CASES,
-                         ids=[case[0] for case in CASES])
+each_case = pytest.mark.parametrize("case_id, break_it, file_name, variable, phrase", CASES,
+                                    ids=[case[0] for case in CASES])
+
+
+@each_case
 def test_load_dataset_reports_one_line(data_copy, case_id, break_it, file_name, variable,
                                        phrase):
     break_it(data_copy)
@@ -184,8 +187,7 @@ def test_load_dataset_reports_one_line(data_copy, case_id, break_it, file_name, 
     assert raised.value.__suppress_context__ or raised.value.__context__ is None
 
 
-@pytest.mark.parametrize("case_id, break_it, file_name, variable, phrase", CASES,
-                         ids=[case[0] for case in CASES])
+@each_case
 def test_cli_exits_2_with_the_line_and_writes_nothing(data_copy, tmp_path, case_id, break_it,
                                                       file_name, variable, phrase):
     break_it(data_copy)
