@@ -258,7 +258,8 @@ def _read_v5_array(path, variable):
         raise DataError(f"{path}: variable '{variable}' is of type "
                         f"{getattr(value, 'dtype', type(value).__name__)}, expected a numeric "
                         f"array ({description})")
-    return np.asarray(value, dtype=np.float64)
+    # scipy returns MATLAB's column-major layout; C order keeps later ufuncs on one layout.
+    return np.ascontiguousarray(value, dtype=np.float64)
 
 
 def _v5_variable_names(path):

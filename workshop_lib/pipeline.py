@@ -119,7 +119,9 @@ def integrate_activation(increment, emg, time, initial=INITIAL_ACTIVATION,
     call_exercise(name, increment, emg[:-1], probe_a, dt[:, None],
                   expected_shape=(n - 1, 2))
 
-    e_rows = emg.tolist()
+    # Flat lists of floats: nested lists would be tracked by the garbage collector.
+    e_flexor = emg[:, 0].tolist()
+    e_extensor = emg[:, 1].tolist()
     steps = dt.tolist()
     flexor = [0.0] * n
     extensor = [0.0] * n
@@ -127,7 +129,7 @@ def integrate_activation(increment, emg, time, initial=INITIAL_ACTIVATION,
     flexor[0], extensor[0] = x, y
     try:
         for i in range(1, n):
-            ef, ee = e_rows[i - 1]
+            ef, ee = e_flexor[i - 1], e_extensor[i - 1]
             step = steps[i - 1]
             if matlab_compatible and not (ef > x and ee > y):
                 dx = -increment(2 * x - ef, x, step) if ef > x else increment(ef, x, step)
