@@ -1,0 +1,320 @@
+"""A real JupyterLab server and a real Chromium page, for tests/test_browser.py.
+
+The server is ``python -m jupyter lab`` from this interpreter's environment, on a free loopback
+port with a random token, with its own settings, workspace and runtime folders so a developer's
+JupyterLab state neither leaks in nor gets written to. The browser is Debian's ``chromium``
+driven by Playwright (no browser download). Everything here acts on the page the way a person
+does: the Run menu, the keyboard, what the DOM shows.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.request
+from contextlib import contextmanager
+from pathlib import Path
+
+import psutil
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = [
+    "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+    "--disable-component-update", "--disable-sync", "--no-first-run",
+]
+SERVER_START_TIMEOUT = 90.0     # s; JupyterLab builds its page config on the first start
+
+# JupyterLab user settings for the test server: no news/update toasts, and every cell kept in
+# the DOM (windowing would leave off-screen outputs unrendered, hiding their errors).
+LAB_SETTINGS = {
+    "@jupyterlab/apputils-extension/notification.jupyterlab-settings": {
+        "fetchNews": "false", "checkForUpdates": False},
+    "@jupyterlab/notebook-extension/tracker.jupyterlab-settings": {"windowingMode": "none"},
+}
+
+# Output areas show an error (a raised exception or anything written to stderr) with this mime
+# type; the page script below keeps only those that carry a traceback or an exception name.
+ERROR_OUTPUT = '.jp-OutputArea-output[data-mime-type="application/vnd.jupyter.stderr"]'
+WIDGET_ERROR_TEXT = ("Error displaying widget", "Error rendering", "model not found")
+
+
+def chromium_missing_reason():
+    """Why the browser test cannot run here, or None when it can."""
+    if not Path(CHROMIUM).is_file():
+        return (f"{CHROMIUM} not found: install Debian's chromium "
+                "(apt-get install -y chromium) to run the browser test")
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        return "the playwright package is not installed (python -m pip install -r requirements.txt)"
+    return None
+
+
+def free_loopback_port():
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+class LabServer:
+    """A running JupyterLab subprocess: its base URL, token and log file."""
+
+    def __init__(self, process, url, token, log_path):
+        self.process, self.url, self.token, self.log_path = process, url, token, log_path
+
+    def notebook_url(self, relative_path):
+        return f"{self.url}/lab/tree/{relative_path}?token={self.token}"
+
+    def api(self, path):
+        request = urllib.request.Request(f"{self.url}/api/{path}",
+                                         headers={"Authorization": f"token {self.token}"})
+        with urllib.request.urlopen(request, timeout=5) as response:
+            return json.load(response)
+
+    def log_tail(self, lines=40):
+        text = self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
+        return "\n".join(text.splitlines()[-lines:])
+
+
+@contextmanager
+def jupyterlab_server(root_dir, state_dir, extra_env=None):
+    """Start JupyterLab on ``root_dir``; yield a :class:`LabServer`; stop it whatever happens.
+
+    ``state_dir`` receives the server's config, settings, workspaces, runtime files and log.
+    ``extra_env`` is added to the server's environment (its kernels inherit it).
+    """
+    state_dir = Path(state_dir)
+    settings_dir = state_dir / "lab-settings"
+    for name, values in LAB_SETTINGS.items():
+        path = settings_dir / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(values))
+    env = dict(os.environ)
+    # ipykernel shows figures inline only when MPLBACKEND is unset (CI sets Agg for pytest).
+    env.pop("MPLBACKEND", None)
+    env.update({
+        "JUPYTER_CONFIG_DIR": str(state_dir / "config"),
+        "JUPYTER_RUNTIME_DIR": str(state_dir / "runtime"),
+        "JUPYTERLAB_SETTINGS_DIR": str(settings_dir),
+        "JUPYTERLAB_WORKSPACES_DIR": str(state_dir / "workspaces"),
+        "IPYTHONDIR": str(state_dir / "ipython"),
+    })
+    env.update(extra_env or {})
+    token, port = secrets.token_hex(16), free_loopback_port()
+    log_path = state_dir / "jupyterlab.log"
+    command = [
+        sys.executable, "-m", "jupyter", "lab", "--no-browser", "--allow-root",
+        f"--ServerApp.token={token}", "--ServerApp.ip=127.0.0.1", f"--ServerApp.port={port}",
+        "--ServerApp.port_retries=0", f"--ServerApp.root_dir={root_dir}",
+        "--ServerApp.terminals_enabled=False",
+    ]
+    with open(log_path, "wb") as log:
+        process = subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                   stdin=subprocess.DEVNULL, start_new_session=True)
+    server = LabServer(process, f"http://127.0.0.1:{port}", token, log_path)
+    try:
+        _wait_until_ready(server)
+        yield server
+    finally:
+        _stop(process)
+
+
+def _wait_until_ready(server):
+    deadline = time.monotonic() + SERVER_START_TIMEOUT
+    while time.monotonic() < deadline:
+        if server.process.poll() is not None:
+            raise RuntimeError(f"JupyterLab exited with code {server.process.returncode}:\n"
+                               f"{server.log_tail()}")
+        try:
+            server.api("status")
+            return
+        except (urllib.error.URLError, ConnectionError, OSError):
+            time.sleep(0.5)
+    raise RuntimeError(f"JupyterLab did not answer /api/status within {SERVER_START_TIMEOUT:.0f} s:"
+                       f"\n{server.log_tail()}")
+
+
+def _stop(process):
+    """SIGTERM the server's process group (it shuts its kernels down), then kill what is left.
+
+    Kernels run in sessions of their own (jupyter_client starts them so), so they are found as
+    the server's descendants before it stops and killed by pid if they outlive it.
+    """
+    try:
+        descendants = psutil.Process(process.pid).children(recursive=True)
+    except psutil.NoSuchProcess:
+        descendants = []
+    try:
+        os.killpg(process.pid, signal.SIGTERM)
+    except ProcessLookupError:
+        pass
+    try:
+        process.wait(timeout=15)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        process.wait(timeout=10)
+    _, alive = psutil.wait_procs(descendants, timeout=5)
+    for leftover in alive:
+        try:
+            leftover.kill()
+        except psutil.NoSuchProcess:
+            pass
+
+
+@contextmanager
+def chromium_browser():
+    """Yield a Playwright browser: headless Debian chromium, empty profile; close it whatever happens."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as playwright:
+        browser = playwright.chromium.launch(executable_path=CHROMIUM, headless=True,
+                                             args=CHROMIUM_ARGS)
+        try:
+            yield browser
+        finally:
+            browser.close()
+
+
+# --- acting on a notebook in JupyterLab -----------------------------------------------------
+
+def open_notebook(page, server, relative_path, timeout_ms=90_000):
+    """Open ``relative_path`` and wait until its kernel is connected and idle."""
+    page.goto(server.notebook_url(relative_path), wait_until="domcontentloaded")
+    page.locator(".jp-Notebook .jp-Cell").first.wait_for(timeout=timeout_ms)
+    _accept_kernel_choice(page)
+    wait_for_kernel_idle(page, timeout_ms)
+    dismiss_notifications(page)
+
+
+def _accept_kernel_choice(page):
+    """A notebook without kernelspec metadata asks which kernel to start: take the default."""
+    dialog = page.locator(".jp-Dialog .jp-Dialog-button.jp-mod-accept")
+    try:
+        dialog.wait_for(timeout=3000)
+    except Exception:
+        return
+    dialog.click()
+
+
+def kernel_status(page):
+    """The notebook's kernel status as its toolbar indicator shows it (idle, busy, …)."""
+    return page.locator(".jp-mod-current .jp-Notebook-ExecutionIndicator, "
+                        ".jp-NotebookPanel:not(.lm-mod-hidden) .jp-Notebook-ExecutionIndicator"
+                        ).first.get_attribute("data-status")
+
+
+def wait_for_kernel_idle(page, timeout_ms):
+    """Wait until the kernel is idle and no cell is queued or running (prompt ``[*]``)."""
+    page.wait_for_function(
+        """() => {
+            const panel = document.querySelector('.jp-NotebookPanel:not(.lm-mod-hidden)');
+            if (!panel) return false;
+            const indicator = panel.querySelector('.jp-Notebook-ExecutionIndicator');
+            if (!indicator || indicator.getAttribute('data-status') !== 'idle') return false;
+            return ![...panel.querySelectorAll('.jp-InputPrompt')]
+                .some(p => p.textContent.includes('*'));
+        }""", timeout=timeout_ms, polling=250)
+
+
+def run_all_cells(page, timeout_ms):
+    """Run > Run All Cells from the menu bar, then wait for every cell to finish."""
+    page.locator(".lm-MenuBar-itemLabel", has_text="Run").first.click()
+    page.locator(".lm-Menu-item:not(.lm-mod-disabled) .lm-Menu-itemLabel",
+                 has_text="Run All Cells").first.click()
+    # The kernel turns busy as soon as the first cell is sent; give it a moment to say so.
+    try:
+        page.wait_for_function(
+            """() => [...document.querySelectorAll('.jp-NotebookPanel:not(.lm-mod-hidden) '
+                     + '.jp-InputPrompt')].some(p => p.textContent.includes('*'))""",
+            timeout=10_000, polling=100)
+    except Exception:  # a very fast notebook may already be done
+        pass
+    wait_for_kernel_idle(page, timeout_ms)
+
+
+def dismiss_notifications(page):
+    """Close any JupyterLab toast (the news question and the like) so screenshots are clean."""
+    for button in page.locator(".Toastify__toast .jp-toast-button, .Toastify__close-button").all():
+        try:
+            button.click(timeout=1000)
+        except Exception:
+            pass
+
+
+def error_outputs(page):
+    """Texts of every output that shows a raised exception or a broken widget, in cell order."""
+    return page.evaluate(
+        r"""([selector, widgetErrors]) => {
+            const panel = document.querySelector('.jp-NotebookPanel:not(.lm-mod-hidden)');
+            const found = [];
+            for (const out of panel.querySelectorAll(selector)) {
+                const text = out.innerText;
+                // An exception's traceback, or its last line (SyntaxError has no header);
+                // warnings start with a file name and do not count.
+                if (/Traceback \(most recent call last\)|^\w*(Error|Exception)\b/m.test(text))
+                    found.push(text);
+            }
+            for (const out of panel.querySelectorAll('.jp-OutputArea-output')) {
+                const text = out.innerText;
+                if (widgetErrors.some(w => text.includes(w))) found.push(text);
+            }
+            return found;
+        }""", [ERROR_OUTPUT, list(WIDGET_ERROR_TEXT)])
+
+
+def cells_executed(page):
+    """(code cells, code cells with an execution count) in the current notebook."""
+    return page.evaluate(
+        """() => {
+            const panel = document.querySelector('.jp-NotebookPanel:not(.lm-mod-hidden)');
+            const prompts = [...panel.querySelectorAll('.jp-CodeCell .jp-InputArea-prompt')];
+            return [prompts.length,
+                    prompts.filter(p => /\\[\\d+\\]/.test(p.textContent)).length];
+        }""")
+
+
+def text_widget_reprs(page):
+    """Outputs that show a widget as plain text, e.g. ``FloatSlider(value=0.5, …)``."""
+    return page.evaluate(
+        """() => [...document.querySelectorAll(
+                '.jp-NotebookPanel:not(.lm-mod-hidden) .jp-OutputArea-output')]
+            .map(o => o.innerText)
+            .filter(t => /(Float|Int)(Log)?(Range)?Slider\\(|VBox\\(children|HBox\\(children/
+                         .test(t))""")
+
+
+def figure_snapshot(slider):
+    """What the figures in the cell holding ``slider`` show: PNG data URLs and SVG markup.
+
+    Comparing two snapshots tells whether moving the slider redrew the plot.
+    """
+    cell = slider.locator("xpath=ancestor::div[contains(concat(' ', @class, ' '), ' jp-Cell ')][1]")
+    return cell.evaluate(
+        """a => [...a.querySelectorAll('img')].map(i => i.src).concat(
+                [...a.querySelectorAll('.jp-RenderedSVG svg')].map(s => s.outerHTML))""")
+
+
+def slider_value(slider):
+    return slider.locator(".widget-readout").first.evaluate(
+        "e => e.value !== undefined && e.tagName !== 'DIV' ? e.value : e.textContent")
+
+
+def nudge_slider(slider, presses=5, key="ArrowRight"):
+    """Move a slider the way a keyboard user does: focus its handle and press ``key``."""
+    handle = slider.locator(".noUi-handle").first
+    handle.scroll_into_view_if_needed()
+    handle.focus()
+    for _ in range(presses):
+        handle.press(key)
+
+
+def copy_tree(source, destination):
+    shutil.copytree(source, destination, ignore=shutil.ignore_patterns(".ipynb_checkpoints"))

@@ -1,0 +1,172 @@
+"""The notebooks as a student meets them: JupyterLab in a real (headless) Chromium.
+
+A JupyterLab server from this environment serves a temporary copy of ``notebooks/`` (so no
+output is ever written into the committed files), its kernels in solution mode
+(``WORKSHOP_MODEL=solution``). For each notebook the test runs Run > Run All Cells, waits for
+the kernel to go idle, and checks that every code cell ran, that no cell shows an exception,
+that the sliders are live ipywidgets (not a text repr), and that moving each slider with the
+keyboard redraws its plot. Screenshots go to ``screenshots/`` (gitignored).
+
+A generated probe notebook first shows that these checks catch what they look for: a raised
+exception is reported, a warning is not, and a slider's plot is seen to change.
+
+Skipped, with the reason, where Debian's chromium or the playwright package is missing.
+"""
+
+import time
+from pathlib import Path
+
+import nbformat
+import pytest
+
+import browser_support as lab
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+SCREENSHOTS = REPO_ROOT / "screenshots"
+NOTEBOOKS = ["01_activation_dynamics.ipynb", "03_force_length.ipynb"]
+RUN_ALL_TIMEOUT_MS = 240_000     # the notebooks simulate the full recording
+REDRAW_TIMEOUT_S = 20.0
+
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(lab.chromium_missing_reason() is not None,
+                       reason=lab.chromium_missing_reason() or ""),
+]
+
+
+@pytest.fixture(scope="module")
+def lab_root(tmp_path_factory):
+    """A served folder: a copy of notebooks/ and a generated probe notebook."""
+    root = tmp_path_factory.mktemp("lab-root")
+    if (REPO_ROOT / "notebooks").is_dir():
+        lab.copy_tree(REPO_ROOT / "notebooks", root / "notebooks")
+    write_probe_notebook(root / "probe.ipynb")
+    return root
+
+
+@pytest.fixture(scope="module")
+def server(lab_root, tmp_path_factory):
+    with lab.jupyterlab_server(lab_root, tmp_path_factory.mktemp("lab-state"),
+                               {"WORKSHOP_MODEL": "solution"}) as running:
+        yield running
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with lab.chromium_browser() as running:
+        yield running
+
+
+@pytest.fixture
+def page(browser, server):
+    """A fresh browser context (own cookies and storage) per test; its JS errors are kept."""
+    context = browser.new_context(viewport={"width": 1400, "height": 1100})
+    page = context.new_page()
+    page.js_errors = []
+    page.on("pageerror", lambda error: page.js_errors.append(str(error)))
+    try:
+        yield page
+    finally:
+        context.close()
+
+
+def write_probe_notebook(path):
+    slider_cell = "\n".join([
+        "import ipywidgets as widgets, matplotlib.pyplot as plt, numpy as np",
+        "frequency = widgets.FloatSlider(value=1.0, min=0.5, max=3.0, step=0.1,",
+        "                                description='frequency')",
+        "plot = widgets.Output()",
+        "def redraw(change=None):",
+        "    with plot:",
+        "        plot.clear_output(wait=True)",
+        "        x = np.linspace(0, 6, 200)",
+        "        plt.figure(figsize=(4, 3)); plt.plot(x, np.sin(frequency.value * x)); plt.show()",
+        "frequency.observe(redraw, 'value'); redraw()",
+        "widgets.VBox([frequency, plot])",
+    ])
+    notebook = nbformat.v4.new_notebook(metadata={"kernelspec": {
+        "name": "python3", "display_name": "Python 3", "language": "python"}})
+    notebook.cells = [
+        nbformat.v4.new_code_cell(slider_cell),
+        nbformat.v4.new_code_cell("import warnings; warnings.warn('a warning is not an error')"),
+        nbformat.v4.new_code_cell("raise ValueError('the probe fails here on purpose')"),
+    ]
+    nbformat.write(notebook, path)
+
+
+def run_notebook(page, server, relative_path):
+    lab.open_notebook(page, server, relative_path)
+    lab.run_all_cells(page, RUN_ALL_TIMEOUT_MS)
+    lab.dismiss_notifications(page)
+
+
+def wait_until(condition, timeout_s, page):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        page.wait_for_timeout(250)
+    return False
+
+
+def move_and_wait_for_redraw(page, slider):
+    """Nudge ``slider`` with the keyboard (leftwards if it sits at its maximum).
+
+    Returns its value before and after, and whether its cell's figure changed within
+    REDRAW_TIMEOUT_S.
+    """
+    before_value, before_plot = lab.slider_value(slider), lab.figure_snapshot(slider)
+    lab.nudge_slider(slider, key="ArrowRight")
+    if not wait_until(lambda: lab.slider_value(slider) != before_value, 2.0, page):
+        lab.nudge_slider(slider, key="ArrowLeft")
+    redrawn = wait_until(lambda: lab.figure_snapshot(slider) not in ([], before_plot),
+                         REDRAW_TIMEOUT_S, page)
+    return before_value, lab.slider_value(slider), redrawn
+
+
+def screenshot(page, name):
+    SCREENSHOTS.mkdir(exist_ok=True)
+    path = SCREENSHOTS / name
+    page.screenshot(path=str(path))
+    return path
+
+
+def test_probe_notebook_proves_the_checks(page, server):
+    run_notebook(page, server, "probe.ipynb")
+
+    assert lab.cells_executed(page) == [3, 3]
+    errors = lab.error_outputs(page)
+    assert len(errors) == 1 and "the probe fails here on purpose" in errors[0], errors
+    sliders = page.locator(".widget-slider")
+    assert sliders.count() == 1 and lab.text_widget_reprs(page) == []
+    old, new, redrawn = move_and_wait_for_redraw(page, sliders.first)
+    assert (old, new, redrawn) == ("1.00", "1.50", True)
+
+
+@pytest.mark.parametrize("notebook", NOTEBOOKS)
+def test_notebook_runs_with_live_sliders(page, server, real_data_dir, notebook):
+    assert (REPO_ROOT / "notebooks" / notebook).is_file(), f"notebooks/{notebook} is missing"
+    stem = Path(notebook).stem
+    run_notebook(page, server, f"notebooks/{notebook}")
+
+    code_cells, executed = lab.cells_executed(page)
+    errors = lab.error_outputs(page)
+    sliders = page.locator(".widget-slider")
+    if sliders.count():
+        sliders.first.scroll_into_view_if_needed()
+    shot = screenshot(page, f"{stem}-after-run.png")
+    assert executed == code_cells > 0, (
+        f"{notebook}: only {executed} of {code_cells} code cells ran (see {shot})")
+    assert errors == [], f"{notebook} shows errors (see {shot}):\n" + "\n\n".join(errors)
+    assert lab.text_widget_reprs(page) == [], f"{notebook}: a widget is shown as text"
+    assert sliders.count() > 0, f"{notebook}: no slider widget rendered (see {shot})"
+
+    for index in range(sliders.count()):
+        slider = sliders.nth(index)
+        old, new, redrawn = move_and_wait_for_redraw(page, slider)
+        shot = screenshot(page, f"{stem}-slider-{index + 1}-moved.png")
+        assert new != old, f"{notebook}: slider {index + 1} did not move (see {shot})"
+        assert redrawn, (f"{notebook}: moving slider {index + 1} from {old} to {new} did not "
+                         f"change its plot within {REDRAW_TIMEOUT_S:.0f} s (see {shot})")
+    assert lab.error_outputs(page) == [], f"{notebook}: moving the sliders raised an error"
+    assert page.js_errors == [], f"{notebook}: JavaScript errors: {page.js_errors}"
