@@ -52,3 +52,20 @@ def real_results(real_dataset, solution_functions):
     from workshop_lib import simulate
 
     return simulate(real_dataset, solution_functions)
+
+
+@pytest.fixture(scope="session")
+def demo_dataset():
+    """The synthetic demo subject, loaded from its cached files by load_dataset."""
+    from workshop_lib import load_dataset
+    from workshop_lib.demo import demo_data_dir
+
+    return load_dataset(demo_data_dir())
+
+
+@pytest.fixture(scope="session")
+def dataset(request):
+    """The real dataset when it is at hand, else the demo subject (tests that hold on both)."""
+    if real_data_available():
+        return request.getfixturevalue("real_dataset")
+    return request.getfixturevalue("demo_dataset")

@@ -136,7 +136,10 @@ def load_dataset(path=None):
     Parameters
     ----------
     path : str or Path, optional
-        The data folder. Default: $WORKSHOP_DATA, else ``./Input_data``.
+        The data folder. Default: $WORKSHOP_DATA, else ``./Input_data``. When neither is
+        given and that Input_data/ holds none of the nine files, the synthetic demo subject
+        (workshop_lib.demo) is loaded instead, from its cached files and through this same
+        code; that is said once per process on stderr and recorded in ``Dataset.notes``.
 
     Returns
     -------
@@ -145,9 +148,12 @@ def load_dataset(path=None):
     Raises
     ------
     DataError
-        One line naming the file, the variable, what was expected and what was found.
+        One line naming the file, the variable, what was expected and what was found. A
+        folder holding some but not all of the files is an error, never a fallback.
     """
     folder = resolve_data_dir(path)
+    if path is None and not os.environ.get(DATA_ENV_VAR) and not _holds_any_input_file(folder):
+        return _load_demo_dataset()
     if not folder.is_dir():
         raise DataError(f"{folder}: data folder not found (expected a folder holding "
                         f"{', '.join(REQUIRED_FILES)})")
@@ -203,6 +209,31 @@ def load_dataset(path=None):
         emg_raw=emg_raw, mvc_flexion_raw=mvc_flexion, mvc_extension_raw=mvc_extension,
         labels=labels, source=str(folder),
     )
+
+
+# ---------------------------------------------------------------------------------------------
+# Fallback on the synthetic demo subject when no data is at hand.
+
+_demo_announced = False
+
+
+def _holds_any_input_file(folder):
+    return folder.is_dir() and any((folder / name).exists() for name in REQUIRED_FILES)
+
+
+def _load_demo_dataset():
+    """The demo subject's files (generated once, cached), read by load_dataset itself."""
+    import dataclasses
+    import sys
+
+    from .demo import DEMO_NOTE, demo_data_dir
+
+    global _demo_announced
+    dataset = load_dataset(demo_data_dir())
+    if not _demo_announced:
+        _demo_announced = True
+        print(DEMO_NOTE, file=sys.stderr)
+    return dataclasses.replace(dataset, notes=dataset.notes + (DEMO_NOTE,))
 
 
 # ---------------------------------------------------------------------------------------------
