@@ -171,20 +171,24 @@ def dataset_geometry(dataset):
     """Data-only inputs of the model, computed once per dataset and cached on it.
 
     Returns a dict: ``emg`` (N x 2 normalised envelopes), ``L_flex`` and ``L_dev`` (moment
-    arms after the 1e-15 m floor), ``wrist_angle`` (rad, or None without a cue) and
-    ``dL_flex_dtheta`` (m/rad, or None).
+    arms after the 1e-15 m floor), ``wrist_angle`` (rad, or None without a cue), ``driven``
+    (columns of the flexors and extensors), their moment arms ``L_flex_driven`` and
+    ``L_dev_driven``, and ``dL_flex_dtheta_driven`` (m/rad, or None without a cue).
     """
     cache = dataset.derived
     if "emg" not in cache:
         L_flex = floor_moment_arms(dataset.L_flex)
+        L_dev = floor_moment_arms(dataset.L_dev)
         wrist_angle = flexion_angle_from_cue(dataset.labels, dataset.n_samples)
+        # Columns of the muscles that receive an EMG activation (flexors and extensors).
+        driven = np.array([column for column, name in enumerate(dataset.muscles)
+                           if name in FLEXOR_MUSCLES or name in EXTENSOR_MUSCLES])
+        dL_flex = (None if wrist_angle is None
+                   else stiff.moment_arm_slope(L_flex[:, driven], wrist_angle))
         cache.update(
-            emg=representative_emg(dataset),
-            L_flex=L_flex,
-            L_dev=floor_moment_arms(dataset.L_dev),
-            wrist_angle=wrist_angle,
-            dL_flex_dtheta=(None if wrist_angle is None
-                            else stiff.moment_arm_slope(L_flex, wrist_angle)),
+            emg=representative_emg(dataset), L_flex=L_flex, L_dev=L_dev,
+            wrist_angle=wrist_angle, driven=driven, L_flex_driven=L_flex[:, driven],
+            L_dev_driven=L_dev[:, driven], dL_flex_dtheta_driven=dL_flex,
         )
     return cache
 
@@ -256,19 +260,17 @@ def joint_stiffness_estimates(dataset, geometry, functions, l_norm, muscle_activ
                               muscle_force):
     """The three joint-stiffness estimates about flexion and deviation (see stiffness.py).
 
-    Only muscles that receive an activation are evaluated: a muscle with a = 0 has F^M = 0
-    and k = 0 in all three estimates, so leaving the 19 intrinsic muscles out changes no sum.
+    Only the flexors and extensors are evaluated: the intrinsic muscles get no activation, so
+    their F^M and k are 0 in all three estimates and leaving them out changes no sum.
     """
-    driven = np.flatnonzero(np.any(muscle_activation != 0, axis=0))
+    driven = geometry["driven"]
     a = muscle_activation[:, driven]
     F = muscle_force[:, driven]
     l_bar = l_norm[:, driven]
     l0M = dataset.l0M[driven]
-    L_flex = geometry["L_flex"][:, driven]
-    L_dev = geometry["L_dev"][:, driven]
-    dL_flex = geometry["dL_flex_dtheta"]
-    if dL_flex is not None:
-        dL_flex = dL_flex[:, driven]
+    L_flex = geometry["L_flex_driven"]
+    L_dev = geometry["L_dev_driven"]
+    dL_flex = geometry["dL_flex_dtheta_driven"]
 
     fd_muscle = stiff.finite_difference_muscle_stiffness(F, l_bar)
     fl_slope = stiff.force_length_slope(functions.force_length_factor, l_bar, a)
