@@ -1,0 +1,31 @@
+"""The README's two set-up commands, proven on a fresh clone with no data (tests/fresh_clone.sh).
+
+Slow: it installs every dependency into a new virtual environment and runs the clone's whole
+test suite. Inside that clone WORKBOOK_FRESH_CLONE=1 is set, and this test skips there rather
+than cloning again.
+"""
+
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from workshop_lib.demo import DEMO_NOTE
+
+SCRIPT = Path(__file__).resolve().parent / "fresh_clone.sh"
+TIMEOUT_S = 1800
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(os.environ.get("WORKBOOK_FRESH_CLONE") == "1",
+                    reason="already inside tests/fresh_clone.sh's clone: not cloning again")
+@pytest.mark.skipif(shutil.which("git") is None, reason="git is not installed")
+def test_readme_commands_work_on_a_fresh_clone_without_data():
+    completed = subprocess.run(["bash", str(SCRIPT)], capture_output=True, text=True,
+                               timeout=TIMEOUT_S)
+    output = completed.stdout + completed.stderr
+    assert completed.returncode == 0, output[-6000:]
+    assert DEMO_NOTE in completed.stdout
+    assert "fresh-clone: passed" in completed.stdout
