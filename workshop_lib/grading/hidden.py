@@ -1,0 +1,180 @@
+"""Hidden checks: the engine that prepares them once and scores a submission against them.
+
+The checks themselves (their inputs) live in ``tests/hidden/hidden_checks.py``, which the
+student release leaves out. :func:`prepare_hidden_checks` loads that file, builds the inputs
+and computes every expected output with the solution functions, once per grading run, in the
+grader. :func:`run_hidden_check` sends a check's inputs to the submission's sandboxed process,
+compares what comes back in the grader, and returns a :class:`GradeItem` whose message says
+only passed/failed and how many cases: never the inputs or the expected values.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import WorkshopError
+from ..pipeline import INITIAL_ACTIVATION, simulate
+from .sandbox import SubmissionStopped
+
+#: The instructor-only file that defines the hidden checks.
+HIDDEN_CHECKS_PATH = Path(__file__).resolve().parents[2] / "tests" / "hidden" / "hidden_checks.py"
+#: Tolerance of every hidden comparison: |got - expected| <= ATOL_SCALE * max|expected| +
+#: RTOL * |expected|, elementwise.
+RTOL = 1e-6
+ATOL_SCALE = 1e-9
+
+
+class GradingError(WorkshopError):
+    """A grading or release problem the instructor must fix (one line)."""
+
+
+@dataclass
+class GradeItem:
+    """One check's outcome for one submission: what the gradebook and the feedback show.
+
+    ``score`` is the points earned (0 to ``points``); ``visible`` tells a notebook check
+    (message shown in full) from a hidden one (only pass/fail and points shown).
+    """
+
+    check_id: str
+    function: str
+    passed: bool
+    score: float
+    points: float
+    message: str = ""
+    hint: str = ""
+    visible: bool = False
+
+
+@dataclass
+class HiddenCheck:
+    """A hidden check with its inputs and the solution's outputs (never sent to students)."""
+
+    check_id: str
+    function: str
+    points: float
+    kind: str                                   # 'values', 'no-mutation' or 'trajectory'
+    cases: list
+    expected: list = field(default_factory=list)
+
+
+def load_hidden_module(path=None):
+    """Import the hidden checks' file by path (it is not a package and not a test module)."""
+    path = Path(path or HIDDEN_CHECKS_PATH)
+    if not path.is_file():
+        raise GradingError(f"{path}: hidden checks not found (grading needs the instructor's "
+                           f"copy of the workbook, with tests/hidden/)")
+    spec = importlib.util.spec_from_file_location("_workshop_hidden_checks", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def reference_intermediates(dataset, solution):
+    """The solution's intermediates on ``dataset`` that the hidden checks take as inputs."""
+    results = simulate(dataset, solution)
+    return {"emg": results.emg, "activation": results.activation,
+            "muscle_activation": results.muscle_activation, "l_norm": results.l_norm,
+            "muscle_force": results.muscle_force, "L_flex": results.L_flex,
+            "L_dev": results.L_dev}
+
+
+def prepare_hidden_checks(dataset, solution, path=None):
+    """Build the hidden checks and compute their expected outputs with ``solution``.
+
+    Parameters
+    ----------
+    dataset : Dataset
+    solution : ModelFunctions
+        The reference functions (solutions/exercises.py).
+    path : str or Path, optional
+        The hidden checks' file (default :data:`HIDDEN_CHECKS_PATH`).
+
+    Returns
+    -------
+    list of HiddenCheck
+    """
+    module = load_hidden_module(path)
+    reference = reference_intermediates(dataset, solution)
+    checks = []
+    with np.errstate(all="ignore"):
+        for spec in module.build_hidden_checks(dataset, reference):
+            hidden = HiddenCheck(spec["check_id"], spec["function"], float(spec["points"]),
+                                 spec["kind"], [tuple(case) for case in spec["cases"]])
+            if hidden.kind == "trajectory":
+                hidden.expected = [reference["activation"] for _ in hidden.cases]
+            else:
+                function = solution.get(hidden.function)
+                hidden.expected = [np.asarray(function(*case), dtype=np.float64)
+                                   for case in hidden.cases]
+            checks.append(hidden)
+    return checks
+
+
+def outputs_match(result, expected):
+    """True when ``result`` has the expected shape and values (within RTOL/ATOL_SCALE)."""
+    if result is None:
+        return False
+    try:
+        got = np.asarray(result, dtype=np.float64)
+    except (TypeError, ValueError):
+        return False
+    if got.shape != expected.shape:
+        return False
+    if not np.array_equal(np.isnan(got), np.isnan(expected)):
+        return False
+    finite = np.isfinite(expected)
+    if not np.array_equal(np.isfinite(got), finite):
+        return False
+    scale = float(np.max(np.abs(expected[finite]), initial=0.0))
+    with np.errstate(all="ignore"):
+        return bool(np.allclose(got[finite], expected[finite], rtol=RTOL,
+                                atol=ATOL_SCALE * scale))
+
+
+def _copy_case(case):
+    return tuple(np.array(value, copy=True) if isinstance(value, np.ndarray) else value
+                 for value in case)
+
+
+def _case_passes(check, process, case, expected):
+    if check.kind == "trajectory":
+        emg, dt = case
+        trajectory = process.euler(check.function, emg, dt, INITIAL_ACTIVATION)
+        return outputs_match(trajectory, expected)
+    # Send copies: the proxy writes the child's in-place changes back into them.
+    sent = _copy_case(case)
+    result = process.call(check.function, sent)
+    correct = outputs_match(result, expected)
+    if check.kind == "no-mutation":
+        unchanged = all(not isinstance(original, np.ndarray)
+                        or np.array_equal(original, after, equal_nan=True)
+                        for original, after in zip(case, sent))
+        return correct and unchanged
+    return correct
+
+
+def run_hidden_check(check, process):
+    """Score ``check`` against the submission running in ``process`` (a SubmissionProcess).
+
+    Partial credit: the fraction of the check's cases that pass. Any error the submission
+    raises, and a process that is gone, fail the case.
+    """
+    passed_cases = 0
+    for case, expected in zip(check.cases, check.expected):
+        try:
+            passed_cases += bool(_case_passes(check, process, case, expected))
+        except SubmissionStopped:
+            break
+        except Exception:                        # the submission's own error: case fails
+            continue
+    total = len(check.cases)
+    score = round(check.points * passed_cases / total, 2) if total else 0.0
+    passed = passed_cases == total
+    message = "passed" if passed else f"failed ({passed_cases} of {total} cases passed)"
+    return GradeItem(check.check_id, check.function, passed, score, check.points, message,
+                     visible=False)
