@@ -40,8 +40,7 @@ LAB_SETTINGS = {
     "@jupyterlab/notebook-extension/tracker.jupyterlab-settings": {"windowingMode": "none"},
 }
 
-# Output areas show an error (a raised exception or anything written to stderr) with this mime
-# type; the page script below keeps only those that carry a traceback or an exception name.
+# JupyterLab renders a raised exception and a stderr stream alike, with this mime type.
 ERROR_OUTPUT = '.jp-OutputArea-output[data-mime-type="application/vnd.jupyter.stderr"]'
 WIDGET_ERROR_TEXT = ("Error displaying widget", "Error rendering", "model not found")
 
@@ -250,35 +249,52 @@ def dismiss_notifications(page):
 
 
 def error_outputs(page):
-    """Texts of every output that shows a raised exception or a broken widget, in cell order."""
+    """Texts of outputs on the page that show a failure, in cell order: a traceback or an
+    exception's last line, the workbook's one-line "✗ …" message, anything on stderr inside a
+    widget (a slider callback that raised), or a widget that could not be displayed."""
     return page.evaluate(
         r"""([selector, widgetErrors]) => {
             const panel = document.querySelector('.jp-NotebookPanel:not(.lm-mod-hidden)');
             const found = [];
-            for (const out of panel.querySelectorAll(selector)) {
-                const text = out.innerText;
-                // An exception's traceback, or its last line (SyntaxError has no header);
-                // warnings start with a file name and do not count.
-                if (/Traceback \(most recent call last\)|^\w*(Error|Exception)\b/m.test(text))
-                    found.push(text);
-            }
             for (const out of panel.querySelectorAll('.jp-OutputArea-output')) {
+                if (out.querySelector('.jp-OutputArea-output')) continue;  // leaves only
                 const text = out.innerText;
-                if (widgetErrors.some(w => text.includes(w))) found.push(text);
+                const stderr = out.matches(selector);
+                // Warnings start with a file name and do not count.
+                if ((stderr && (/Traceback \(most recent call last\)|^\w*(Error|Exception)/m
+                                .test(text) || out.closest('.jupyter-widgets')))
+                        || /^✗ /m.test(text)
+                        || widgetErrors.some(w => text.includes(w)))
+                    found.push(text);
             }
             return found;
         }""", [ERROR_OUTPUT, list(WIDGET_ERROR_TEXT)])
 
 
-def cells_executed(page):
-    """(code cells, code cells with an execution count) in the current notebook."""
-    return page.evaluate(
-        """() => {
-            const panel = document.querySelector('.jp-NotebookPanel:not(.lm-mod-hidden)');
-            const prompts = [...panel.querySelectorAll('.jp-CodeCell .jp-InputArea-prompt')];
-            return [prompts.length,
-                    prompts.filter(p => /\\[\\d+\\]/.test(p.textContent)).length];
-        }""")
+def save_notebook(page, timeout_ms=30_000):
+    """File > Save (Ctrl+S) and wait until the tab no longer shows unsaved changes.
+
+    Only ever used on the temporary copy the test serves: the saved file is how the test reads
+    exactly what JupyterLab's notebook model holds (output types, execution counts).
+    """
+    page.locator(".jp-NotebookPanel:not(.lm-mod-hidden) .jp-Notebook").first.click(
+        position={"x": 5, "y": 5})
+    page.keyboard.press("Control+s")
+    page.wait_for_function(
+        """() => !document.querySelector('.jp-mod-current.jp-mod-dirty, '
+                 + '.lm-TabBar-tab.lm-mod-current.jp-mod-dirty')""",
+        timeout=timeout_ms, polling=200)
+
+
+def saved_notebook_problems(server, relative_path):
+    """(code cells, cells that ran, error outputs as 'cell N: ename: evalue') of the saved file."""
+    notebook = server.api(f"contents/{relative_path}?content=1&type=notebook")["content"]
+    code = [cell for cell in notebook["cells"] if cell["cell_type"] == "code"]
+    errors = [f"cell {index + 1}: {output.get('ename')}: {output.get('evalue')}"
+              for index, cell in enumerate(notebook["cells"]) if cell["cell_type"] == "code"
+              for output in cell.get("outputs", []) if output.get("output_type") == "error"]
+    ran = sum(1 for cell in code if cell.get("execution_count") is not None)
+    return len(code), ran, errors
 
 
 def text_widget_reprs(page):
@@ -292,14 +308,27 @@ def text_widget_reprs(page):
 
 
 def figure_snapshot(slider):
-    """What the figures in the cell holding ``slider`` show: PNG data URLs and SVG markup.
-
-    Comparing two snapshots tells whether moving the slider redrew the plot.
+    """What the figures in the cell holding ``slider`` show: a SHA-256 of each image's bytes
+    (inline PNGs are data: URLs, an ``ipywidgets.Image`` a fresh blob: URL per update, so the
+    bytes, not the src, tell whether the picture changed) and the markup of any SVG.
+    None stands for an image replaced while it was read.
     """
     cell = slider.locator("xpath=ancestor::div[contains(concat(' ', @class, ' '), ' jp-Cell ')][1]")
     return cell.evaluate(
-        """a => [...a.querySelectorAll('img')].map(i => i.src).concat(
-                [...a.querySelectorAll('.jp-RenderedSVG svg')].map(s => s.outerHTML))""")
+        """async cell => {
+            const hex = buffer => [...new Uint8Array(buffer)]
+                .map(b => b.toString(16).padStart(2, '0')).join('');
+            const images = await Promise.all([...cell.querySelectorAll('img')].map(async img => {
+                try {
+                    const bytes = await (await fetch(img.src)).arrayBuffer();
+                    return hex(await crypto.subtle.digest('SHA-256', bytes));
+                } catch (error) {   // a blob: URL revoked by an update in between
+                    return null;
+                }
+            }));
+            return images.concat(
+                [...cell.querySelectorAll('.jp-RenderedSVG svg')].map(s => s.outerHTML));
+        }""")
 
 
 def slider_value(slider):

@@ -2,10 +2,12 @@
 
 A JupyterLab server from this environment serves a temporary copy of ``notebooks/`` (so no
 output is ever written into the committed files), its kernels in solution mode
-(``WORKSHOP_MODEL=solution``). For each notebook the test runs Run > Run All Cells, waits for
-the kernel to go idle, and checks that every code cell ran, that no cell shows an exception,
-that the sliders are live ipywidgets (not a text repr), and that moving each slider with the
-keyboard redraws its plot. Screenshots go to ``screenshots/`` (gitignored).
+(``WORKSHOP_MODEL=solution``) on the data the loader finds (the real dataset when
+WORKSHOP_DATA points at it, else the synthetic demo subject). For each notebook the test runs
+Run > Run All Cells, waits for the kernel to go idle, and checks that every code cell ran,
+that no cell shows an exception, that the sliders are live ipywidgets (not a text repr), and
+that moving each slider with the keyboard redraws its plot. Screenshots go to
+``screenshots/`` (gitignored).
 
 A generated probe notebook first shows that these checks catch what they look for: a raised
 exception is reported, a warning is not, and a slider's plot is seen to change.
@@ -90,14 +92,19 @@ def write_probe_notebook(path):
         nbformat.v4.new_code_cell(slider_cell),
         nbformat.v4.new_code_cell("import warnings; warnings.warn('a warning is not an error')"),
         nbformat.v4.new_code_cell("raise ValueError('the probe fails here on purpose')"),
+        nbformat.v4.new_code_cell("print('never reached')"),
     ]
     nbformat.write(notebook, path)
 
 
 def run_notebook(page, server, relative_path):
+    """Open, Run All Cells, wait for idle, save (the temporary copy); return what the saved
+    file holds: (code cells, cells that ran, error outputs)."""
     lab.open_notebook(page, server, relative_path)
     lab.run_all_cells(page, RUN_ALL_TIMEOUT_MS)
     lab.dismiss_notifications(page)
+    lab.save_notebook(page)
+    return lab.saved_notebook_problems(server, relative_path)
 
 
 def wait_until(condition, timeout_s, page):
@@ -119,8 +126,11 @@ def move_and_wait_for_redraw(page, slider):
     lab.nudge_slider(slider, key="ArrowRight")
     if not wait_until(lambda: lab.slider_value(slider) != before_value, 2.0, page):
         lab.nudge_slider(slider, key="ArrowLeft")
-    redrawn = wait_until(lambda: lab.figure_snapshot(slider) not in ([], before_plot),
-                         REDRAW_TIMEOUT_S, page)
+    def plot_changed():
+        now = lab.figure_snapshot(slider)
+        return bool(now) and None not in now and now != before_plot
+
+    redrawn = wait_until(plot_changed, REDRAW_TIMEOUT_S, page)
     return before_value, lab.slider_value(slider), redrawn
 
 
@@ -132,11 +142,12 @@ def screenshot(page, name):
 
 
 def test_probe_notebook_proves_the_checks(page, server):
-    run_notebook(page, server, "probe.ipynb")
+    code_cells, ran, saved_errors = run_notebook(page, server, "probe.ipynb")
 
-    assert lab.cells_executed(page) == [3, 3]
-    errors = lab.error_outputs(page)
-    assert len(errors) == 1 and "the probe fails here on purpose" in errors[0], errors
+    assert (code_cells, ran) == (4, 3)    # Run All stops at the failing cell
+    assert saved_errors == ["cell 3: ValueError: the probe fails here on purpose"]
+    shown = lab.error_outputs(page)
+    assert len(shown) == 1 and "the probe fails here on purpose" in shown[0], shown
     sliders = page.locator(".widget-slider")
     assert sliders.count() == 1 and lab.text_widget_reprs(page) == []
     old, new, redrawn = move_and_wait_for_redraw(page, sliders.first)
@@ -144,13 +155,12 @@ def test_probe_notebook_proves_the_checks(page, server):
 
 
 @pytest.mark.parametrize("notebook", NOTEBOOKS)
-def test_notebook_runs_with_live_sliders(page, server, real_data_dir, notebook):
+def test_notebook_runs_with_live_sliders(page, server, notebook):
     assert (REPO_ROOT / "notebooks" / notebook).is_file(), f"notebooks/{notebook} is missing"
     stem = Path(notebook).stem
-    run_notebook(page, server, f"notebooks/{notebook}")
+    code_cells, executed, saved_errors = run_notebook(page, server, f"notebooks/{notebook}")
 
-    code_cells, executed = lab.cells_executed(page)
-    errors = lab.error_outputs(page)
+    errors = saved_errors + lab.error_outputs(page)
     sliders = page.locator(".widget-slider")
     if sliders.count():
         sliders.first.scroll_into_view_if_needed()
