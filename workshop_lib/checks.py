@@ -205,13 +205,17 @@ class _PrintCounter(io.TextIOBase):
 
 
 @contextlib.contextmanager
-def quiet_numerics(counter=None):
-    """No numpy warnings and no printing while student code runs (their effects are checked)."""
+def quiet_numerics(printed=None):
+    """No numpy warnings while student code runs (NaN and inf are checked instead).
+
+    With a :class:`_PrintCounter` ``printed``, what the code prints is swallowed and counted.
+    """
     with contextlib.ExitStack() as stack:
         stack.enter_context(np.errstate(all="ignore"))
         stack.enter_context(warnings.catch_warnings())
         warnings.simplefilter("ignore")
-        stack.enter_context(contextlib.redirect_stdout(counter or _PrintCounter()))
+        if printed is not None:
+            stack.enter_context(contextlib.redirect_stdout(printed))
         yield
 
 
@@ -235,22 +239,27 @@ def describe_exception(function, error):
     where = _where_in_student_code(function, error)
     if isinstance(error, ValueError) and "truth value of an array" in text:
         return (f"your function uses `if` on an array: use np.where{where}",
-                "`if emg > a:` needs one True/False, but emg > a is an array with one value "
-                "per element: np.where(condition, value_if_true, value_if_false) chooses per "
+                "`if x > y:` needs one True/False, but comparing arrays gives one value per "
+                "element: np.where(condition, value_if_true, value_if_false) chooses per "
                 "element")
     if isinstance(error, ValueError) and "could not be broadcast" in text:
         return (f"broadcasting failed: {text}{where}",
                 "the arrays' shapes must match or broadcast (e.g. (N, 43) with (43,)): do not "
                 "reshape, transpose or index the inputs, work on them as they come")
-    if isinstance(error, ValueError) and ("matmul" in text or "not aligned" in text):
+    if isinstance(error, (ValueError, TypeError)) and (
+            "matmul" in text or "not aligned" in text or "for @" in text):
         return (f"uses a matrix product (@, np.dot or np.matmul): {text}{where}",
                 "the model is elementwise: use * (and /) between arrays, not @ or np.dot")
+    if isinstance(error, ZeroDivisionError):
+        return (f"divides by zero ({text}){where}",
+                "look for a division by an input that can be 0")
     if isinstance(error, RecursionError):
         return (f"calls itself without end (RecursionError){where}",
                 "compute the result directly instead of calling the function again")
     if isinstance(error, SystemExit):
         return (f"calls sys.exit() or exit(){where}", "return the result instead of exiting")
-    name = type(error).__name__
+    # numpy's private subclasses (_UFuncNoLoopError) read better as their public base.
+    name = next(cls.__name__ for cls in type(error).__mro__ if not cls.__name__.startswith("_"))
     return (f"raised {name}: {text}{where}" if text else f"raised {name}{where}",
             "run the function by hand on the inputs above to see the error")
 
@@ -282,10 +291,10 @@ def call_student(name, function, args):
     if raw is None:
         return Call(kind="error", problem="returned None: did you forget `return`?",
                     hint="end the function with `return <the result>`", modified=modified)
-    if isinstance(raw, (tuple, list)) and len(raw) and not all(np.isscalar(x) for x in raw):
-        return Call(kind="error", problem=f"returned a {type(raw).__name__} of {len(raw)} "
-                    f"values: return a single array", hint="return only the result array",
-                    modified=modified)
+    if isinstance(raw, tuple):
+        return Call(kind="error", problem=f"returned a tuple of {len(raw)} values: return a "
+                    f"single array", hint="`return x, y` returns a tuple: return only the "
+                    "result", modified=modified)
     try:
         with quiet_numerics():
             value = np.array(raw, dtype=np.float64)
@@ -460,7 +469,7 @@ HAND_CASES = {
         ("groups", "the two groups, one rising and one falling",
          (np.array([0.5, 0.05]), np.array([0.2, 0.3]), 0.001)),
         ("rising_grid", "EMG 1, several active states",
-         (np.ones(4), np.array([0.0, 0.2, 0.5, 0.9]), 0.001)),
+         (np.ones(4), np.array([0.2, 0.0, 0.5, 0.9]), 0.001)),
         ("falling_grid", "EMG 0, several active states",
          (np.zeros(4), np.array([0.2, 0.5, 0.9, 1.0]), 0.001)),
         ("samples", "3 samples x 2 groups with a column of time steps, as the pipeline calls it",
@@ -491,7 +500,7 @@ HAND_CASES = {
         ("curve_a1", "the curve at a = 1", (_L_CURVE, np.ones_like(_L_CURVE))),
     ),
     "muscle_torques": _cases(
-        ("flexor", "a flexion moment arm", (0.01, 100.0)),
+        ("flexor", "a flexion moment arm", (0.02, 75.0)),
         ("extensor", "an extension (negative) moment arm", (-0.02, 50.0)),
         ("zero_arm", "a muscle that does not cross the axis", (0.0, 80.0)),
         ("muscles", "three muscles", (np.array([0.012, -0.008, 0.0]),
@@ -734,10 +743,12 @@ def _width(values, optimum):
 def _diagnose_torques(cases):
     findings = []
     zero = cases.calls["zero_arm"]
-    if zero.ok and zero.value.size == 1 and not np.isfinite(zero.value).all():
-        findings.append((f"returns {_fmt(zero.value.ravel()[0])} for "
-                         f"{cases.inputs('zero_arm')}: multiply L by F^M, don't divide",
-                         GENERAL_HINT["muscle_torques"]))
+    divided = zero.problem.startswith("divides by zero") or (
+        zero.ok and zero.value.size == 1 and not np.isfinite(zero.value).all())
+    if divided:
+        got = _fmt(zero.value.ravel()[0]) if zero.ok else "a division by zero"
+        findings.append((f"returns {got} for {cases.inputs('zero_arm')}: multiply L by F^M, "
+                         f"don't divide", GENERAL_HINT["muscle_torques"]))
     flexor, extensor = cases.got("flexor"), cases.got("extensor")
     if flexor is None or extensor is None:
         return findings
@@ -779,6 +790,10 @@ def _returns_an_input(name, args, got, expected):
 # The three checks
 
 
+_EXCEPTION_PREFIXES = ("your function uses `if`", "broadcasting failed", "uses a matrix",
+                       "divides by zero", "raised ", "returned ", "calls ")
+
+
 def _check_hand_cases(name, calls, reference):
     cases = HAND_CASES[name]
     expected = {case.case_id: reference.hand[name][case.case_id] for case in cases}
@@ -803,10 +818,13 @@ def _check_hand_cases(name, calls, reference):
         return _result(name, "hand_cases", True, 1.0,
                        f"matches the reference on {len(cases)} hand-made cases",
                        n_cases=len(cases))
-    findings = DIAGNOSE[name](_Cases(name, calls, expected)) + problems
-    # The most specific finding first, then one more different one if there is.
+    # Exceptions name the problem better than the values they prevented.
+    problems.sort(key=lambda problem: not problem[0].startswith(_EXCEPTION_PREFIXES))
+    with np.errstate(all="ignore"):
+        findings = DIAGNOSE[name](_Cases(name, calls, expected)) + problems
+    # The most specific finding first, then one more of another kind if there is.
     message, hint = findings[0]
-    others = [m for m, _ in findings[1:] if m != message and not m.startswith(message)]
+    others = [m for m, _ in findings[1:] if m.split(":")[0] != message.split(":")[0]]
     if others and not message.startswith("your function uses `if`"):
         message += f"; also: {others[0]}"
     return _result(name, "hand_cases", False, right / len(cases),
@@ -818,11 +836,11 @@ def _sample_where(case, group_names=None):
     """Describe element (i, j) of a full-dataset array: sample, time and muscle or group."""
     time = case.inputs["time"]
     columns = group_names or case.inputs["muscles"]
-    label = "group" if group_names else "muscle"
 
     def where(index):
         i, j = index
-        return f"sample {i} (t = {_fmt(time[i])} s), {label} {columns[j]}"
+        column = f"{columns[j]} group" if group_names else f"muscle {columns[j]}"
+        return f"sample {i} (t = {_fmt(time[i])} s), {column}"
     return where
 
 
@@ -847,6 +865,7 @@ def _full_dataset(name, function, case, record):
     expected, inputs = case.expected, case.inputs
     n, m = inputs["lMT"].shape
     parts = []   # (weight, message, hint, fraction)
+    notes = []
     if name == "activation_increment":
         emg, activation = expected["emg"], expected["activation"]
         dt = np.diff(inputs["time"])[:, None]
@@ -855,8 +874,9 @@ def _full_dataset(name, function, case, record):
         parts.append((0.5,) + _compare_on_dataset(
             name, call, args, expected["increment"], _sample_where(case, GROUP_NAMES)))
         if call.ok:
+            printed = _PrintCounter()
             try:
-                with quiet_numerics():
+                with quiet_numerics(printed):
                     trajectory = integrate_activation(function, emg, inputs["time"])
             except KeyboardInterrupt:
                 raise
@@ -874,6 +894,9 @@ def _full_dataset(name, function, case, record):
                                + message.replace("expected da", "expected a")
                                .replace("got", "got a =", 1).replace("a = a =", "a ="))
                 parts.append((0.5, message, hint, fraction))
+            if printed.characters:
+                notes.append(f"your function printed {printed.characters} characters during "
+                             f"the Euler loop of {n} samples; they were not shown")
         else:
             parts.append((0.5, "", "", 0.0))
         shape_text = f"{n}×2 samples"
@@ -916,13 +939,14 @@ def _full_dataset(name, function, case, record):
         figure = ", ".join(figures)
     score = sum(weight * fraction for weight, _, _, fraction in parts)
     failed = [(message, hint) for _, message, hint, fraction in parts if message]
-    source = f" ({case.label})" if case.label else ""
+    source = f" ({Path(case.label).name})" if case.label else ""
+    note = "".join(f" ({text})" for text in notes)
     if not failed:
         return _result(name, "full_dataset", True, 1.0,
                        f"matches the reference on {shape_text} of the full dataset{source}: "
-                       f"{figure}", shape=shape_text, figure=figure)
+                       f"{figure}{note}", shape=shape_text, figure=figure + note)
     return _result(name, "full_dataset", False, score,
-                   f"differs on the full dataset{source}: {failed[0][0]}", failed[0][1],
+                   f"differs on the full dataset{source}: {failed[0][0]}{note}", failed[0][1],
                    shape=shape_text)
 
 

@@ -1,0 +1,222 @@
+"""Typical student mistakes, planted in otherwise correct exercise functions.
+
+Each entry of :data:`MISTAKES` is ``(function name, mistake, implementation, words)``: the
+instant check of that function must fail and its message must contain ``words`` (the check
+names the mistake). The implementations are written as a student would, on purpose.
+"""
+
+import numpy as np
+
+
+def _increment(emg, a, dt, tau_act=0.01, tau_deact=0.04, shape_rising=True,
+               shape_falling=True, deact_divides=True):
+    shape = 0.5 + 1.5 * a
+    tau_up = tau_act * shape if shape_rising else tau_act + 0 * a
+    if shape_falling:
+        tau_down = tau_deact / shape if deact_divides else tau_deact * shape
+    else:
+        tau_down = tau_deact + 0 * a
+    return (emg - a) / np.where(emg > a, tau_up, tau_down) * dt
+
+
+def activation_tau_swapped_constant(emg, a, dt):
+    # wrong constant: 0.04 s for activation too
+    return _increment(emg, a, dt, tau_act=0.04)
+
+
+def activation_if_on_arrays(emg, a, dt):
+    if emg > a:
+        tau = 0.01 * (0.5 + 1.5 * a)
+    else:
+        tau = 0.04 / (0.5 + 1.5 * a)
+    return (emg - a) / tau * dt
+
+
+def activation_wrong_sign(emg, a, dt):
+    return (a - emg) / np.where(emg > a, 0.01 * (0.5 + 1.5 * a), 0.04 / (0.5 + 1.5 * a)) * dt
+
+
+def activation_no_shape_factor(emg, a, dt):
+    # forgets the (0.5 + 1.5a) term of the activation time constant
+    return _increment(emg, a, dt, shape_rising=False)
+
+
+def activation_deact_multiplies(emg, a, dt):
+    return _increment(emg, a, dt, deact_divides=False)
+
+
+def activation_no_dt(emg, a, dt):
+    return _increment(emg, a, dt) / dt
+
+
+def activation_branches_swapped(emg, a, dt):
+    shape = 0.5 + 1.5 * a
+    return (emg - a) / np.where(emg > a, 0.04 / shape, 0.01 * shape) * dt
+
+
+def activation_one_choice_for_all(emg, a, dt):
+    # MATLAB's `if` on the 1x2 vector: one branch for both groups
+    shape = 0.5 + 1.5 * a
+    rising = np.all(emg > a)
+    tau = 0.01 * shape if rising else 0.04 / shape
+    return (emg - a) / tau * dt
+
+
+def activation_returns_none(emg, a, dt):
+    da = _increment(emg, a, dt)  # noqa: F841  (forgot the return)
+
+
+def fibre_not_divided(lMT, lsT, l0M):
+    return lMT - lsT
+
+
+def fibre_wrong_sign(lMT, lsT, l0M):
+    return (lsT - lMT) / l0M
+
+
+def fibre_precedence(lMT, lsT, l0M):
+    return lMT - lsT / l0M
+
+
+def fibre_adds_tendon(lMT, lsT, l0M):
+    return (lMT + lsT) / l0M
+
+
+def fibre_divides_by_tendon(lMT, lsT, l0M):
+    return (lMT - lsT) / lsT
+
+
+def fibre_column_reshape(lMT, lsT, l0M):
+    # `*`/`-` where broadcasting fails: per-muscle vectors turned into columns
+    return (lMT - np.reshape(lsT, (-1, 1))) / np.reshape(l0M, (-1, 1))
+
+
+def fibre_in_place(lMT, lsT, l0M):
+    lMT -= lsT
+    lMT /= l0M
+    return lMT
+
+
+def fibre_mean_over_samples(lMT, lsT, l0M):
+    return np.mean((lMT - lsT) / l0M, axis=0)
+
+
+def fl_no_activation_shift(l_norm, a):
+    return np.exp(-(((l_norm - 1.0) / 0.45) ** 2))
+
+
+def fl_if_on_arrays(l_norm, a):
+    if a > 0.5:
+        optimum = 1.0
+    else:
+        optimum = 1.0 + 0.15 * (1 - a)
+    return np.exp(-(((l_norm - optimum) / 0.45) ** 2))
+
+
+def fl_shift_wrong_way(l_norm, a):
+    return np.exp(-(((l_norm - (1.0 - 0.15 * (1 - a))) / 0.45) ** 2))
+
+
+def fl_wrong_width(l_norm, a):
+    return np.exp(-(((l_norm - (1.0 + 0.15 * (1 - a))) / 0.5) ** 2))
+
+
+def fl_no_square(l_norm, a):
+    return np.exp(-((l_norm - (1.0 + 0.15 * (1 - a))) / 0.45))
+
+
+def fl_no_minus(l_norm, a):
+    return np.exp(((l_norm - (1.0 + 0.15 * (1 - a))) / 0.45) ** 2)
+
+
+def fl_times_activation(l_norm, a):
+    return a * np.exp(-(((l_norm - (1.0 + 0.15 * (1 - a))) / 0.45) ** 2))
+
+
+def fl_nan_when_long(l_norm, a):
+    x = (l_norm - (1.0 + 0.15 * (1 - a))) / 0.45
+    return np.exp(-x ** 2) * np.sqrt(1.4 - l_norm) / np.sqrt(1.4 - l_norm)
+
+
+def torques_summed(L, F_M):
+    return np.sum(L * F_M, axis=-1)
+
+
+def torques_wrong_sign(L, F_M):
+    return -L * F_M
+
+
+def torques_matrix_product(L, F_M):
+    return L @ F_M
+
+
+def torques_divides(L, F_M):
+    return F_M / L
+
+
+def torques_in_cm(L, F_M):
+    return 100 * L * F_M
+
+
+def torques_in_place(L, F_M):
+    L *= F_M
+    return L
+
+
+def torques_returns_force(L, F_M):
+    return F_M
+
+
+MISTAKES = [
+    ("activation_increment", "wrong constant (tau_act = 0.04 s)",
+     activation_tau_swapped_constant, 
+     "tau for emg > a is wrong: for a = 0.2 expected 0.008 s, got 0.032 s"),
+    ("activation_increment", "if on arrays", activation_if_on_arrays,
+     "your function uses `if` on an array: use np.where"),
+    ("activation_increment", "wrong sign", activation_wrong_sign, "wrong sign"),
+    ("activation_increment", "forgot the (0.5 + 1.5a) term", activation_no_shape_factor,
+     "tau for emg > a does not change with a"),
+    ("activation_increment", "multiplies by (0.5 + 1.5a) on deactivation",
+     activation_deact_multiplies, "tau for emg <= a is wrong"),
+    ("activation_increment", "forgot dt", activation_no_dt, "da does not scale with dt"),
+    ("activation_increment", "branches swapped", activation_branches_swapped,
+     "the two branches are swapped"),
+    ("activation_increment", "one branch for both groups", activation_one_choice_for_all,
+     "wrong when one group rises and the other falls"),
+    ("activation_increment", "no return", activation_returns_none, "returned None"),
+    ("normalized_fibre_length", "forgot to divide by l0M", fibre_not_divided,
+     "not divided by l0M"),
+    ("normalized_fibre_length", "wrong sign", fibre_wrong_sign, "wrong sign"),
+    ("normalized_fibre_length", "operator precedence", fibre_precedence,
+     "operator precedence"),
+    ("normalized_fibre_length", "adds the tendon", fibre_adds_tendon, "lsT has the wrong sign"),
+    ("normalized_fibre_length", "divides by lsT", fibre_divides_by_tendon,
+     "l̄ does not change with l0M"),
+    ("normalized_fibre_length", "broadcasting fails", fibre_column_reshape,
+     "broadcasting failed"),
+    ("normalized_fibre_length", "modifies lMT in place", fibre_in_place,
+     "modifies its input `lMT` in place"),
+    ("normalized_fibre_length", "averages over samples", fibre_mean_over_samples,
+     "shape (43,), expected (8240, 43)"),
+    ("force_length_factor", "no activation shift", fl_no_activation_shift,
+     "the optimum does not move with activation"),
+    ("force_length_factor", "if on arrays", fl_if_on_arrays,
+     "your function uses `if` on an array: use np.where"),
+    ("force_length_factor", "shift the wrong way", fl_shift_wrong_way,
+     "the optimum moves the wrong way with activation"),
+    ("force_length_factor", "wrong width", fl_wrong_width, "width is wrong"),
+    ("force_length_factor", "forgot the square", fl_no_square, "forget the square"),
+    ("force_length_factor", "forgot the minus sign", fl_no_minus, "minus sign is missing"),
+    ("force_length_factor", "multiplied by a", fl_times_activation,
+     "F_FL is multiplied by a"),
+    ("force_length_factor", "NaN for long fibres", fl_nan_when_long, "returns NaN for l̄ = 1.5"),
+    ("muscle_torques", "summed over muscles", torques_summed,
+     "summed over muscles: return one torque per muscle"),
+    ("muscle_torques", "wrong sign", torques_wrong_sign, "wrong sign"),
+    ("muscle_torques", "matrix product", torques_matrix_product, "matrix product"),
+    ("muscle_torques", "divides", torques_divides, "multiply L by F^M, don't divide"),
+    ("muscle_torques", "unit conversion", torques_in_cm, "off by a factor of 100"),
+    ("muscle_torques", "modifies L in place", torques_in_place,
+     "modifies its input `L` in place"),
+    ("muscle_torques", "returns F_M", torques_returns_force, "returns its input `F_M` unchanged"),
+]

@@ -1,0 +1,279 @@
+"""The instant checks: the solution passes, stubs say "not implemented yet", planted student
+mistakes are named, nothing ever raises, and the baked reference works without solutions/."""
+
+import json
+import shutil
+import subprocess
+import sys
+import sysconfig
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from workshop_lib import checks
+from workshop_lib.checks import (CHECK_KINDS, CheckReport, check, check_all, run_checks,
+                                 visible_checks)
+from workshop_lib.model import EXERCISE_NAMES
+from workshop_lib.reference import Reference, build_reference_bundle
+
+from mistakes import MISTAKES
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+def _report_text(results):
+    return str(CheckReport(results))
+
+
+# --- the reference implementation and the stubs ------------------------------------------------
+
+def test_solution_passes_every_check_on_the_real_dataset(real_dataset, solution_functions):
+    report = check_all(solution_functions, dataset=real_dataset)
+    assert [r.check_id for r in report.results] == [c[0] for c in visible_checks()]
+    failed = [(r.check_id, r.message) for r in report.results if not r.passed]
+    assert not failed
+    assert report.passed and report.earned == report.points == 20
+    text = str(report)
+    assert text.count("✓") == 4 and "✗" not in text
+    n, m = real_dataset.lMT.shape
+    assert f"matches the reference on {n}×{m} samples of the full dataset" in text
+    # The ✓ line names the figure it reproduces, with the number.
+    peak = np.abs(simulate_torque(real_dataset, solution_functions)).max()
+    assert f"peak flexion torque {peak:.4g} N·m" in text
+
+
+def simulate_torque(dataset, functions):
+    from workshop_lib import simulate
+
+    return simulate(dataset, functions).torque_flexion
+
+
+def test_stubs_say_not_implemented(real_dataset):
+    # Default functions: the student's workshop_lib/exercises.py, which ships as stubs.
+    report = check_all(dataset=real_dataset)
+    assert {r.status for r in report.results} == {"not_implemented"}
+    assert all(r.score == 0 for r in report.results)
+    lines = str(report).splitlines()
+    for name in EXERCISE_NAMES:
+        assert (f"✗ {name}: not implemented yet: edit workshop_lib/exercises.py, "
+                f"function {name}") in lines
+    assert sum(line.startswith("✗") for line in lines) == 4
+    assert "Traceback" not in str(report)
+
+
+def test_points_are_documented_and_total_20():
+    catalogue = visible_checks()
+    assert len(catalogue) == 4 * len(CHECK_KINDS)
+    assert sum(points for _, _, points, _ in catalogue) == 20
+    for check_id, function, points, _ in catalogue:
+        assert check_id.startswith(function + ".") and points > 0
+        assert f"``{check_id.split('.')[1]}" in checks.__doc__.replace("F.", "")
+
+
+# --- planted mistakes: every one fails and the message names it --------------------------------
+
+@pytest.mark.parametrize("function_name, mistake, implementation, words", MISTAKES,
+                         ids=[f"{m[0]}-{m[1]}" for m in MISTAKES])
+def test_planted_mistake_is_named(real_dataset, function_name, mistake, implementation, words):
+    results = run_checks(function_name, implementation, real_dataset)
+    assert [r.check_id for r in results] == [f"{function_name}.{k}" for k in CHECK_KINDS]
+    assert not all(r.passed for r in results)
+    assert sum(r.earned for r in results) < sum(r.points for r in results)
+    named = [r.message for r in results if not r.passed and words in r.message]
+    assert named, f"{mistake}: no message says {words!r}:\n{_report_text(results)}"
+    text = _report_text(results)
+    assert "✗" in text and "Traceback" not in text
+
+
+def test_at_least_three_planted_mistakes_per_function():
+    for name in EXERCISE_NAMES:
+        assert sum(entry[0] == name for entry in MISTAKES) >= 3
+
+
+def test_issue_examples_read_as_promised(real_dataset):
+    """The messages of the issue: tau at a = 0.2, shape, NaN for l̄ = 1.5."""
+    def tau_act_is_tau_deact(emg, a, dt):
+        shape = 0.5 + 1.5 * a
+        return (emg - a) / np.where(emg > a, 0.05 * shape, 0.04 / shape) * dt
+    results = run_checks("activation_increment", tau_act_is_tau_deact, real_dataset)
+    assert "tau for emg > a is wrong: for a = 0.2 expected 0.008 s, got 0.04 s" in \
+        results[0].message
+
+    def one_column(lMT, lsT, l0M):
+        return ((lMT - lsT) / l0M)[..., :1]
+    results = run_checks("normalized_fibre_length", one_column, real_dataset)
+    assert "shape (8240, 1), expected (8240, 43)" in results[1].message
+
+
+# --- anything a student function does becomes a failed result, never an exception -------------
+
+def _raises_type_error(*args):
+    return args[0] + "text"
+
+
+def _returns_text(*args):
+    return "done"
+
+
+def _returns_tuple(*args):
+    return args[0], args[1]
+
+
+def _returns_inf(*args):
+    return np.full(np.broadcast(*args).shape, np.inf)
+
+
+def _exits(*args):
+    sys.exit(3)
+
+
+def _recurses(*args):
+    return _recurses(*args)
+
+
+@pytest.mark.parametrize("implementation, words", [
+    (_raises_type_error, "raised TypeError"),
+    (_returns_text, "returned a str, expected numbers"),
+    (_returns_tuple, "returned a tuple of 2 values"),
+    (_returns_inf, "returns inf for"),
+    (_exits, "calls sys.exit()"),
+    (_recurses, "calls itself without end"),
+    (None, "no function named"),
+])
+@pytest.mark.parametrize("function_name", EXERCISE_NAMES)
+def test_bad_behaviour_becomes_a_message(real_dataset, function_name, implementation, words):
+    results = run_checks(function_name, implementation, real_dataset)
+    by_kind = {r.kind: r for r in results}
+    assert not by_kind["hand_cases"].passed and not by_kind["full_dataset"].passed
+    assert any(words in r.message for r in results), _report_text(results)
+
+
+def test_check_reports_a_syntax_error_in_the_module(tmp_path, real_dataset):
+    broken = tmp_path / "exercises.py"
+    broken.write_text("def activation_increment(emg, a, dt)\n    return 0\n")
+    report = check("activation_increment", functions=str(broken), dataset=real_dataset)
+    assert not report.passed
+    assert "syntax" in str(report).lower() and "Traceback" not in str(report)
+
+
+def test_unknown_name_and_function_object(real_dataset, solution_functions):
+    assert "unknown exercise 'force_length'" in str(check("force_length"))
+    report = check(solution_functions.muscle_torques, dataset=real_dataset)
+    assert report.passed and report.functions() == ["muscle_torques"]
+
+
+def test_prints_inside_the_euler_loop_are_hidden_and_counted(real_dataset, solution_functions,
+                                                              capsys):
+    def chatty(emg, a, dt):
+        print("da")
+        return solution_functions.activation_increment(emg, a, dt)
+    results = run_checks("activation_increment", chatty, real_dataset)
+    assert all(r.passed for r in results)
+    assert "printed" in results[1].message
+    assert capsys.readouterr().out.count("da") < 50
+
+
+def test_html_rendering_escapes_and_marks(real_dataset, solution_functions):
+    from mistakes import torques_summed
+
+    good = check("muscle_torques", solution_functions, real_dataset)._repr_html_()
+    bad = check("muscle_torques", {"muscle_torques": torques_summed}, real_dataset)
+    html = bad._repr_html_()
+    assert "✓" in good and "✗" in html and "summed over muscles" in html
+    assert "<script" not in html and "hint:" in html
+
+
+# --- the reference: live, baked, self-contained -------------------------------------------------
+
+def test_baked_reference_gives_the_live_verdicts(tmp_path, real_dataset):
+    bundle = build_reference_bundle(tmp_path / "_reference.npz", [real_dataset])
+    assert bundle.stat().st_size < 5e6
+    baked = Reference.load(bundle)
+    assert baked.solution is None
+    for name, _, implementation, _ in MISTAKES[::4]:
+        live = run_checks(name, implementation, real_dataset)
+        from_bundle = run_checks(name, implementation, real_dataset, reference=baked)
+        assert [(r.check_id, r.score, r.message) for r in live] == \
+            [(r.check_id, r.score, r.message) for r in from_bundle]
+
+
+def test_dataset_missing_from_the_bundle_checks_hand_cases_only(tmp_path, real_dataset,
+                                                                solution_functions):
+    bundle = build_reference_bundle(tmp_path / "_reference.npz", datasets=[])
+    baked = Reference.load(bundle)
+    results = run_checks("force_length_factor", solution_functions.force_length_factor,
+                         real_dataset, reference=baked)
+    by_kind = {r.kind: r for r in results}
+    assert by_kind["hand_cases"].passed and by_kind["inputs_unchanged"].passed
+    assert by_kind["full_dataset"].status == "skipped"
+    assert "not in the baked reference" in by_kind["full_dataset"].message
+    text = _report_text(results)
+    assert text.startswith("✓ force_length_factor matches the reference on 6 hand-made cases")
+    assert "not in the baked reference" in text
+
+
+def test_self_contained_reference_runs_without_the_dataset(tmp_path, real_dataset,
+                                                           solution_functions):
+    live = Reference.from_solution(solution_functions, [real_dataset])
+    path = live.save(tmp_path / "grader_reference.npz", include_inputs=True, compress=False)
+    reference = Reference.load(path)
+    assert reference.self_contained_case() is not None
+    for name in EXERCISE_NAMES:
+        results = run_checks(name, solution_functions.get(name), reference=reference)
+        assert all(r.passed for r in results), _report_text(results)
+
+
+def test_stale_bundle_is_refused(tmp_path, solution_functions):
+    reference = Reference.from_solution(solution_functions)
+    reference.hand_keys["muscle_torques"]["flexor"] = "0" * 16
+    results = run_checks("muscle_torques", solution_functions.muscle_torques,
+                         reference=reference)
+    assert {r.status for r in results} == {"unavailable"}
+    assert "baked for other cases" in results[0].message
+
+
+RELEASE_SCRIPT = textwrap.dedent("""
+    import importlib.util, json, sys
+    assert importlib.util.find_spec("solutions") is None, "solutions is importable"
+    import workshop_lib
+    from workshop_lib.checks import check, check_all
+    from workshop_lib.reference import load_reference
+    out = {"workshop_lib": workshop_lib.__file__, "source": load_reference().source}
+    out["stubs"] = str(check_all())
+    out["correct"] = str(check_all(functions=sys.argv[1]))
+    out["correct_passed"] = check_all(functions=sys.argv[1]).passed
+    out["mistake"] = str(check("force_length_factor", functions=sys.argv[2]))
+    print(json.dumps(out))
+""")
+
+
+@pytest.mark.slow
+def test_checks_work_from_a_bundle_without_solutions(tmp_path, real_dataset, real_data_dir):
+    """A copy of workshop_lib alone, with the baked bundle, in a Python without the project's
+    editable install (``-S`` skips its .pth finder): the checks still run."""
+    release = tmp_path / "release"
+    shutil.copytree(REPO_ROOT / "workshop_lib", release / "workshop_lib",
+                    ignore=shutil.ignore_patterns("__pycache__", "_reference.npz"))
+    build_reference_bundle(release / "workshop_lib" / "_reference.npz", [real_dataset])
+    # A student's correct answer and a wrong one (both are files a student could hand in).
+    correct = tmp_path / "correct.py"
+    shutil.copy(REPO_ROOT / "solutions" / "exercises.py", correct)
+    wrong = tmp_path / "wrong.py"
+    wrong.write_text(correct.read_text().replace("FL_OPTIMUM_SHIFT = 0.15",
+                                                 "FL_OPTIMUM_SHIFT = 0.0"))
+    site_packages = sysconfig.get_paths()["purelib"]
+    completed = subprocess.run(
+        [sys.executable, "-S", "-c", RELEASE_SCRIPT, str(correct), str(wrong)],
+        cwd=release, capture_output=True, text=True, timeout=240,
+        env={"PYTHONPATH": f"{release}:{site_packages}", "WORKSHOP_DATA": str(real_data_dir),
+             "PATH": "/usr/bin:/bin", "HOME": str(tmp_path), "MPLBACKEND": "Agg"})
+    assert completed.returncode == 0, completed.stderr
+    out = json.loads(completed.stdout.strip().splitlines()[-1])
+    assert Path(out["workshop_lib"]).is_relative_to(release)
+    assert out["source"].endswith("_reference.npz")
+    assert out["stubs"].count("not implemented yet") == 4
+    assert out["correct_passed"], out["correct"]
+    assert "full dataset" in out["correct"]
+    assert "the optimum does not move with activation" in out["mistake"]
