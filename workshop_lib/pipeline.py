@@ -119,6 +119,17 @@ def integrate_activation(increment, emg, time, initial=INITIAL_ACTIVATION,
     call_exercise(name, increment, emg[:-1], probe_a, dt[:, None],
                   expected_shape=(n - 1, 2))
 
+    # A function that runs in another process (the grader's sandboxed submission) offers
+    # ``integrate_euler(emg, dt, initial)``, the same loop run where the function lives: one
+    # round trip instead of one per sample.
+    integrate_elsewhere = getattr(increment, "integrate_euler", None)
+    if integrate_elsewhere is not None and not matlab_compatible:
+        try:
+            return np.asarray(integrate_elsewhere(emg, dt, float(initial)), dtype=np.float64)
+        except Exception as error:
+            raise _exercise_error(name, f"raised {type(error).__name__} in the Euler loop: "
+                                        f"{error}") from None
+
     # Flat lists of floats: nested lists would be tracked by the garbage collector.
     e_flexor = emg[:, 0].tolist()
     e_extensor = emg[:, 1].tolist()

@@ -50,8 +50,11 @@ def build_hidden_checks(dataset, reference):
 
     # --- activation_increment(emg, a, dt) ---------------------------------------------------
     name = "activation_increment"
-    checks.append(check(f"hidden.{name}.full_dataset", name, 4, "trajectory",
-                        [(reference["emg"], np.diff(dataset.time))]))
+    dt = np.diff(dataset.time)
+    checks.append(check(f"hidden.{name}.full_dataset", name, 2, "values",
+                        [(reference["emg"][:-1], reference["activation"][:-1], dt[:, None])]))
+    checks.append(check(f"hidden.{name}.trajectory", name, 2, "trajectory",
+                        [(reference["emg"], dt)]))
     checks.append(check(f"hidden.{name}.random", name, 2, "values", [
         (uniform(0, 1, (64, 2)), uniform(0, 1, (64, 2)), 0.001),
         (uniform(0, 1, 500), uniform(0, 1, 500), 0.0005),

@@ -259,6 +259,20 @@ def _install_guard(scratch_dir, allowed_read_roots, forbidden_roots, attempts):
     sys.addaudithook(hook)
 
 
+def _describe_error(error, source_file):
+    """Type name, message and the line of the submission's file where ``error`` arose."""
+    import traceback
+
+    lineno = None
+    try:
+        for frame in traceback.extract_tb(error.__traceback__):
+            if frame.filename == source_file:
+                lineno = frame.lineno
+    except Exception:
+        pass
+    return {"type": type(error).__name__, "message": str(error)[:2000], "lineno": lineno}
+
+
 def _fd_writer(fd):
     """A function that writes all of its bytes to ``fd`` (a blocking pipe)."""
     def fd_write(data):
@@ -328,8 +342,7 @@ def _serve(np, module, proto_in, proto_out, counter, attempts):
         except BaseException as error:             # noqa: B902 - report, never die here
             if isinstance(error, (EOFError, BrokenPipeError)) and op is None:
                 return
-            send({"ok": False, "error": {"type": type(error).__name__,
-                                         "message": str(error)[:2000]}})
+            send({"ok": False, "error": _describe_error(error, module.__file__)})
 
 
 def main():
@@ -378,7 +391,7 @@ def main():
         spec.loader.exec_module(module)
     except BaseException as error:                 # noqa: B902 - the parent decides
         reply({"ok": False, "stage": "import",
-               "error": {"type": type(error).__name__, "message": str(error)[:2000]}})
+               "error": _describe_error(error, module.__file__)})
         return
     reply({"ok": True, "stage": "import"})
     _serve(np, module, proto_in, proto_out, counter, attempts)

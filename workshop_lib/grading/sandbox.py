@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import builtins
 import json
+import linecache
 import os
 import select
 import shutil
@@ -125,6 +126,7 @@ class SubmissionProcess:
         self._scratch = None
         self._reader = None
         self._doing = ""
+        self._source_label = None
 
     # ----------------------------------------------------------------- lifecycle
 
@@ -204,12 +206,8 @@ class SubmissionProcess:
     # ----------------------------------------------------------------- calls
 
     def function(self, name):
-        """A callable standing in for the submission's function ``name``."""
-        def submitted_function(*args, **kwargs):
-            return self.call(name, args, kwargs)
-        submitted_function.__name__ = name
-        submitted_function.__qualname__ = name
-        return submitted_function
+        """A callable standing in for the submission's function ``name`` (see SubmittedFunction)."""
+        return SubmittedFunction(self, name)
 
     def call(self, name, args, kwargs=None):
         """Call the child's ``name(*args, **kwargs)``; return its result, or raise its error.
@@ -256,8 +254,31 @@ class SubmissionProcess:
             error = reply.get("error", {})
             type_name = str(error.get("type", "Exception"))
             self._classify_error(type_name)
-            raise student_exception(type_name, str(error.get("message", "")))
+            self._raise_at_line(student_exception(type_name, str(error.get("message", ""))),
+                                error.get("lineno"))
         return reply, reply_payloads
+
+    @property
+    def source_label(self):
+        """The file name the submission's frames carry in the grader (see _raise_at_line)."""
+        if self._source_label is None:
+            self._source_label = f"<submission {id(self):x}>/exercises.py"
+            lines = self.source.decode("utf-8", "replace").splitlines(keepends=True)
+            linecache.cache[self._source_label] = (len(self.source), None, lines,
+                                                   self._source_label)
+        return self._source_label
+
+    def _raise_at_line(self, error, lineno):
+        """Raise ``error`` from a frame at line ``lineno`` of the submission's source.
+
+        The checks name the line of the student's code where an error arose by looking for
+        frames of the function's file in the traceback; this gives them one, so a sandboxed
+        submission's feedback reads like the notebook's.
+        """
+        if not isinstance(lineno, int) or lineno < 1 or lineno > 100_000:
+            raise error
+        code = compile("\n" * (lineno - 1) + "raise error", self.source_label, "exec")
+        exec(code, {"error": error})
 
     def _classify_error(self, type_name):
         if type_name == "MemoryError":
@@ -351,6 +372,31 @@ class SubmissionProcess:
             if status in self.events:
                 return status
         return "ok"
+
+
+class SubmittedFunction:
+    """Stands in, in the grader, for one function of a sandboxed submission.
+
+    Calling it sends the arguments to the child and returns the child's result (or raises
+    the child's error). ``__code__`` carries the submission's source label, so the checks'
+    "line N of exercises.py" locator finds the submission's frames. ``integrate_euler`` lets
+    pipeline.integrate_activation run its Euler loop in the child: one round trip instead of
+    one per sample.
+    """
+
+    def __init__(self, process, name):
+        self._process = process
+        self.__name__ = self.__qualname__ = name
+        self.__code__ = compile("pass", process.source_label, "exec")
+
+    def __call__(self, *args, **kwargs):
+        return self._process.call(self.__name__, args, kwargs)
+
+    def integrate_euler(self, emg, dt, initial):
+        return self._process.euler(self.__name__, emg, dt, initial)
+
+    def __repr__(self):
+        return f"<sandboxed {self.__name__}>"
 
 
 def _plain(value):

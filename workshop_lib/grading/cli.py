@@ -1,0 +1,121 @@
+"""``python -m workshop_lib grade`` and ``python -m workshop_lib release`` (instructor side)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from .grader import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT_S, STATUSES
+from .hidden import GradingError
+
+
+def _positive(kind):
+    def parse(text):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if value <= 0:
+            raise argparse.ArgumentTypeError(f"must be positive, got {text}")
+        return value
+    return parse
+
+
+def register(subparsers):
+    grade = subparsers.add_parser(
+        "grade", help="grade a class of submissions (instructor)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Grade every submission in SUBMISSIONS (one folder or .zip per student, "
+                    "holding their exercises.py anywhere inside) with the visible and hidden "
+                    "checks; each submission runs in its own sandboxed process.",
+        epilog="outputs in --out: gradebook.csv (student, one column per check, total, "
+               "percent, status), checks.csv (the columns' points), feedback/<student>.md "
+               "(for the students), logs/<student>.log (what each printed; instructor "
+               "only)\nstatus words: " + ", ".join(STATUSES)
+               + " (README, 'For instructors', says what each means)")
+    grade.add_argument("submissions", metavar="SUBMISSIONS",
+                       help="folder with one folder or .zip per student")
+    grade.add_argument("--out", default="graded", metavar="DIR",
+                       help="output folder (default: ./graded)")
+    grade.add_argument("--jobs", type=_positive(int), default=2, metavar="N",
+                       help="submissions graded at the same time (default: 2)")
+    grade.add_argument("--timeout", type=_positive(float), default=DEFAULT_TIMEOUT_S,
+                       metavar="S", help=f"wall-clock limit per exercise function and for "
+                                         f"the import, in s (default: {DEFAULT_TIMEOUT_S:g})")
+    grade.add_argument("--memory", type=_positive(int), default=DEFAULT_MEMORY_MB,
+                       metavar="MB", help=f"memory (address space) limit of a submission's "
+                                          f"process, in MB (default: {DEFAULT_MEMORY_MB})")
+    grade.add_argument("--data", metavar="DIR",
+                       help="dataset folder for the full-dataset checks (default: "
+                            "$WORKSHOP_DATA, else ./Input_data)")
+    grade.add_argument("--no-progress", action="store_true", help="no progress bar")
+    grade.set_defaults(handler=command_grade)
+
+    release = subparsers.add_parser(
+        "release", help="build the student release (instructor)",
+        description="Build the student bundle: notebooks without outputs, workshop_lib with "
+                    "the exercise stubs and the baked check reference, README, requirements; "
+                    "without solutions/, the hidden checks or the grader.")
+    release.add_argument("--out", required=True, metavar="DIR",
+                         help="folder to create (replaced if it holds a previous release)")
+    release.add_argument("--data", metavar="DIR",
+                         help="dataset whose full-dataset reference is baked in (default: "
+                              "$WORKSHOP_DATA, else ./Input_data)")
+    release.set_defaults(handler=command_release)
+
+
+def command_grade(args):
+    from tqdm import tqdm
+
+    from ..data import load_dataset
+    from ..errors import WorkshopError
+    from ..model import get_model_functions
+    from .gradebook import write_outputs
+    from .grader import ClassGrader
+    from .submissions import find_submissions
+
+    started = time.perf_counter()
+    submissions_dir = Path(args.submissions)
+    submissions = find_submissions(submissions_dir)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise GradingError(f"{out}: --out must be a folder")
+    try:
+        solution = get_model_functions("solution")
+    except WorkshopError as error:
+        raise GradingError(f"grading needs the instructor's copy with solutions/: {error}") \
+            from None
+    dataset = load_dataset(args.data)
+    project = Path(__file__).resolve().parents[2]
+    grader = ClassGrader(dataset, solution, args.timeout, args.memory,
+                         forbidden_roots=[project, submissions_dir, out])
+    try:
+        with tqdm(total=len(submissions), desc="grading", unit="submission", file=sys.stderr,
+                  disable=args.no_progress, dynamic_ncols=True) as bar:
+            def progress(grade):
+                bar.set_postfix_str(f"{grade.student}: {grade.status}", refresh=False)
+                bar.update(1)
+            grades = grader.grade_all(submissions, jobs=args.jobs, progress=progress)
+        path = write_outputs(out, grader.columns, grades, grader.max_total)
+    finally:
+        grader.close()
+    counts = {}
+    for grade in grades:
+        counts[grade.status] = counts.get(grade.status, 0) + 1
+    summary = ", ".join(f"{counts[s]} {s}" for s in STATUSES if s in counts)
+    print(f"graded {len(grades)} submissions in {time.perf_counter() - started:.1f} s "
+          f"({summary})")
+    print(f"wrote:  {path} and {out / 'feedback'}/")
+    return 0
+
+
+def command_release(args):
+    from .release import build_release
+
+    started = time.perf_counter()
+    out, contents = build_release(args.out, data_dir=args.data)
+    print(f"wrote:  student release in {out} ({len(contents)} files) in "
+          f"{time.perf_counter() - started:.1f} s")
+    return 0

@@ -1,0 +1,233 @@
+"""Grade a class: every submission in its own sandboxed process, every check in the grader.
+
+Per submission: find its exercises.py (:mod:`.submissions`), refuse it early if it does not
+parse, start a :class:`~.sandbox.SubmissionProcess` and, for each of the four functions with a
+fresh wall-clock budget, run the visible checks (:func:`workshop_lib.checks.run_checks`, the
+notebook's own checks, given a stand-in function that calls into the child) and the hidden
+checks (:mod:`.hidden`). A child that dies is restarted for the next function, so one broken
+function does not cost the others; a child that cannot even import is not.
+
+Statuses (the ``status`` column, worst first):
+
+``forbidden``     tried to read the solutions, the hidden checks, other submissions or the
+                  gradebook, to write outside its scratch folder, or to start processes,
+                  signal, load C libraries or open sockets (refused, and the rest graded)
+``timeout``       a function ran past the time limit (killed; its remaining checks score 0)
+``memory``        ran out of memory under the limit (MemoryError, or killed at the limit)
+``crash``         the process exited or was killed (sys.exit, os._exit, a signal)
+``syntax-error``  exercises.py does not parse: nothing runs, every check scores 0
+``import-error``  importing exercises.py raised: every check scores 0
+``missing-file``  no exercises.py in the submission: every check scores 0
+``output-limit``  printed more than 1 MB (the rest was dropped; graded normally)
+``ok``            ran to completion (checks may still fail)
+
+A dead process is never "passed": every check that did not run scores 0.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import time
+from dataclasses import dataclass, field
+
+from ..model import EXERCISE_NAMES
+from .hidden import GradeItem, GradingError, prepare_hidden_checks, run_hidden_check
+from .sandbox import SandboxSite, SubmissionProcess, SubmissionStopped
+from .submissions import locate_source
+
+#: Every status word, worst first (see the module docstring).
+STATUSES = ("forbidden", "timeout", "memory", "crash", "syntax-error", "import-error",
+            "missing-file", "output-limit", "ok")
+#: Defaults a normal submission never comes near (it needs ~0.3 s and ~150 MB).
+DEFAULT_TIMEOUT_S = 60.0
+DEFAULT_MEMORY_MB = 2048
+
+
+@dataclass
+class ColumnSpec:
+    """One gradebook column: a check, its function, its points, visible or hidden."""
+
+    check_id: str
+    function: str
+    points: float
+    visible: bool
+    label: str = ""
+
+
+@dataclass
+class SubmissionGrade:
+    """Everything the gradebook and the feedback say about one student."""
+
+    student: str
+    status: str
+    items: dict                      # check_id -> GradeItem
+    notes: list = field(default_factory=list)
+    source_path: str = ""
+    log: bytes = b""
+    elapsed_s: float = 0.0
+
+    @property
+    def total(self):
+        return round(sum(item.score for item in self.items.values()), 2)
+
+
+class ClassGrader:
+    """The references of one grading run, computed once, and the sandbox site.
+
+    Parameters
+    ----------
+    dataset : Dataset
+        The full dataset of the checks.
+    solution : ModelFunctions
+        The reference functions.
+    timeout_s, memory_mb : float, int
+        Per-function wall-clock limit (s) and the child's address-space limit (MB).
+    forbidden_roots : iterable of path
+        Folders the submission may not read (the project, the submissions, the output).
+    hidden_path : path, optional
+        The hidden checks' file (default tests/hidden/hidden_checks.py).
+    """
+
+    def __init__(self, dataset, solution, timeout_s=DEFAULT_TIMEOUT_S,
+                 memory_mb=DEFAULT_MEMORY_MB, forbidden_roots=(), hidden_path=None):
+        from .. import checks
+        from ..reference import Reference
+
+        self.dataset = dataset
+        self.timeout_s = float(timeout_s)
+        self.memory_mb = int(memory_mb)
+        self.run_checks = checks.run_checks
+        self.reference = Reference.from_solution(solution, datasets=[dataset])
+        self.hidden = prepare_hidden_checks(dataset, solution, hidden_path)
+        self.columns = [ColumnSpec(check_id, function, points, True, label)
+                        for check_id, function, points, label in checks.visible_checks()]
+        self.columns += [ColumnSpec(h.check_id, h.function, h.points, False)
+                         for h in self.hidden]
+        order = {name: i for i, name in enumerate(EXERCISE_NAMES)}
+        self.columns.sort(key=lambda c: (order[c.function], not c.visible))
+        self._check_reference(solution)
+        self.site = SandboxSite(forbidden_roots)
+
+    def _check_reference(self, solution):
+        """The solution must score full marks on the visible checks (catches a stale setup)."""
+        for name in EXERCISE_NAMES:
+            for result in self.run_checks(name, solution.get(name), self.dataset,
+                                          self.reference):
+                if not result.passed:
+                    raise GradingError(f"the reference solution fails its own visible check "
+                                       f"{result.check_id}: {result.message}")
+
+    @property
+    def max_total(self):
+        return sum(column.points for column in self.columns)
+
+    def close(self):
+        self.site.close()
+
+    # ----------------------------------------------------------------- one submission
+
+    def _zero(self, message):
+        return {c.check_id: GradeItem(c.check_id, c.function, False, 0.0, c.points, message,
+                                      visible=c.visible) for c in self.columns}
+
+    def grade(self, submission):
+        """Grade one Submission; never raises for anything the submission does."""
+        started = time.monotonic()
+        located = locate_source(submission)
+        if located.source is None:
+            grade = SubmissionGrade(submission.student, "missing-file",
+                                    self._zero(located.problem), [located.problem])
+        else:
+            grade = self._grade_source(submission.student, located)
+        grade.elapsed_s = time.monotonic() - started
+        return grade
+
+    def _grade_source(self, student, located):
+        try:
+            compile(located.source, located.where or "exercises.py", "exec", dont_inherit=True)
+        except (SyntaxError, ValueError) as error:
+            line = getattr(error, "lineno", None)
+            note = (f"{located.where} does not parse: {getattr(error, 'msg', error)}"
+                    + (f" (line {line})" if line else ""))
+            return SubmissionGrade(student, "syntax-error", self._zero(note), [note],
+                                   located.where)
+        process = SubmissionProcess(self.site, located.source, self.memory_mb)
+        try:
+            return self._run_functions(student, located, process)
+        finally:
+            process.close()
+
+    def _run_functions(self, student, located, process):
+        items = {}
+        import_problem = self._start(process)
+        if import_problem is not None:
+            grade = SubmissionGrade(student, "import-error", self._zero(import_problem),
+                                    [import_problem], located.where)
+            return self._finish(grade, process)
+        for name in EXERCISE_NAMES:
+            if not process.alive:
+                import_problem = self._start(process)
+                if import_problem is not None:
+                    break
+            process.set_budget(self.timeout_s)
+            function = process.function(name)
+            for result in self.run_checks(name, function, self.dataset, self.reference):
+                items[result.check_id] = GradeItem(
+                    result.check_id, name, bool(result.passed),
+                    round(result.score * result.points, 2), result.points, result.message,
+                    result.hint, visible=True)
+            for hidden in self.hidden:
+                if hidden.function == name:
+                    items[hidden.check_id] = run_hidden_check(hidden, process)
+        zero = self._zero(import_problem or "not run: the submission's process had stopped")
+        items = {c.check_id: items.get(c.check_id, zero[c.check_id]) for c in self.columns}
+        grade = SubmissionGrade(student, "ok", items, [], located.where)
+        return self._finish(grade, process)
+
+    def _start(self, process):
+        """Start the child; None, or a one-line reason nothing can be graded."""
+        try:
+            error = process.start(self.timeout_s)
+        except SubmissionStopped as stopped:
+            return f"the submission stopped while being imported: {stopped}"
+        if error is None:
+            return None
+        type_name, message = error
+        return f"importing exercises.py raised {type_name}: {message}".rstrip(": ")
+
+    def _finish(self, grade, process):
+        process.close()
+        grade.log = process.log
+        grade.notes = process.notes + [n for n in grade.notes if n not in process.notes]
+        grade.status = min(grade.status, process.status, key=STATUSES.index)
+        return grade
+
+    # ----------------------------------------------------------------- the class
+
+    def grade_all(self, submissions, jobs=1, progress=None):
+        """Grade every submission, ``jobs`` at a time; returns grades sorted by student.
+
+        ``progress(grade)`` is called as each one finishes (from the calling thread).
+        """
+        grades = {}
+        if jobs <= 1:
+            for submission in submissions:
+                grade = self.grade(submission)
+                grades[submission.student] = grade
+                if progress:
+                    progress(grade)
+        else:
+            with concurrent.futures.ThreadPoolExecutor(max_workers=jobs) as pool:
+                futures = [pool.submit(self.grade, s) for s in submissions]
+                try:
+                    for future in concurrent.futures.as_completed(futures):
+                        grade = future.result()
+                        grades[grade.student] = grade
+                        if progress:
+                            progress(grade)
+                except BaseException:
+                    for future in futures:
+                        future.cancel()
+                    raise
+        return [grades[name] for name in sorted(grades)]
+

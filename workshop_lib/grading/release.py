@@ -1,0 +1,198 @@
+"""Build the student release: what students download, and nothing they must not see.
+
+Contents: ``notebooks/`` (every output, execution count and widget state stripped),
+``workshop_lib/`` with the exercise stubs and the baked check reference
+(``workshop_lib/_reference.npz``, numbers only, from :func:`workshop_lib.reference.
+build_reference_bundle`), ``README.md`` for students, ``requirements.txt``, ``pyproject.toml``,
+``.gitignore`` and ``Input_data/README.md``.
+
+Left out: ``solutions/``, ``tests/`` (with the hidden checks), ``benchmarks/``, ``.ci/`` and
+``workshop_lib/grading/`` (the grader: it needs solutions/ and the hidden checks anyway, and
+leaving it out keeps the sandbox's rules out of students' hands); the bundled ``cli.py`` drops
+its sub-commands. The build is verified before it is published: the stubs still raise
+NotImplementedError, and no line of a solution function's body occurs in any file.
+
+Atomic: built in a temporary folder beside ``--out``, then renamed into place.
+"""
+
+from __future__ import annotations
+
+import ast
+import os
+import re
+import shutil
+import tempfile
+from pathlib import Path
+
+from ..model import EXERCISE_NAMES
+from .hidden import GradingError
+
+PROJECT_ROOT = Path(__file__).resolve().parents[2]
+PACKAGE = "workshop_lib"
+#: Files copied as they are, relative to the project root.
+COPIED_FILES = ("requirements.txt", "pyproject.toml", ".gitignore", "Input_data/README.md")
+#: The student README, a template beside this module.
+STUDENT_README = Path(__file__).resolve().parent / "README_students.md"
+#: Parts of workshop_lib that stay with the instructor.
+EXCLUDED_FROM_PACKAGE = {"grading", "__pycache__", "_reference.npz", ".ipynb_checkpoints"}
+#: Lines of a solution body too generic to prove a leak (they occur in any numpy code).
+GENERIC_LINES = {"return", "pass", "else:", ")", "]", "}"}
+#: A file listing the release's contents, written into it.
+MANIFEST_NAME = "MANIFEST.txt"
+
+
+def solution_body_lines(path=None):
+    """The code lines of the solution functions' bodies (no docstrings, comments, blanks).
+
+    These must never appear in the student release.
+    """
+    path = Path(path or PROJECT_ROOT / "solutions" / "exercises.py")
+    source = path.read_text(encoding="utf-8")
+    tree = ast.parse(source)
+    lines = source.splitlines()
+    found = []
+    for node in tree.body:
+        if isinstance(node, ast.FunctionDef) and node.name in EXERCISE_NAMES:
+            body = node.body
+            if body and isinstance(body[0], ast.Expr) and isinstance(
+                    getattr(body[0], "value", None), ast.Constant):
+                body = body[1:]                       # the docstring
+            for statement in body:
+                for number in range(statement.lineno, statement.end_lineno + 1):
+                    text = lines[number - 1].split("#", 1)[0].strip()
+                    if text and text not in GENERIC_LINES:
+                        found.append(text)
+    return found
+
+
+def find_leaks(folder, body_lines):
+    """(file, line) pairs where a solution body line occurs in ``folder``'s files."""
+    leaks = []
+    needles = [line.encode() for line in body_lines]
+    for path in sorted(Path(folder).rglob("*")):
+        if not path.is_file():
+            continue
+        data = path.read_bytes()
+        for line, needle in zip(body_lines, needles):
+            if needle in data:
+                leaks.append((str(path.relative_to(folder)), line))
+    return leaks
+
+
+def strip_notebook(source_path, target_path):
+    """Copy a notebook without outputs, execution counts or saved widget state."""
+    import nbformat
+
+    notebook = nbformat.read(source_path, as_version=4)
+    notebook.metadata.pop("widgets", None)
+    for cell in notebook.cells:
+        if cell.cell_type == "code":
+            cell.outputs = []
+            cell.execution_count = None
+        for key in ("execution", "collapsed", "scrolled", "ExecuteTime"):
+            cell.metadata.pop(key, None)
+    nbformat.write(notebook, target_path)
+
+
+def _copy_package(source, target):
+    def ignore(folder, names):
+        return {n for n in names if n in EXCLUDED_FROM_PACKAGE or n.endswith(".pyc")}
+    shutil.copytree(source, target, ignore=ignore)
+
+
+def _drop_instructor_commands(cli_path):
+    """Remove, from the bundled cli.py, sub-command modules the release does not ship."""
+    text = cli_path.read_text(encoding="utf-8")
+    package = cli_path.parent
+    match = re.search(r"^COMMAND_MODULES\s*=\s*\[(.*?)\]", text, re.S | re.M)
+    if match is None:
+        return
+    kept = []
+    for name in re.findall(r"[\"']([\w.]+)[\"']", match.group(1)):
+        relative = Path(*name.split(".")[1:])
+        if (package / relative).with_suffix(".py").is_file() or (package / relative).is_dir():
+            kept.append(name)
+    replacement = "COMMAND_MODULES = [" + ", ".join(f'"{n}"' for n in kept) + "]"
+    cli_path.write_text(text[:match.start()] + replacement + text[match.end():],
+                        encoding="utf-8")
+
+
+def _check_stubs(exercises_path):
+    """Each exercise function of the bundled exercises.py must still raise NotImplementedError."""
+    tree = ast.parse(exercises_path.read_text(encoding="utf-8"))
+    functions = {node.name: node for node in tree.body if isinstance(node, ast.FunctionDef)}
+    for name in EXERCISE_NAMES:
+        node = functions.get(name)
+        raises = node is not None and any(
+            isinstance(statement, ast.Raise) and "NotImplementedError" in ast.dump(statement)
+            for statement in node.body)
+        if not raises:
+            raise GradingError(f"{PACKAGE}/exercises.py: {name} is not the stub (it must "
+                               f"raise NotImplementedError in the student release): restore "
+                               f"the stub before releasing")
+
+
+def build_release(out, data_dir=None, project_root=None):
+    """Build the student bundle in ``out`` (replacing a previous release there).
+
+    Parameters
+    ----------
+    out : str or Path
+        Folder to create. If it exists it must be a previous release (it holds the
+        MANIFEST.txt this function writes) or empty.
+    data_dir : str or Path, optional
+        Dataset whose full-dataset reference is baked (default: load_dataset's default).
+    project_root : Path, optional
+        The instructor's tree (default: the one this module belongs to).
+
+    Returns
+    -------
+    (Path, list of str)
+        The release folder and the files in it (relative paths, sorted).
+    """
+    from ..data import load_dataset
+    from ..reference import build_reference_bundle
+
+    root = Path(project_root or PROJECT_ROOT)
+    out = Path(out).resolve()
+    if out.exists() and (not out.is_dir() or (any(out.iterdir())
+                                              and not (out / MANIFEST_NAME).is_file())):
+        raise GradingError(f"{out}: exists and is not a previous release (no "
+                           f"{MANIFEST_NAME}): choose another --out or remove it")
+    if not (root / "solutions" / "exercises.py").is_file():
+        raise GradingError(f"{root / 'solutions'}: not found: the release is built from the "
+                           f"instructor's copy")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    dataset = load_dataset(data_dir)
+    staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.building-"))
+    try:
+        bundle = staging / out.name
+        bundle.mkdir()
+        _copy_package(root / PACKAGE, bundle / PACKAGE)
+        _drop_instructor_commands(bundle / PACKAGE / "cli.py")
+        _check_stubs(bundle / PACKAGE / "exercises.py")
+        build_reference_bundle(bundle / PACKAGE / "_reference.npz", datasets=[dataset])
+        (bundle / "notebooks").mkdir()
+        for notebook in sorted((root / "notebooks").glob("*.ipynb")):
+            strip_notebook(notebook, bundle / "notebooks" / notebook.name)
+        for relative in COPIED_FILES:
+            if (root / relative).is_file():
+                (bundle / relative).parent.mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(root / relative, bundle / relative)
+        shutil.copyfile(STUDENT_README, bundle / "README.md")
+        leaks = find_leaks(bundle, solution_body_lines(root / "solutions" / "exercises.py"))
+        if leaks:
+            where, line = leaks[0]
+            raise GradingError(f"{where}: holds solution code ({line!r}): not releasing")
+        contents = sorted(p.relative_to(bundle).as_posix() for p in bundle.rglob("*")
+                          if p.is_file())
+        contents.append(MANIFEST_NAME)
+        (bundle / MANIFEST_NAME).write_text("\n".join(sorted(contents)) + "\n",
+                                            encoding="utf-8")
+        if out.exists():
+            old = staging / "previous"
+            os.replace(out, old)
+        os.replace(bundle, out)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return out, sorted(contents)
