@@ -19,7 +19,7 @@ import numpy as np
 from .errors import WorkshopError
 
 #: Modules that add further sub-commands: each defines ``register(subparsers)``.
-COMMAND_MODULES = ["workshop_lib.demo", "workshop_lib.grading.cli"]
+COMMAND_MODULES = ["workshop_lib.demo", "workshop_lib.msk", "workshop_lib.grading.cli"]
 
 #: npz array name -> (Results attribute, description with units), in the order written.
 RUN_ARRAYS = {
