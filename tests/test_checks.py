@@ -277,3 +277,10 @@ def test_checks_work_from_a_bundle_without_solutions(tmp_path, real_dataset, rea
     assert out["correct_passed"], out["correct"]
     assert "full dataset" in out["correct"]
     assert "the optimum does not move with activation" in out["mistake"]
+
+
+def test_check_follows_workshop_model(monkeypatch, real_dataset):
+    monkeypatch.setenv("WORKSHOP_MODEL", "solution")
+    report = check("normalized_fibre_length", dataset=real_dataset)
+    assert report.passed
+    assert "checked the 'solution' model" in str(report)

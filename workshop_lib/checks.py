@@ -40,6 +40,7 @@ import contextlib
 import html
 import io
 import math
+import os
 import traceback
 import warnings
 from dataclasses import asdict, dataclass, field
@@ -48,7 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import WorkshopError
-from .model import EXERCISE_NAMES, EXERCISE_SECTIONS
+from .model import EXERCISE_NAMES, EXERCISE_SECTIONS, MODEL_ENV_VAR
 from .reference import (DatasetCase, Reference, ReferenceUnavailable, hand_case_key,
                         load_reference)
 
@@ -1223,8 +1224,10 @@ def _student_functions():
 
 def _functions_for(functions):
     """(ModelFunctions-like with .get, problem) from None, a ModelFunctions, a kind or a dict."""
-    if functions is None:
+    if functions is None and os.environ.get(MODEL_ENV_VAR, "student") == "student":
         return _student_functions()
+    if functions is None:
+        functions = os.environ[MODEL_ENV_VAR]
     if isinstance(functions, str):
         from .model import get_model_functions
 
@@ -1252,8 +1255,10 @@ def check(function_name, functions=None, dataset=None, reference=None):
         An exercise name (or the function itself, or a list of names, or "all").
     functions : ModelFunctions, str or dict, optional
         Default: the student's functions, reloaded from workshop_lib/exercises.py so edits
-        count. A string is passed to :func:`workshop_lib.model.get_model_functions`
-        ('student', 'solution' or a path to a .py file).
+        count; with ``$WORKSHOP_MODEL`` set (e.g. ``solution`` for instructors and CI), that
+        model, as the notebooks use it. A string is passed to
+        :func:`workshop_lib.model.get_model_functions` ('student', 'solution' or a path to
+        a .py file).
     dataset : Dataset, optional
         Default: :func:`workshop_lib.load_dataset` (cached for the session).
     reference : Reference or path, optional
@@ -1284,6 +1289,8 @@ def check(function_name, functions=None, dataset=None, reference=None):
                             _uniform(name, problem, "fix it, save the file and run the check "
                                                     "cell again", "failed")])
     notes = []
+    if functions is None and os.environ.get(MODEL_ENV_VAR, "student") != "student":
+        notes.append(f"checked the {os.environ[MODEL_ENV_VAR]!r} model ({MODEL_ENV_VAR} is set)")
     if dataset is None and reference is None:
         _, reason = _default_dataset()
         if reason:

@@ -12,7 +12,9 @@ calls it). The bundle holds numbers only, never solution source:
   (sha256 of its input arrays), the reference intermediates of the whole model on all N
   samples: ``emg`` and ``activation`` (N x 2, float64), ``increment`` (N-1 x 2, float64),
   ``l_norm``, ``force_length``, ``torque_flexion``, ``torque_deviation`` (N x 43, stored as
-  float32 to keep the bundle small: about 3 MB compressed for the workshop's subject).
+  float32 to keep the bundle small), each pre-filtered losslessly by :func:`_pack`: about
+  1.4 MB per dataset of 8240 samples).
+  By default the bundle holds the workshop's subject and the synthetic demo subject.
 
 The float32 rounding is part of the reference itself, live or baked: each exercise's
 full-dataset inputs are the *rounded* outputs of the exercise before it, and its expected
@@ -42,7 +44,7 @@ BUNDLE_PATH = Path(__file__).resolve().parent / "_reference.npz"
 #: Environment variable that points the checks at another baked bundle.
 BUNDLE_ENV_VAR = "WORKSHOP_REFERENCE"
 #: Format version of the bundle; a bundle of another version is refused.
-BUNDLE_VERSION = 1
+BUNDLE_VERSION = 2
 
 #: Reference intermediates on the dataset stored as float32 (see the module docstring).
 ROUNDED_ARRAYS = ("l_norm", "force_length", "torque_flexion", "torque_deviation")
@@ -91,6 +93,27 @@ def hand_case_key(args):
 
 def _rounded(value):
     return np.asarray(value, dtype=np.float64).astype(np.float32).astype(np.float64)
+
+
+def _pack(array, dtype):
+    """Losslessly pre-filter a 2-D time series for zlib: integer delta along time (axis 0)
+    of the values' bit patterns, columns contiguous, bytes shuffled. Smooth signals then share
+    their high bytes, and the bundle shrinks to less than half of plain compression."""
+    values = np.ascontiguousarray(np.asarray(array, dtype=dtype))
+    ints = values.view(f"<u{values.itemsize}")
+    delta = np.diff(ints, axis=0, prepend=np.zeros_like(ints[:1]))  # wraps: exact
+    columns = np.ascontiguousarray(delta.T)
+    packed = columns.view(np.uint8).reshape(-1, values.itemsize).T.copy()
+    return packed, np.array(values.shape)
+
+
+def _unpack(packed, shape, dtype):
+    """Inverse of :func:`_pack`: the array as float64."""
+    itemsize = np.dtype(dtype).itemsize
+    shape = tuple(int(n) for n in shape)
+    columns = np.ascontiguousarray(packed.T).view(f"<u{itemsize}").reshape(shape[::-1])
+    ints = np.cumsum(columns.T, axis=0, dtype=f"<u{itemsize}")
+    return ints.view(dtype).astype(np.float64)
 
 
 @dataclass
@@ -155,7 +178,8 @@ def compute_dataset_case(dataset, solution):
         torque_flexion=_rounded(solution.muscle_torques(geometry["L_flex"], muscle_force)),
         torque_deviation=_rounded(solution.muscle_torques(geometry["L_dev"], muscle_force)),
     )
-    case = DatasetCase(dataset_fingerprint(dataset), expected, label=str(dataset.source))
+    # Only the folder's name: the bundle must not carry the instructor's paths.
+    case = DatasetCase(dataset_fingerprint(dataset), expected, label=Path(dataset.source).name)
     return case.with_inputs_from(dataset)
 
 
@@ -240,10 +264,10 @@ class Reference:
         for fingerprint, case in self.cases.items():
             prefix = f"data/{fingerprint}/"
             arrays[prefix + "label"] = np.array(case.label)
-            for name in EXACT_ARRAYS:
-                arrays[prefix + name] = case.expected[name]
-            for name in ROUNDED_ARRAYS:
-                arrays[prefix + name] = case.expected[name].astype(np.float32)
+            for names, dtype in ((EXACT_ARRAYS, "<f8"), (ROUNDED_ARRAYS, "<f4")):
+                for name in names:
+                    arrays[prefix + name], arrays[prefix + name + "__shape"] = \
+                        _pack(case.expected[name], dtype)
             if include_inputs and case.inputs is not None:
                 for name in INPUT_ARRAYS:
                     arrays[prefix + "input/" + name] = np.asarray(case.inputs[name])
@@ -287,8 +311,10 @@ class Reference:
                 grouped.setdefault(parts[1], {})["/".join(parts[2:])] = value
         cases = {}
         for fingerprint, stored in grouped.items():
-            expected = {name: stored[name].astype(np.float64)
-                        for name in EXACT_ARRAYS + ROUNDED_ARRAYS}
+            expected = {}
+            for names, dtype in ((EXACT_ARRAYS, "<f8"), (ROUNDED_ARRAYS, "<f4")):
+                for name in names:
+                    expected[name] = _unpack(stored[name], stored[name + "__shape"], dtype)
             inputs = None
             if "input/time" in stored:
                 inputs = {name: stored["input/" + name].astype(np.float64)
@@ -344,7 +370,19 @@ def load_reference(refresh=False):
     return reference
 
 
-def build_reference_bundle(path=BUNDLE_PATH, datasets=None, include_inputs=False):
+def demo_dataset():
+    """The synthetic demo subject (load_dataset's fallback), or None if it cannot be made."""
+    try:
+        from .data import load_dataset
+        from .demo import demo_data_dir
+
+        return load_dataset(demo_data_dir())
+    except Exception:  # noqa: BLE001  (the bundle then simply lacks the demo)
+        return None
+
+
+def build_reference_bundle(path=BUNDLE_PATH, datasets=None, include_demo=True,
+                           include_inputs=False):
     """Bake what the visible checks need into an .npz (run with solutions/ present).
 
     Parameters
@@ -355,6 +393,9 @@ def build_reference_bundle(path=BUNDLE_PATH, datasets=None, include_inputs=False
     datasets : iterable of Dataset, optional
         The datasets whose full-dataset reference to bake. Default: :func:`load_dataset`'s
         default dataset. A student whose dataset is not baked gets the hand-made cases only.
+    include_demo : bool
+        Also bake the synthetic demo subject, which load_dataset falls back on when a
+        student has no data (skipped if it cannot be generated).
     include_inputs : bool
         Also store the datasets' input arrays (see :meth:`Reference.save`).
 
@@ -367,5 +408,11 @@ def build_reference_bundle(path=BUNDLE_PATH, datasets=None, include_inputs=False
         from .data import load_dataset
 
         datasets = [load_dataset()]
-    reference = Reference.from_solution(datasets=list(datasets))
+    datasets = list(datasets)
+    if include_demo:
+        demo = demo_dataset()
+        if demo is not None:
+            datasets.append(demo)
+    unique = {dataset_fingerprint(dataset): dataset for dataset in datasets}
+    reference = Reference.from_solution(datasets=list(unique.values()))
     return reference.save(path, include_inputs=include_inputs)
