@@ -345,15 +345,33 @@ def _serve(np, module, proto_in, proto_out, counter, attempts):
             send({"ok": False, "error": _describe_error(error, module.__file__)})
 
 
+def _die_with_parent():
+    """Ask Linux to kill this process when the grader dies (so none is left running)."""
+    try:
+        import ctypes
+        import signal
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)          # PR_SET_PDEATHSIG
+        if os.getppid() == 1:                                # the grader is already gone
+            os._exit(1)
+    except (OSError, AttributeError):
+        pass
+
+
 def main():
-    """Child entry point: argv = scratch folder, memory limit (MB), JSON of read roots."""
+    """Child entry point: argv = scratch folder, memory limit (MB), JSON of read roots, CPU s."""
     import resource
     import signal
 
     scratch_dir, memory_mb, roots_json = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+    cpu_limit_s = int(sys.argv[4])
+    _die_with_parent()
     roots = json.loads(roots_json)
     limit = memory_mb * 1024 * 1024
     resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+    # A backstop only: the parent's wall-clock deadline stops a runaway first.
+    resource.setrlimit(resource.RLIMIT_CPU, (cpu_limit_s, cpu_limit_s + 5))
     resource.setrlimit(resource.RLIMIT_FSIZE, (FILE_SIZE_LIMIT_BYTES, FILE_SIZE_LIMIT_BYTES))
     resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
     signal.signal(signal.SIGXFSZ, signal.SIG_IGN)   # oversized writes fail, not kill

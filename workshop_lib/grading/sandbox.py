@@ -145,7 +145,8 @@ class SubmissionProcess:
         self._reader = None
         self.process = subprocess.Popen(
             [sys.executable, "-I", "-S", "-B", str(self.site.site / "runner.py"),
-             str(self._scratch), str(self.memory_mb), roots],
+             str(self._scratch), str(self.memory_mb), roots,
+             str(int(5 * timeout_s + 30))],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
             cwd=self._scratch, env=_child_environment(self._scratch),
             start_new_session=True, close_fds=True)
