@@ -70,13 +70,21 @@ class LabServer:
         self.process, self.url, self.token, self.log_path = process, url, token, log_path
 
     def notebook_url(self, relative_path):
-        return f"{self.url}/lab/tree/{relative_path}?token={self.token}"
+        # ?reset: an empty workspace, so tabs from an earlier test are not restored beside it.
+        return f"{self.url}/lab/tree/{relative_path}?reset&token={self.token}"
 
-    def api(self, path):
-        request = urllib.request.Request(f"{self.url}/api/{path}",
+    def api(self, path, method="GET"):
+        """Call the server's REST API; the decoded JSON answer (None when it has no body)."""
+        request = urllib.request.Request(f"{self.url}/api/{path}", method=method,
                                          headers={"Authorization": f"token {self.token}"})
-        with urllib.request.urlopen(request, timeout=5) as response:
-            return json.load(response)
+        with urllib.request.urlopen(request, timeout=10) as response:
+            body = response.read()
+        return json.loads(body) if body else None
+
+    def shut_down_kernels(self):
+        """End every notebook session and its kernel (between tests, to spare the memory)."""
+        for session in self.api("sessions"):
+            self.api(f"sessions/{session['id']}", method="DELETE")
 
     def log_tail(self, lines=40):
         text = self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
@@ -184,10 +192,14 @@ def chromium_browser():
 
 # --- acting on a notebook in JupyterLab -----------------------------------------------------
 
+#: The notebook on screen (other open tabs are hidden panels; their widgets must not count).
+CURRENT_NOTEBOOK = ".jp-NotebookPanel:not(.lm-mod-hidden)"
+
+
 def open_notebook(page, server, relative_path, timeout_ms=90_000):
-    """Open ``relative_path`` and wait until its kernel is connected and idle."""
+    """Open ``relative_path`` in a fresh workspace and wait until its kernel is idle."""
     page.goto(server.notebook_url(relative_path), wait_until="domcontentloaded")
-    page.locator(".jp-Notebook .jp-Cell").first.wait_for(timeout=timeout_ms)
+    page.locator(f"{CURRENT_NOTEBOOK} .jp-Cell").first.wait_for(timeout=timeout_ms)
     _accept_kernel_choice(page)
     wait_for_kernel_idle(page, timeout_ms)
     dismiss_notifications(page)
@@ -203,24 +215,17 @@ def _accept_kernel_choice(page):
     dialog.click()
 
 
-def kernel_status(page):
-    """The notebook's kernel status as its toolbar indicator shows it (idle, busy, …)."""
-    return page.locator(".jp-mod-current .jp-Notebook-ExecutionIndicator, "
-                        ".jp-NotebookPanel:not(.lm-mod-hidden) .jp-Notebook-ExecutionIndicator"
-                        ).first.get_attribute("data-status")
-
-
 def wait_for_kernel_idle(page, timeout_ms):
     """Wait until the kernel is idle and no cell is queued or running (prompt ``[*]``)."""
     page.wait_for_function(
-        """() => {
-            const panel = document.querySelector('.jp-NotebookPanel:not(.lm-mod-hidden)');
+        """panelSelector => {
+            const panel = document.querySelector(panelSelector);
             if (!panel) return false;
             const indicator = panel.querySelector('.jp-Notebook-ExecutionIndicator');
             if (!indicator || indicator.getAttribute('data-status') !== 'idle') return false;
             return ![...panel.querySelectorAll('.jp-InputPrompt')]
                 .some(p => p.textContent.includes('*'));
-        }""", timeout=timeout_ms, polling=250)
+        }""", arg=CURRENT_NOTEBOOK, timeout=timeout_ms, polling=250)
 
 
 def run_all_cells(page, timeout_ms):
@@ -228,12 +233,13 @@ def run_all_cells(page, timeout_ms):
     page.locator(".lm-MenuBar-itemLabel", has_text="Run").first.click()
     page.locator(".lm-Menu-item:not(.lm-mod-disabled) .lm-Menu-itemLabel",
                  has_text="Run All Cells").first.click()
-    # The kernel turns busy as soon as the first cell is sent; give it a moment to say so.
+    # The first prompts turn to [*] as soon as the cells are queued; wait for that, so that an
+    # idle kernel seen next means the run is over, not that it has not started.
     try:
         page.wait_for_function(
-            """() => [...document.querySelectorAll('.jp-NotebookPanel:not(.lm-mod-hidden) '
-                     + '.jp-InputPrompt')].some(p => p.textContent.includes('*'))""",
-            timeout=10_000, polling=100)
+            """panelSelector => [...document.querySelectorAll(panelSelector + ' .jp-InputPrompt')]
+                .some(p => p.textContent.includes('*'))""",
+            arg=CURRENT_NOTEBOOK, timeout=10_000, polling=100)
     except Exception:  # a very fast notebook may already be done
         pass
     wait_for_kernel_idle(page, timeout_ms)
@@ -253,22 +259,27 @@ def error_outputs(page):
     exception's last line, the workbook's one-line "✗ …" message, anything on stderr inside a
     widget (a slider callback that raised), or a widget that could not be displayed."""
     return page.evaluate(
-        r"""([selector, widgetErrors]) => {
-            const panel = document.querySelector('.jp-NotebookPanel:not(.lm-mod-hidden)');
+        r"""([panelSelector, stderrSelector, widgetErrors]) => {
             const found = [];
-            for (const out of panel.querySelectorAll('.jp-OutputArea-output')) {
+            for (const out of document.querySelectorAll(
+                    panelSelector + ' .jp-OutputArea-output')) {
                 if (out.querySelector('.jp-OutputArea-output')) continue;  // leaves only
                 const text = out.innerText;
-                const stderr = out.matches(selector);
                 // Warnings start with a file name and do not count.
-                if ((stderr && (/Traceback \(most recent call last\)|^\w*(Error|Exception)/m
-                                .test(text) || out.closest('.jupyter-widgets')))
+                const raised = /Traceback \(most recent call last\)|^\w*(Error|Exception)\b/m;
+                if ((out.matches(stderrSelector)
+                         && (raised.test(text) || out.closest('.jupyter-widgets')))
                         || /^✗ /m.test(text)
                         || widgetErrors.some(w => text.includes(w)))
                     found.push(text);
             }
             return found;
-        }""", [ERROR_OUTPUT, list(WIDGET_ERROR_TEXT)])
+        }""", [CURRENT_NOTEBOOK, ERROR_OUTPUT, list(WIDGET_ERROR_TEXT)])
+
+
+def sliders(page):
+    """The slider widgets of the notebook on screen."""
+    return page.locator(f"{CURRENT_NOTEBOOK} .widget-slider")
 
 
 def save_notebook(page, timeout_ms=30_000):
@@ -277,7 +288,7 @@ def save_notebook(page, timeout_ms=30_000):
     Only ever used on the temporary copy the test serves: the saved file is how the test reads
     exactly what JupyterLab's notebook model holds (output types, execution counts).
     """
-    page.locator(".jp-NotebookPanel:not(.lm-mod-hidden) .jp-Notebook").first.click(
+    page.locator(f"{CURRENT_NOTEBOOK} .jp-Notebook").first.click(
         position={"x": 5, "y": 5})
     page.keyboard.press("Control+s")
     page.wait_for_function(
@@ -300,11 +311,11 @@ def saved_notebook_problems(server, relative_path):
 def text_widget_reprs(page):
     """Outputs that show a widget as plain text, e.g. ``FloatSlider(value=0.5, …)``."""
     return page.evaluate(
-        """() => [...document.querySelectorAll(
-                '.jp-NotebookPanel:not(.lm-mod-hidden) .jp-OutputArea-output')]
+        r"""panelSelector => [...document.querySelectorAll(
+                panelSelector + ' .jp-OutputArea-output')]
             .map(o => o.innerText)
-            .filter(t => /(Float|Int)(Log)?(Range)?Slider\\(|VBox\\(children|HBox\\(children/
-                         .test(t))""")
+            .filter(t => /(Float|Int)(Log)?(Range)?Slider\(|[VH]Box\(children/.test(t))""",
+        CURRENT_NOTEBOOK)
 
 
 def figure_snapshot(slider):

@@ -10,7 +10,8 @@ that moving each slider with the keyboard redraws its plot. Screenshots go to
 ``screenshots/`` (gitignored).
 
 A generated probe notebook first shows that these checks catch what they look for: a raised
-exception is reported, a warning is not, and a slider's plot is seen to change.
+exception, a failed check's "✗" line and a slider printed as text are reported, a warning is
+not, and a slider's plot is seen to change.
 
 Skipped, with the reason, where Debian's chromium or the playwright package is missing.
 """
@@ -70,6 +71,7 @@ def page(browser, server):
         yield page
     finally:
         context.close()
+        server.shut_down_kernels()
 
 
 def write_probe_notebook(path):
@@ -91,6 +93,8 @@ def write_probe_notebook(path):
     notebook.cells = [
         nbformat.v4.new_code_cell(slider_cell),
         nbformat.v4.new_code_cell("import warnings; warnings.warn('a warning is not an error')"),
+        nbformat.v4.new_code_cell("print(repr(frequency))  # what a slider shows without widgets"),
+        nbformat.v4.new_code_cell("print('✗ a check that fails, as the workbook prints it')"),
         nbformat.v4.new_code_cell("raise ValueError('the probe fails here on purpose')"),
         nbformat.v4.new_code_cell("print('never reached')"),
     ]
@@ -144,12 +148,15 @@ def screenshot(page, name):
 def test_probe_notebook_proves_the_checks(page, server):
     code_cells, ran, saved_errors = run_notebook(page, server, "probe.ipynb")
 
-    assert (code_cells, ran) == (4, 3)    # Run All stops at the failing cell
-    assert saved_errors == ["cell 3: ValueError: the probe fails here on purpose"]
+    assert (code_cells, ran) == (6, 5)    # Run All stops at the failing cell
+    assert saved_errors == ["cell 5: ValueError: the probe fails here on purpose"]
     shown = lab.error_outputs(page)
-    assert len(shown) == 1 and "the probe fails here on purpose" in shown[0], shown
-    sliders = page.locator(".widget-slider")
-    assert sliders.count() == 1 and lab.text_widget_reprs(page) == []
+    assert len(shown) == 2, shown
+    assert shown[0].startswith("✗ a check that fails")
+    assert "the probe fails here on purpose" in shown[1]
+    assert [text.split("(")[0] for text in lab.text_widget_reprs(page)] == ["FloatSlider"]
+    sliders = lab.sliders(page)
+    assert sliders.count() == 1
     old, new, redrawn = move_and_wait_for_redraw(page, sliders.first)
     assert (old, new, redrawn) == ("1.00", "1.50", True)
 
@@ -161,7 +168,7 @@ def test_notebook_runs_with_live_sliders(page, server, notebook):
     code_cells, executed, saved_errors = run_notebook(page, server, f"notebooks/{notebook}")
 
     errors = saved_errors + lab.error_outputs(page)
-    sliders = page.locator(".widget-slider")
+    sliders = lab.sliders(page)
     if sliders.count():
         sliders.first.scroll_into_view_if_needed()
     shot = screenshot(page, f"{stem}-after-run.png")
