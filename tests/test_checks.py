@@ -284,3 +284,15 @@ def test_check_follows_workshop_model(monkeypatch, real_dataset):
     report = check("normalized_fibre_length", dataset=real_dataset)
     assert report.passed
     assert "checked the 'solution' model" in str(report)
+
+
+def test_an_endless_loop_becomes_a_message(monkeypatch, real_dataset):
+    monkeypatch.setattr(checks, "CHECK_TIME_LIMIT_S", 0.5)
+
+    def endless(l_norm, a):
+        while True:
+            pass
+    report = check("force_length_factor", {"force_length_factor": endless}, real_dataset)
+    assert not report.passed
+    assert "did not finish within 0.5 s: is there a loop that never ends?" in str(report)
+    assert {r.status for r in report.results} == {"failed"}

@@ -41,6 +41,8 @@ import html
 import io
 import math
 import os
+import signal
+import threading
 import traceback
 import warnings
 from dataclasses import asdict, dataclass, field
@@ -57,6 +59,9 @@ from .reference import (DatasetCase, Reference, ReferenceUnavailable, hand_case_
 RTOL = 1e-6
 #: Absolute tolerance, relative to the largest |expected| value of the compared array.
 ATOL_OF_SCALE = 1e-9
+
+#: Wall-clock limit (s) of check() for one function: an endless loop becomes a message.
+CHECK_TIME_LIMIT_S = 60.0
 
 #: Points of each visible check, by kind (the same for the four functions).
 POINTS = {"hand_cases": 2.0, "full_dataset": 2.0, "inputs_unchanged": 1.0}
@@ -257,6 +262,10 @@ def describe_exception(function, error):
     if isinstance(error, RecursionError):
         return (f"calls itself without end (RecursionError){where}",
                 "compute the result directly instead of calling the function again")
+    if isinstance(error, CheckTimeout):
+        return (f"did not finish within {_fmt(CHECK_TIME_LIMIT_S)} s: is there a loop that "
+                f"never ends?{where}", "the function needs no loop: arithmetic on whole "
+                                       "arrays does every element at once")
     if isinstance(error, SystemExit):
         return (f"calls sys.exit() or exit(){where}", "return the result instead of exiting")
     # numpy's private subclasses (_UFuncNoLoopError) read better as their public base.
@@ -280,7 +289,7 @@ def call_student(name, function, args):
     except NotImplementedError:
         return Call(kind="not_implemented", problem=f"not implemented yet: edit "
                     f"{STUDENT_FILE}, function {name}")
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, CheckTimeout):
         raise
     except BaseException as error:  # noqa: BLE001  (student code may raise anything)
         problem, hint = describe_exception(function, error)
@@ -879,7 +888,7 @@ def _full_dataset(name, function, case, record):
             try:
                 with quiet_numerics(printed):
                     trajectory = integrate_activation(function, emg, inputs["time"])
-            except KeyboardInterrupt:
+            except (KeyboardInterrupt, CheckTimeout):
                 raise
             except WorkshopError as error:
                 parts.append((0.5, f"the Euler integration failed: {error}",
@@ -994,6 +1003,36 @@ def _stale_hand_cases(name, reference):
     return None
 
 
+class CheckTimeout(BaseException):
+    """Raised in the main thread by check()'s alarm (a BaseException, like
+    KeyboardInterrupt, so student code's `except Exception` cannot swallow it)."""
+
+
+@contextlib.contextmanager
+def time_limit(seconds):
+    """Raise CheckTimeout after ``seconds`` of wall-clock time, where that is possible.
+
+    Only in the main thread, on systems with SIGALRM, and when nobody else uses the alarm
+    (a grader's own machinery keeps its handler); elsewhere it does nothing.
+    """
+    usable = (hasattr(signal, "SIGALRM") and threading.current_thread() is
+              threading.main_thread() and signal.getsignal(signal.SIGALRM) in
+              (signal.SIG_DFL, None) and signal.getitimer(signal.ITIMER_REAL)[0] == 0)
+    if not usable:
+        yield
+        return
+
+    def expire(signum, frame):
+        raise CheckTimeout()
+    signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, signal.SIG_DFL)
+
+
 def run_checks(function_name, function, dataset=None, reference=None):
     """The visible checks of one exercise function; never raises.
 
@@ -1021,6 +1060,9 @@ def run_checks(function_name, function, dataset=None, reference=None):
         return _run_checks(function_name, function, dataset, reference)
     except KeyboardInterrupt:
         raise
+    except CheckTimeout:
+        problem, hint = describe_exception(None, CheckTimeout())
+        return _uniform(function_name, problem, hint, "failed")
     except BaseException as error:  # noqa: BLE001  (a check must never show a traceback)
         name = function_name if function_name in EXERCISE_NAMES else str(function_name)
         message = (f"internal error in the checks (not in your code): "
@@ -1299,7 +1341,19 @@ def check(function_name, functions=None, dataset=None, reference=None):
     for name in names:
         function = loaded.get(name) if not callable(function_name) or len(names) > 1 \
             else function_name
-        results.extend(run_checks(name, function, dataset, reference))
+        try:
+            with time_limit(CHECK_TIME_LIMIT_S):
+                results.extend(run_checks(name, function, dataset, reference))
+        except CheckTimeout:  # fired between two calls of the function: same verdict
+            problem, hint = describe_exception(None, CheckTimeout())
+            results.extend(_uniform(name, problem, hint, "failed"))
+        except KeyboardInterrupt:
+            results.extend(_uniform(name, "the check was interrupted (by the stop button?): "
+                                          "did your function get stuck in a loop?",
+                                    "run the check cell again once the function returns "
+                                    "quickly", "failed"))
+            notes.append("interrupted: the checks after this one were not run")
+            break
     return CheckReport(results, notes)
 
 
