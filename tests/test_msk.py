@@ -1,0 +1,236 @@
+"""The msk step: a recording and the OpenSim wrist model -> an Input_data folder.
+
+Needs ``opensim`` (requirements-msk.txt) and ../shared/MSK_modelling; the checks against the
+workshop's files need ../shared/Input_data, the end-to-end run a Day-2 team recording. Each
+test says why it skips.
+
+Tolerances reached (measured with OpenSim 4.6 against the workshop's files, made with an
+earlier OpenSim from MATLAB): lMT within 3e-6 m, L_flex within 4e-5 m, L_dev within 3e-4 m
+(the largest gaps are at wrapping-surface transitions); the checked grid reproduces
+per-sample OpenSim 4.6 within 2e-9 m (twice its 1e-9 m tolerance).
+"""
+
+import importlib.util
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import scipy.io
+
+from conftest import REPO_ROOT
+
+SHARED = REPO_ROOT.parent / "shared"
+MSK_DIR = SHARED / "MSK_modelling"
+MODEL = MSK_DIR / "Wrist_Model.osim"
+MOTION = MSK_DIR / "wrist_motion.csv"
+INPUT_DATA = SHARED / "Input_data"
+TEAM_RECORDING = SHARED / "Day2_recordings" / "t4" / "FlexExt_rec1.mat"
+DEVIATION_RECORDING = SHARED / "Day2_recordings" / "t4" / "RadUl_rec1.mat"
+
+#: Rebuilt vs the workshop's files (m): see the module docstring.
+LMT_TOLERANCE_M = 5e-6
+L_FLEX_TOLERANCE_M = 5e-5
+L_DEV_TOLERANCE_M = 5e-4
+#: Checked grid vs per-sample OpenSim (m).
+GRID_TOLERANCE_M = 2e-9
+
+needs_opensim = pytest.mark.skipif(
+    importlib.util.find_spec("opensim") is None,
+    reason="opensim is not installed (pip install -r requirements-msk.txt)")
+needs_model = pytest.mark.skipif(
+    not MODEL.is_file(), reason=f"the OpenSim wrist model is not at {MODEL}")
+needs_workshop_data = pytest.mark.skipif(
+    not (INPUT_DATA / "Raw_EMG.mat").is_file() or not MOTION.is_file(),
+    reason=f"the workshop's Input_data and wrist_motion.csv are not at {SHARED}")
+needs_team = pytest.mark.skipif(
+    not TEAM_RECORDING.is_file(), reason=f"no Day-2 team recording at {TEAM_RECORDING}")
+
+
+def cli(*args, cwd=None, env=None):
+    return subprocess.run([sys.executable, "-m", "workshop_lib", *map(str, args)],
+                          capture_output=True, text=True, cwd=cwd, env=env, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def wrist_model():
+    from workshop_lib import msk
+
+    return msk.WristModel(MODEL)
+
+
+@pytest.fixture(scope="module")
+def workshop_geometry(wrist_model):
+    from workshop_lib import msk
+
+    recording = msk.read_recording(INPUT_DATA / "Raw_EMG.mat")
+    flexion, deviation = msk.wrist_angles(recording)
+    return flexion, deviation, msk.trajectory_geometry(wrist_model, flexion, deviation)
+
+
+# --- angles (no OpenSim needed) ---------------------------------------------------------------
+
+@needs_workshop_data
+def test_angles_from_raw_emg_match_wrist_motion_csv():
+    from workshop_lib import msk
+
+    recording = msk.read_recording(INPUT_DATA / "Raw_EMG.mat")
+    assert recording.task == "flexion"
+    flexion, deviation = msk.wrist_angles(recording)
+    motion = np.loadtxt(MOTION, delimiter=",", skiprows=1)
+    assert flexion.shape == (motion.shape[0],)
+    # wrist_motion.csv holds 10 decimals; MATLAB's resample vs resample_poly: ~5e-10 rad.
+    np.testing.assert_allclose(flexion, motion[:, 2], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(deviation, motion[:, 1])
+
+
+@pytest.mark.skipif(not DEVIATION_RECORDING.is_file(),
+                    reason=f"no Day-2 deviation recording at {DEVIATION_RECORDING}")
+def test_deviation_trial_angles_follow_column_1_scaled_to_0_17_rad():
+    from workshop_lib import kinematics, msk
+
+    recording = msk.read_recording(DEVIATION_RECORDING)
+    assert recording.task == "deviation"
+    flexion, deviation = msk.wrist_angles(recording)
+    assert np.all(flexion == 0)
+    cue = kinematics.resample_cue(recording.labels[:, 0], deviation.shape[0])
+    np.testing.assert_allclose(deviation, cue / np.abs(recording.labels[:, 0]).max() * 0.17,
+                               atol=1e-12)
+    # the cue's sign is kept, both directions are visited
+    assert deviation.max() > 0.16 and deviation.min() < -0.16
+
+
+# --- OpenSim against the workshop's files -----------------------------------------------------
+
+@needs_opensim
+@needs_model
+@needs_workshop_data
+def test_rebuilt_geometry_matches_the_workshops_files(workshop_geometry, wrist_model):
+    _, _, geometry = workshop_geometry
+    for attribute, file_name, variable, tolerance in (
+            ("lMT", "lMT.mat", "LMT_lengths", LMT_TOLERANCE_M),
+            ("L_flex", "L_flex.mat", "L_flex", L_FLEX_TOLERANCE_M),
+            ("L_dev", "L_dev.mat", "L_dev", L_DEV_TOLERANCE_M)):
+        expected = scipy.io.loadmat(INPUT_DATA / file_name)[variable]
+        got = getattr(geometry, attribute)
+        assert got.shape == expected.shape
+        error = np.abs(got - expected).max()
+        assert error < tolerance, f"{attribute}: max error {error:.2e} m > {tolerance:g} m"
+    properties = scipy.io.loadmat(INPUT_DATA / "Muscle_properties.mat")["Muscle_properties"]
+    np.testing.assert_allclose(np.vstack(wrist_model.properties()), properties, rtol=1e-12)
+
+
+@needs_opensim
+@needs_model
+@needs_workshop_data
+def test_checked_grid_matches_per_sample_opensim(workshop_geometry, wrist_model):
+    flexion, deviation, geometry = workshop_geometry
+    assert geometry.method == "grid" and geometry.error_estimate_m <= 1e-9
+    # Samples spread over the whole trial, and the two extreme angles.
+    samples = np.unique(np.r_[np.linspace(0, flexion.shape[0] - 1, 120).astype(int),
+                              np.argmax(flexion), np.argmin(flexion)])
+    direct = np.array([wrist_model.geometry(flexion[i], deviation[i], cache=False)
+                       for i in samples])
+    for k, attribute in enumerate(("lMT", "L_flex", "L_dev")):
+        error = np.abs(getattr(geometry, attribute)[samples] - direct[:, k]).max()
+        assert error <= GRID_TOLERANCE_M, f"{attribute}: grid vs OpenSim {error:.2e} m"
+
+
+# --- a team recording end to end, through the real CLI ----------------------------------------
+
+@pytest.mark.slow
+@needs_opensim
+@needs_model
+@needs_team
+def test_team_recording_through_msk_then_run(tmp_path):
+    from workshop_lib import load_dataset
+    from workshop_lib.emg import representative_emg
+
+    out = tmp_path / "t4_FlexExt_rec1"
+    built = cli("msk", TEAM_RECORDING, "--model", MODEL, "--out", out, "--no-progress")
+    assert built.returncode == 0, built.stderr
+    assert "own peak envelope" in built.stdout and "flexion trial" in built.stdout
+
+    dataset = load_dataset(out)
+    assert dataset.n_samples == 8280 and dataset.muscles[0] == "1stDI_MC1"
+    # own-peak normalisation: each group's envelope peaks at exactly 1
+    np.testing.assert_allclose(representative_emg(dataset).max(axis=0), 1.0, rtol=1e-12)
+
+    ran = cli("run", "--data", out, "--out", tmp_path / "results.npz")
+    assert ran.returncode == 0, ran.stderr
+    results = np.load(tmp_path / "results.npz")
+    torque = results["torque_flexion"]
+    assert torque.shape == (8280,) and np.all(np.isfinite(torque))
+    assert torque.max() > 1.0 and torque.min() < -1.0     # flexes and extends, N·m
+    np.testing.assert_allclose(results["wrist_angle"].max(), 1.2, atol=0.01)
+
+
+@needs_opensim
+@needs_model
+@needs_workshop_data
+def test_mvc_folder_is_used_and_named(tmp_path, wrist_model):
+    from workshop_lib import load_dataset, msk
+
+    # The geometry is not under test here: a loose tolerance keeps to the (cached) grid nodes.
+    report = msk.build_input_data(INPUT_DATA / "Raw_EMG.mat", MODEL, tmp_path / "out",
+                                  mvc_dir=INPUT_DATA, model=wrist_model, tolerance_m=1.0)
+    assert str(INPUT_DATA) in report.normalisation
+    rebuilt, workshop = load_dataset(tmp_path / "out"), load_dataset(INPUT_DATA)
+    np.testing.assert_array_equal(rebuilt.mvc_flexion_raw, workshop.mvc_flexion_raw)
+    np.testing.assert_array_equal(rebuilt.mvc_extension_raw, workshop.mvc_extension_raw)
+    np.testing.assert_array_equal(rebuilt.time, workshop.time)
+    assert msk.read_provenance(tmp_path / "out")["normalisation"] == report.normalisation
+
+
+# --- clean errors -----------------------------------------------------------------------------
+
+def _write_recording_without_labels(path):
+    with h5py.File(path, "w") as handle:
+        handle.create_group("RecInfo").create_dataset("EMGraw", data=np.ones((12, 500)))
+
+
+@needs_team
+@pytest.mark.parametrize("case", ["missing model", "no cues", "zero cue column",
+                                  "all-zero cues"])
+def test_bad_input_gives_one_line_and_no_output(tmp_path, case):
+    from workshop_lib.matfiles import write_recording
+
+    recording, extra = TEAM_RECORDING, []
+    model = MODEL
+    if case == "missing model":
+        model, expected = tmp_path / "nowhere.osim", "model file not found"
+    elif case == "no cues":
+        recording = tmp_path / "no_cues.mat"
+        _write_recording_without_labels(recording)
+        expected = "'RecInfo.Labels' not found"
+    elif case == "zero cue column":
+        extra, expected = ["--task", "deviation"], "column 1 (deviation cue) is all zero"
+    else:
+        recording = tmp_path / "zero.mat"
+        write_recording(recording, np.ones((500, 12)), np.zeros((208, 2)))
+        expected = "all zero in both columns"
+    out = tmp_path / "out"
+    result = cli("msk", recording, "--model", model, "--out", out, "--no-progress", *extra)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and expected in lines[0] and "Traceback" not in result.stderr
+    assert not out.exists()
+
+
+@needs_team
+@needs_model
+def test_without_opensim_the_library_imports_and_msk_says_what_to_install(tmp_path):
+    # A real interpreter in which 'import opensim' fails, as on a machine without it.
+    code = ("import sys; sys.modules['opensim'] = None\n"
+            "import workshop_lib, workshop_lib.msk\n"
+            "from workshop_lib.cli import main\n"
+            f"sys.exit(main(['msk', {str(TEAM_RECORDING)!r}, '--model', {str(MODEL)!r}, "
+            f"'--out', {str(tmp_path / 'out')!r}]))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            timeout=120, env={**os.environ, "PYTHONPATH": str(REPO_ROOT)})
+    assert result.returncode == 2
+    assert "pip install -r requirements-msk.txt" in result.stderr
+    assert not (tmp_path / "out").exists()
