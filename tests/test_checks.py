@@ -296,3 +296,14 @@ def test_an_endless_loop_becomes_a_message(monkeypatch, real_dataset):
     assert not report.passed
     assert "did not finish within 0.5 s: is there a loop that never ends?" in str(report)
     assert {r.status for r in report.results} == {"failed"}
+
+
+def test_no_dataset_checks_the_hand_cases_and_says_so(monkeypatch, tmp_path,
+                                                      solution_functions):
+    monkeypatch.setattr(checks, "_DATASETS", {})
+    monkeypatch.setenv("WORKSHOP_DATA", str(tmp_path / "nowhere"))
+    report = check("muscle_torques", solution_functions)
+    text = str(report)
+    assert text.startswith("✓ muscle_torques matches the reference on 5 hand-made cases")
+    assert "nowhere" in text and "data folder not found" in text
+    assert report.results[1].status == "skipped" and not report.passed

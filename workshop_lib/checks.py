@@ -511,7 +511,7 @@ HAND_CASES = {
     ),
     "muscle_torques": _cases(
         ("flexor", "a flexion moment arm", (0.02, 75.0)),
-        ("extensor", "an extension (negative) moment arm", (-0.02, 50.0)),
+        ("extensor", "an extension (negative) moment arm", (-0.025, 40.0)),
         ("zero_arm", "a muscle that does not cross the axis", (0.0, 80.0)),
         ("muscles", "three muscles", (np.array([0.012, -0.008, 0.0]),
                                       np.array([120.0, 60.0, 30.0]))),
@@ -756,9 +756,9 @@ def _diagnose_torques(cases):
     divided = zero.problem.startswith("divides by zero") or (
         zero.ok and zero.value.size == 1 and not np.isfinite(zero.value).all())
     if divided:
-        got = _fmt(zero.value.ravel()[0]) if zero.ok else "a division by zero"
-        findings.append((f"returns {got} for {cases.inputs('zero_arm')}: multiply L by F^M, "
-                         f"don't divide", GENERAL_HINT["muscle_torques"]))
+        what = f"returns {_fmt(zero.value.ravel()[0])}" if zero.ok else "divides by zero"
+        findings.append((f"{what} for {cases.inputs('zero_arm')}: multiply L by F^M, don't "
+                         f"divide", GENERAL_HINT["muscle_torques"]))
     flexor, extensor = cases.got("flexor"), cases.got("extensor")
     if flexor is None or extensor is None:
         return findings
@@ -800,6 +800,13 @@ def _returns_an_input(name, args, got, expected):
 # The three checks
 
 
+def _inputs_named(message):
+    """The 'for <inputs>' part of a message ('' when none), to avoid saying it twice."""
+    start = message.find("for ")
+    end = message.find(" expected", start)
+    return message[start:end] if start >= 0 and end > start else "\0"
+
+
 _EXCEPTION_PREFIXES = ("your function uses `if`", "broadcasting failed", "uses a matrix",
                        "divides by zero", "raised ", "returned ", "calls ")
 
@@ -834,7 +841,8 @@ def _check_hand_cases(name, calls, reference):
         findings = DIAGNOSE[name](_Cases(name, calls, expected)) + problems
     # The most specific finding first, then one more of another kind if there is.
     message, hint = findings[0]
-    others = [m for m, _ in findings[1:] if m.split(":")[0] != message.split(":")[0]]
+    others = [m for m, _ in findings[1:] if m.split(":")[0] != message.split(":")[0]
+              and _inputs_named(m) not in message]
     if others and not message.startswith("your function uses `if`"):
         message += f"; also: {others[0]}"
     return _result(name, "hand_cases", False, right / len(cases),
@@ -1210,7 +1218,7 @@ class CheckReport:
                 out.append((True, headline, []))
                 continue
             details = [(f"{CHECK_LABELS.get(r.kind, r.kind)}: {r.message}", r.hint)
-                       for r in failed]
+                       for r in results if not r.passed]
             out.append((False, f"{function} ({_fmt(sum(r.earned for r in results))} of "
                                f"{_fmt(sum(r.points for r in results))} points)", details))
         return out
@@ -1333,10 +1341,6 @@ def check(function_name, functions=None, dataset=None, reference=None):
     notes = []
     if functions is None and os.environ.get(MODEL_ENV_VAR, "student") != "student":
         notes.append(f"checked the {os.environ[MODEL_ENV_VAR]!r} model ({MODEL_ENV_VAR} is set)")
-    if dataset is None and reference is None:
-        _, reason = _default_dataset()
-        if reason:
-            notes.append(f"{reason}: the full-dataset checks were skipped")
     results = []
     for name in names:
         function = loaded.get(name) if not callable(function_name) or len(names) > 1 \

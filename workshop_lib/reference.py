@@ -129,6 +129,9 @@ class DatasetCase:
     expected: dict
     inputs: dict | None = None
     label: str = ""
+    #: True when read from a file saved with include_inputs=True: such a case stands for its
+    #: dataset when none is given (a live reference's cases do not: they need the dataset).
+    self_contained: bool = False
 
     @property
     def n_samples(self):
@@ -143,7 +146,7 @@ class DatasetCase:
         inputs.update(L_flex=geometry["L_flex"], L_dev=geometry["L_dev"],
                       muscles=tuple(dataset.muscles))
         return DatasetCase(self.fingerprint, self.expected, inputs,
-                           self.label or str(getattr(dataset, "source", "")))
+                           self.label or Path(str(getattr(dataset, "source", ""))).name)
 
 
 def compute_dataset_case(dataset, solution):
@@ -240,7 +243,7 @@ class Reference:
 
     def self_contained_case(self):
         """The first dataset case that carries its own inputs, or None."""
-        return next((case for case in self.cases.values() if case.inputs is not None), None)
+        return next((case for case in self.cases.values() if case.self_contained), None)
 
     # -- files ------------------------------------------------------------------------------
     def save(self, path, include_inputs=False, compress=True):
@@ -321,7 +324,8 @@ class Reference:
                           for name in INPUT_ARRAYS}
                 inputs["muscles"] = tuple(str(name) for name in stored["input/muscles"])
             cases[fingerprint] = DatasetCase(fingerprint, expected, inputs,
-                                             str(stored.get("label", "")))
+                                             str(stored.get("label", "")),
+                                             self_contained=inputs is not None)
         return cls(hand, hand_keys, cases, str(path))
 
 
