@@ -27,6 +27,9 @@ from pathlib import Path
 
 BENCHMARKS_DIR = Path(__file__).resolve().parent
 NOT_BENCHMARKS = {"_common.py", Path(__file__).name}
+#: The benchmarks the issues ask for (loading and pipeline, slider callback, grading per
+#: submission, msk per recording): a full report says so when one of them is absent.
+EXPECTED_BENCHMARKS = ("pipeline.py", "sliders.py", "grading.py", "msk.py")
 DEFAULT_TIMEOUT_S = 900.0
 FIGURE_FIELDS = ("name", "median", "minimum", "maximum", "runs", "unit")
 MISSING_MODULE = re.compile(r"No module named '([\w.]+)'")
@@ -126,7 +129,7 @@ def format_figure(figure):
     unit = figure["unit"]
     line = (f"  {figure['name']}: median {figure['median']:.3g} {unit}, spread "
             f"{figure['minimum']:.3g} to {figure['maximum']:.3g} {unit} "
-            f"({figure['runs']} runs)")
+            f"({figure['runs']} run{'s' if figure['runs'] != 1 else ''})")
     if figure.get("target") is None:
         line += ", no target"
     else:
@@ -142,16 +145,30 @@ def format_result(result):
         return "\n".join([f"{result.script} ({result.seconds:.1f} s)"]
                          + [format_figure(f) for f in result.figures])
     label = "not run" if result.status == MISSING_DEPENDENCY else "FAILED"
-    return f"{result.script}: {label}: {result.message} ({result.seconds:.1f} s)"
+    took = f" ({result.seconds:.1f} s)" if result.seconds else ""
+    return f"{result.script}: {label}: {result.message}{took}"
+
+
+def load_average():
+    """The 1-minute load average, or None where the system does not tell."""
+    return os.getloadavg()[0] if hasattr(os, "getloadavg") else None
 
 
 def machine_description():
-    load = os.getloadavg() if hasattr(os, "getloadavg") else None
     text = (f"machine: {os.cpu_count()} cores, {platform.machine()}, Python "
             f"{platform.python_version()}")
-    if load:
-        text += f", load average {load[0]:.2f} (1 min)"
+    if load_average() is not None:
+        text += f", load average {load_average():.2f} (1 min)"
     return text
+
+
+def busy_warning(loads):
+    """A warning when other work competed for the cores during the run, else ''."""
+    peak = max((load for load in loads if load is not None), default=None)
+    if peak is None or peak <= os.cpu_count():
+        return ""
+    return (f"warning: the load average reached {peak:.1f} on {os.cpu_count()} cores: other "
+            "work competed with the benchmarks; rerun on an idle machine for final figures")
 
 
 def summary(results):
@@ -189,19 +206,30 @@ def main(argv=None):
         env["WORKSHOP_DATA"] = str(Path(args.data).resolve())
 
     scripts = benchmark_scripts(args.benchmarks_dir, args.only)
+    # Only a full report of the project's own folder owes every figure the issues ask for.
+    full_report = args.benchmarks_dir == BENCHMARKS_DIR and not args.only
+    results = [ScriptResult(name, FAILED, 0.0, message=f"benchmarks/{name} does not exist")
+               for name in (EXPECTED_BENCHMARKS if full_report else ())
+               if name not in {path.name for path in scripts}]
     if not args.json:
         print(machine_description())
         print("each figure: median and spread (minimum to maximum) over its runs\n", flush=True)
-    results = []
+        for result in results:
+            print(format_result(result), flush=True)
+    loads = [load_average()]
     for path in scripts:
         results.append(run_script(path, args.timeout, env))
+        loads.append(load_average())
         if not args.json:
             print(format_result(results[-1]), flush=True)
     if args.json:
         print(json.dumps({"cores": os.cpu_count(), "machine": machine_description(),
+                          "busy_warning": busy_warning(loads),
                           "scripts": [vars(r) for r in results]}))
     else:
         print(f"\n{summary(results)}")
+        if busy_warning(loads):
+            print(busy_warning(loads))
     return 1 if any(r.status == FAILED for r in results) else 0
 
 

@@ -122,6 +122,10 @@ def jupyterlab_server(root_dir, state_dir, extra_env=None):
         f"--ServerApp.token={token}", "--ServerApp.ip=127.0.0.1", f"--ServerApp.port={port}",
         "--ServerApp.port_retries=0", f"--ServerApp.root_dir={root_dir}",
         "--ServerApp.terminals_enabled=False",
+        # A safety net should this process die without its teardown (SIGKILL): idle kernels
+        # are culled and the server then stops by itself instead of lingering.
+        "--MappingKernelManager.cull_idle_timeout=600", "--MappingKernelManager.cull_interval=60",
+        "--ServerApp.shutdown_no_activity_timeout=900",
     ]
     with open(log_path, "wb") as log:
         process = subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT,

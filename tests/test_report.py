@@ -65,8 +65,10 @@ def test_report_lists_every_outcome(benchmark_dir):
             "missing") in result.stdout
     assert "hangs.py: FAILED: timed out after 5 s" in result.stdout
     assert "silent.py: FAILED: did not print a JSON list of figures" in result.stdout
-    assert lines[-1] == ("2 figures from 1 scripts; 1 of 2 targets met, 1 MISSED; "
-                         "1 not run (missing dependency), 3 failed")
+    assert ("2 figures from 1 scripts; 1 of 2 targets met, 1 MISSED; "
+            "1 not run (missing dependency), 3 failed") in lines
+    busy = [line for line in lines if line.startswith("warning: the load average")]
+    assert busy == [] or lines[-1] == busy[0]     # said last, only when the machine was busy
 
 
 @pytest.mark.slow
