@@ -14,6 +14,7 @@ it is sent and returns what they gave.
 The same functions encode and decode on both sides (the parent imports this module).
 """
 
+import io
 import json
 import os
 import re
@@ -57,40 +58,51 @@ def parse_message(read_exactly):
     if (not isinstance(sizes, list) or not all(isinstance(s, int) and s >= 0 for s in sizes)
             or sum(sizes) != payload_size):
         raise ValueError("message payload sizes do not add up")
-    data = read_exactly(payload_size)
+    data = memoryview(read_exactly(payload_size))
     payloads, start = [], 0
     for size in sizes:
-        payloads.append(data[start:start + size])
+        payloads.append(data[start:start + size])        # views: no copies
         start += size
     return header, payloads
 
 
-class BufferedReader:
-    """``read_exactly(n)`` over a pipe with few system calls (one per reply, usually).
+class PipeReader:
+    """``read_exactly(n)``: a fresh, writable bytearray of n bytes read from a pipe.
 
-    ``wait()`` is called before each read (the parent's deadline check); ``on_eof()`` must
-    raise.
+    Reads straight into the result (no intermediate copies: N x 43 arrays cross often).
+    For a non-blocking ``fd``, ``wait()`` is called whenever no data is ready (the parent's
+    deadline check); ``on_eof()`` must raise.
     """
 
     def __init__(self, fd, wait=None, on_eof=None):
         self.fd = fd
+        self.file = io.FileIO(fd, "rb", closefd=False)
         self.wait = wait
         self.on_eof = on_eof
-        self.buffer = bytearray()
 
     def read_exactly(self, n):
-        while len(self.buffer) < n:
-            if self.wait is not None and not self.wait():
+        data = bytearray(n)
+        view = memoryview(data)
+        filled = 0
+        while filled < n:
+            count = self.file.readinto(view[filled:])
+            if count is None:                        # non-blocking and nothing yet
+                self.wait()
                 continue
-            chunk = os.read(self.fd, max(n - len(self.buffer), 1 << 16))
-            if not chunk:
+            if count == 0:
                 if self.on_eof is not None:
                     self.on_eof()
                 raise EOFError
-            self.buffer += chunk
-        data = bytes(self.buffer[:n])
-        del self.buffer[:n]
+            filled += count
         return data
+
+
+def _array_payload(array):
+    """The bytes of a C-contiguous array without copying them, when possible."""
+    try:
+        return memoryview(array.reshape(-1)).cast("B")
+    except (TypeError, ValueError):
+        return array.tobytes()
 
 
 def encode_value(np, value, payloads):
@@ -110,7 +122,7 @@ def encode_value(np, value, payloads):
             array = None
         if array is not None and array.dtype.kind in "fiub" and array.dtype.itemsize <= 16:
             array = np.ascontiguousarray(array)
-            payloads.append(array.tobytes())
+            payloads.append(_array_payload(array))
             return {"t": "array", "dtype": array.dtype.str, "shape": list(array.shape),
                     "p": len(payloads) - 1, "scalar": isinstance(value, np.generic)}
     return {"t": "other", "type": type(value).__name__}
@@ -154,7 +166,9 @@ def decode_value(np, description, payloads):
             count *= n
         if count * dtype.itemsize != len(buffer):
             raise ValueError("array size does not match its shape")
-        array = np.frombuffer(buffer, dtype=dtype).reshape(shape).copy()
+        # The buffer is a view of a bytearray read for this message: already a private,
+        # writable copy, so the array can use it in place.
+        array = np.frombuffer(buffer, dtype=dtype).reshape(shape)
         return array[()] if description.get("scalar") else array
     return UnusableResult(str(description.get("type", "unknown"))[:80])
 
@@ -300,7 +314,7 @@ def _serve(np, module, proto_in, proto_out, counter, attempts):
     # Bind what the server needs now: a submission may monkeypatch numpy later.
     array_equal, asarray, copy_array = np.array_equal, np.asarray, np.array
 
-    read_exactly = BufferedReader(proto_in).read_exactly
+    read_exactly = PipeReader(proto_in).read_exactly
 
     def send(header, payloads=()):
         write_message(_fd_writer(proto_out), dict(header, output_bytes=counter[0],

@@ -14,6 +14,7 @@ run in the grader with the grader's numpy, against reference values the child ne
 from __future__ import annotations
 
 import builtins
+import fcntl
 import json
 import linecache
 import os
@@ -90,6 +91,14 @@ class SandboxSite:
         self.close()
 
 
+def _enlarge_pipe(fd, size=1024 * 1024):
+    """Grow a pipe's buffer (Linux F_SETPIPE_SZ): N x 43 arrays cross in few wake-ups."""
+    try:
+        fcntl.fcntl(fd, getattr(fcntl, "F_SETPIPE_SZ", 1031), size)
+    except OSError:
+        pass
+
+
 def _child_environment(scratch):
     """A minimal environment: no PYTHONPATH, no WORKSHOP_* variables, one BLAS thread."""
     return {
@@ -150,6 +159,8 @@ class SubmissionProcess:
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
             cwd=self._scratch, env=_child_environment(self._scratch),
             start_new_session=True, close_fds=True)
+        for stream in (self.process.stdin, self.process.stdout):
+            _enlarge_pipe(stream.fileno())
         reply, _ = self._receive("importing the module")
         if not reply.get("ok"):
             error = reply.get("error", {})
@@ -339,8 +350,9 @@ class SubmissionProcess:
     def _receive(self, doing):
         if self._reader is None or self._reader.fd != self.process.stdout.fileno():
             fd = self.process.stdout.fileno()
-            self._reader = runner.BufferedReader(
-                fd, wait=lambda: select.select([fd], [], [], self._remaining(self._doing))[0],
+            os.set_blocking(fd, False)
+            self._reader = runner.PipeReader(
+                fd, wait=lambda: select.select([fd], [], [], self._remaining(self._doing)),
                 on_eof=lambda: self._died(self._doing))
         self._doing = doing
         read_exactly = self._reader.read_exactly
