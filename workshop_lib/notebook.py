@@ -219,3 +219,97 @@ def print_muscle_peaks(results, attribute, muscles):
     for name in muscles:
         print(_extremes(f"{name} {attribute}", values[:, results.muscle(name)], results.time,
                         _unit(attribute)))
+
+
+# --------------------------------------------------------------------------------------------
+# Keeping the committed notebooks clean: outputs only in the cells that nbval checks.
+
+#: Comment that marks a cell whose output nbval compares with the stored one.
+CHECKED_MARKER = "# NBVAL_CHECK_OUTPUT"
+
+
+def is_checked_cell(cell):
+    return cell.cell_type == "code" and any(
+        line.strip() == CHECKED_MARKER for line in cell.source.splitlines())
+
+
+def clean_outputs(notebook, keep_checked=True):
+    """Drop outputs and execution counts, except (optionally) the checked cells' outputs.
+
+    A checked cell keeps an execution count of 1: nbval treats a cell without one as never
+    run and refuses stored outputs on it; a constant keeps the diffs quiet.
+    """
+    for cell in notebook.cells:
+        if cell.cell_type != "code":
+            continue
+        cell.metadata.pop("execution", None)
+        keep = keep_checked and is_checked_cell(cell) and bool(cell.outputs)
+        cell.execution_count = 1 if keep else None
+        if not keep:
+            cell.outputs = []
+        for output in cell.outputs:
+            output.pop("execution_count", None)
+    notebook.metadata.pop("widgets", None)
+    return notebook
+
+
+def store_checked_outputs(path, timeout_s=600):
+    """Run a notebook in solution mode on the real data; keep only the checked cells' outputs.
+
+    The expected outputs that nbval compares come from here. Refuses to store outputs
+    computed on the synthetic demo subject. Writes through a temporary file.
+    """
+    import nbformat
+    from nbclient import NotebookClient
+
+    from .demo import DEMO_NOTE
+
+    path = os.fspath(path)
+    notebook = nbformat.read(path, as_version=4)
+    saved = os.environ.get(MODEL_ENV_VAR)
+    os.environ[MODEL_ENV_VAR] = "solution"
+    try:
+        NotebookClient(notebook, timeout=timeout_s, kernel_name="python3",
+                       resources={"metadata": {"path": os.path.dirname(os.path.abspath(path))}}
+                       ).execute()
+    finally:
+        if saved is None:
+            os.environ.pop(MODEL_ENV_VAR)
+        else:
+            os.environ[MODEL_ENV_VAR] = saved
+    printed = "".join(output.get("text", "") for cell in notebook.cells
+                      for output in cell.get("outputs", []))
+    if DEMO_NOTE in printed:
+        raise WorkshopError(f"{path}: ran on the synthetic demo subject; set WORKSHOP_DATA to "
+                            f"the real Input_data folder before storing expected outputs")
+    clean_outputs(notebook)
+    temporary = path + ".tmp"
+    nbformat.write(notebook, temporary)
+    os.replace(temporary, path)
+
+
+def main(argv=None):
+    """``python -m workshop_lib.notebook store-outputs|strip NOTEBOOK...``"""
+    import argparse
+
+    import nbformat
+
+    parser = argparse.ArgumentParser(prog="python -m workshop_lib.notebook",
+                                     description=main.__doc__)
+    parser.add_argument("action", choices=("store-outputs", "strip"),
+                        help="store-outputs: rerun and keep the checked cells' outputs; "
+                             "strip: remove every output (the student release)")
+    parser.add_argument("notebooks", nargs="+")
+    options = parser.parse_args(argv)
+    for path in options.notebooks:
+        if options.action == "store-outputs":
+            store_checked_outputs(path)
+        else:
+            notebook = clean_outputs(nbformat.read(path, as_version=4), keep_checked=False)
+            nbformat.write(notebook, path + ".tmp")
+            os.replace(path + ".tmp", path)
+        print(f"{options.action}: {path}")
+
+
+if __name__ == "__main__":
+    main()

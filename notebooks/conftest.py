@@ -1,0 +1,96 @@
+"""nbval set-up for the notebooks (collected by ``python -m pytest`` through testpaths).
+
+* Kernels start in solution mode (``WORKSHOP_MODEL=solution``) with matplotlib's inline
+  backend, whatever the caller's environment says (CI exports ``MPLBACKEND=Agg``); the
+  variables are set only while nbval starts a notebook's kernel, so tests elsewhere in the
+  same session keep their own defaults.
+* Data: the real workshop dataset (``$WORKSHOP_DATA``, else ``../shared/Input_data`` beside
+  the repository, else the project's ``Input_data/``). The stored outputs of the
+  ``# NBVAL_CHECK_OUTPUT`` cells were computed on it, so there they are compared strictly
+  (only memory addresses are sanitized, ``nbval_sanitize.cfg``).
+* Without the real data the loader falls back on the synthetic demo subject: every cell must
+  still run without error and the checked cells must print the same lines, but their numbers
+  are masked (``nbval_sanitize_demo_data.cfg`` is added) and the run says so.
+"""
+
+import os
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+import pytest
+
+NOTEBOOK_DIR = Path(__file__).resolve().parent
+SHARED_INPUT_DATA = NOTEBOOK_DIR.parent.parent / "shared" / "Input_data"
+SANITIZE_FILE = NOTEBOOK_DIR / "nbval_sanitize.cfg"
+DEMO_SANITIZE_FILE = NOTEBOOK_DIR / "nbval_sanitize_demo_data.cfg"
+#: Environment of every notebook kernel that nbval starts.
+KERNEL_ENVIRONMENT = {
+    "WORKSHOP_MODEL": "solution",
+    "MPLBACKEND": "module://matplotlib_inline.backend_inline",
+}
+DEMO_MESSAGE = ("notebooks: the workshop's dataset is absent, so they run on the synthetic demo "
+                "subject; every cell must run, but the numbers of the checked cells are masked "
+                "(their stored outputs hold the real data's values)")
+
+if not os.environ.get("WORKSHOP_DATA") and SHARED_INPUT_DATA.is_dir():
+    os.environ["WORKSHOP_DATA"] = str(SHARED_INPUT_DATA)
+
+
+def real_data_for_kernels():
+    """True when the kernels' load_dataset() will read the real dataset, not the demo."""
+    from workshop_lib.data import PROJECT_DATA_DIR, REQUIRED_FILES
+
+    folder = Path(os.environ.get("WORKSHOP_DATA") or PROJECT_DATA_DIR)
+    return all((folder / name).is_file() for name in REQUIRED_FILES)
+
+
+def pytest_configure(config):
+    if not hasattr(config.option, "nbval_sanitize_with"):
+        return  # nbval is not installed: no notebook is collected anyway
+    config.stash[_REAL_DATA] = real = real_data_for_kernels()
+    if config.option.nbval_sanitize_with is not None:
+        return  # the caller chose a sanitizer on the command line
+    if real:
+        config.option.nbval_sanitize_with = str(SANITIZE_FILE)
+        return
+    # nbval reads a single sanitizer file: join the two into a temporary one.
+    handle, combined = tempfile.mkstemp(prefix="nbval_sanitize_", suffix=".cfg")
+    with os.fdopen(handle, "w") as out:
+        out.write(SANITIZE_FILE.read_text() + "\n" + DEMO_SANITIZE_FILE.read_text())
+    config.option.nbval_sanitize_with = combined
+    config.add_cleanup(lambda: os.unlink(combined))
+
+
+_REAL_DATA = pytest.StashKey[bool]()
+
+
+def pytest_report_header(config):
+    if _REAL_DATA in config.stash and not config.stash[_REAL_DATA]:
+        return DEMO_MESSAGE
+
+
+def pytest_terminal_summary(terminalreporter, config):
+    if _REAL_DATA in config.stash and not config.stash[_REAL_DATA]:
+        terminalreporter.write_line(DEMO_MESSAGE)
+
+
+@contextmanager
+def _environment(variables):
+    saved = {name: os.environ.get(name) for name in variables}
+    os.environ.update(variables)
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_setup(item):
+    # nbval starts a notebook's kernel while setting up its first cell: give it our variables.
+    with _environment(KERNEL_ENVIRONMENT):
+        yield

@@ -1,0 +1,217 @@
+"""The notebooks: committed clean, stop at the first exercise in student mode, and nbval
+really compares the checked numbers (strictly on the real data, masked on the demo subject).
+
+The solution-mode run of every notebook under nbval is not here: ``python -m pytest``
+collects ``notebooks/*.ipynb`` itself (see pyproject.toml and notebooks/conftest.py).
+"""
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import nbformat
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+NOTEBOOK_DIR = REPO_ROOT / "notebooks"
+
+#: Each notebook, the exercise function it is about (None: none), and the function at which it
+#: must stop in student mode with untouched stubs (None: it runs to the end).
+NOTEBOOKS = {
+    "00_introduction.ipynb": (None, None),
+    "01_activation_dynamics.ipynb": ("activation_increment", "activation_increment"),
+    "02_fibre_length.ipynb": ("normalized_fibre_length", "normalized_fibre_length"),
+    "03_force_length.ipynb": ("force_length_factor", "force_length_factor"),
+    "04_muscle_force.ipynb": (None, "activation_increment"),
+    "05_joint_torque.ipynb": ("muscle_torques", "muscle_torques"),
+    "06_stiffness.ipynb": (None, "activation_increment"),
+}
+MATLAB_FILES = {
+    "activation_increment": "activation_function.m",
+    "normalized_fibre_length": "get_muscle_length_function.m",
+    "force_length_factor": "F_L_function.m",
+    "muscle_torques": "get_Torque_function.m",
+}
+KERNEL_ENV = {"MPLBACKEND": "module://matplotlib_inline.backend_inline"}
+
+
+def read(name):
+    return nbformat.read(NOTEBOOK_DIR / name, as_version=4)
+
+
+def code_cells(notebook):
+    return [cell for cell in notebook.cells if cell.cell_type == "code"]
+
+
+def test_every_notebook_is_there():
+    assert sorted(path.name for path in NOTEBOOK_DIR.glob("*.ipynb")) == sorted(NOTEBOOKS)
+
+
+@pytest.mark.parametrize("name", sorted(NOTEBOOKS))
+def test_committed_clean_with_only_checked_outputs(name):
+    from workshop_lib.notebook import is_checked_cell
+
+    notebook = read(name)
+    checked = [cell for cell in code_cells(notebook) if is_checked_cell(cell)]
+    assert checked, f"{name}: no cell marked # NBVAL_CHECK_OUTPUT"
+    for cell in code_cells(notebook):
+        if is_checked_cell(cell):
+            texts = [output.get("text", "") for output in cell.outputs]
+            assert any(texts), f"{name}: checked cell has no stored output:\n{cell.source}"
+            assert all(output.output_type == "stream" for output in cell.outputs)
+        else:
+            assert cell.outputs == [] and cell.execution_count is None, \
+                f"{name}: an unchecked cell carries outputs:\n{cell.source}"
+    assert "widgets" not in notebook.metadata
+
+
+@pytest.mark.parametrize("name", sorted(NOTEBOOKS))
+def test_structure_follows_the_workshop(name):
+    """autoreload first, setup second, the equation, the exercise, its check, a question."""
+    notebook = read(name)
+    cells = code_cells(notebook)
+    assert "%load_ext autoreload" in cells[0].source and "%autoreload 2" in cells[0].source
+    assert "dataset, model = setup()" in cells[1].source
+    markdown = "\n".join(cell.source for cell in notebook.cells if cell.cell_type == "markdown")
+    if name != "00_introduction.ipynb":
+        assert "$$" in markdown and "| symbol | meaning | unit |" in markdown, \
+            f"{name}: no displayed equation with its table of symbols and units"
+    assert "## Questions" in markdown
+    function, _ = NOTEBOOKS[name]
+    if function is not None:
+        assert f"`{function}`" in markdown and MATLAB_FILES[function] in markdown
+        assert any(cell.source.strip() == f'check("{function}")' for cell in cells)
+    # Plotting lives in workshop_lib.plots, not in the notebooks.
+    assert not any("plt." in cell.source or "matplotlib.pyplot" in cell.source
+                   for cell in cells)
+
+
+def run_with_nbclient(name, extra_env):
+    """Execute a notebook in a real kernel; return (notebook, CellExecutionError or None)."""
+    from nbclient import NotebookClient
+    from nbclient.exceptions import CellExecutionError
+
+    notebook = read(name)
+    saved = {key: os.environ.get(key) for key in extra_env}
+    os.environ.update(extra_env)
+    try:
+        client = NotebookClient(notebook, timeout=300, kernel_name="python3",
+                                resources={"metadata": {"path": str(NOTEBOOK_DIR)}})
+        try:
+            client.execute()
+        except CellExecutionError as error:
+            return notebook, error
+        return notebook, None
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+def test_student_stubs_are_untouched():
+    """The student-mode test below needs the stubs as shipped."""
+    from workshop_lib.model import student_functions
+
+    functions = student_functions()
+    arguments = {"activation_increment": (0.5, 0.1, 0.001),
+                 "normalized_fibre_length": (0.3, 0.2, 0.1),
+                 "force_length_factor": (1.0, 0.5), "muscle_torques": (0.01, 100.0)}
+    for name, args in arguments.items():
+        with pytest.raises(NotImplementedError):
+            functions.get(name)(*args)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(NOTEBOOKS))
+def test_student_mode_stops_at_the_first_exercise(name):
+    _, stop_at = NOTEBOOKS[name]
+    notebook, error = run_with_nbclient(name, {"WORKSHOP_MODEL": "student", **KERNEL_ENV})
+    cells = code_cells(notebook)
+    setup_output = "".join(output.get("text", "") for output in cells[1].outputs)
+    assert "model: student" in setup_output and "data: " in setup_output
+    if stop_at is None:
+        assert error is None, f"{name} failed in student mode: {error}"
+        return
+    assert error is not None, f"{name} ran to the end with untouched stubs"
+    assert error.ename == "ExerciseNotReady", error
+    expected = f"not implemented yet: edit workshop_lib/exercises.py, function {stop_at}"
+    assert expected in error.evalue
+    failing = [cell for cell in cells
+               if any(output.output_type == "error" for output in cell.outputs)]
+    assert len(failing) == 1
+    (output,) = [o for o in failing[0].outputs if o.output_type == "error"]
+    shown = "\n".join(output.traceback)
+    # The student sees the message and a hint, not the frames of the pipeline.
+    assert len(output.traceback) <= 3 and expected in shown
+    assert "Traceback" not in shown and "pipeline.py" not in shown and "File " not in shown
+    # The check cell before it (when there is one) already said so, without a traceback.
+    function, _ = NOTEBOOKS[name]
+    if function is not None:
+        (check_cell,) = [cell for cell in cells if cell.source.strip() == f'check("{function}")']
+        text = "".join(str(o.get("data", {}).get("text/plain", "")) for o in check_cell.outputs)
+        assert "not implemented yet" in text and "Traceback" not in text
+
+
+# ---------------------------------------------------------------------------------------------
+# nbval compares the checked numbers: prove it on a copy of a notebook with a planted change.
+
+PROBE = "02_fibre_length.ipynb"
+
+
+def nbval_copy(tmp_path, change):
+    """Copy notebooks/ (conftest and sanitizers included) with ``change`` applied to PROBE."""
+    from workshop_lib.notebook import is_checked_cell
+
+    folder = tmp_path / "notebooks"
+    folder.mkdir(parents=True)
+    for path in NOTEBOOK_DIR.iterdir():
+        if path.suffix in (".py", ".cfg"):
+            shutil.copy(path, folder / path.name)
+    notebook = read(PROBE)
+    (checked,) = [cell for cell in code_cells(notebook) if is_checked_cell(cell)]
+    checked.outputs[0].text = change(checked.outputs[0].text)
+    nbformat.write(notebook, folder / PROBE)
+    return folder
+
+
+def run_nbval(folder, env):
+    return subprocess.run(
+        [sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "--nbval-lax",
+         "--nbval-current-env", "-q", str(folder / PROBE)],
+        cwd=folder, env=env, capture_output=True, text=True, timeout=300)
+
+
+def change_first_number(text):
+    head, _, tail = text.partition("max ")
+    digit = tail[0]
+    return head + "max " + str((int(digit) + 1) % 10) + tail[1:]
+
+
+@pytest.mark.slow
+def test_nbval_fails_when_a_checked_number_changes_on_real_data(tmp_path, real_data_dir):
+    folder = nbval_copy(tmp_path, change_first_number)
+    result = run_nbval(folder, dict(os.environ, WORKSHOP_DATA=str(real_data_dir)))
+    assert result.returncode == 1, result.stdout[-3000:]
+    assert "1 failed" in result.stdout and "EDCL l_norm" in result.stdout
+
+
+@pytest.mark.slow
+def test_demo_subject_masks_numbers_but_still_checks_lines(tmp_path):
+    """No data at hand (no WORKSHOP_DATA, no ../shared beside the copy): demo subject."""
+    from workshop_lib.data import PROJECT_DATA_DIR, REQUIRED_FILES
+
+    if any((PROJECT_DATA_DIR / name).exists() for name in REQUIRED_FILES):
+        pytest.skip("Input_data/ holds the workshop's files, so the demo subject is not used")
+    env = {key: value for key, value in os.environ.items() if key != "WORKSHOP_DATA"}
+    folder = nbval_copy(tmp_path, change_first_number)
+    result = run_nbval(folder, env)
+    assert result.returncode == 0, result.stdout[-3000:]
+    assert "synthetic demo subject" in result.stdout and "masked" in result.stdout
+
+    renamed = nbval_copy(tmp_path / "renamed", lambda text: text.replace("EDCL", "EDCX", 1))
+    result = run_nbval(renamed, env)
+    assert result.returncode == 1 and "1 failed" in result.stdout, result.stdout[-3000:]
