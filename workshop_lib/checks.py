@@ -10,19 +10,14 @@ names the problem.
 Visible checks and their points (see :func:`visible_checks`), for each of the four exercise
 functions ``F`` of :data:`workshop_lib.model.EXERCISE_NAMES`:
 
-===================== ====== ==================================================================
-check id              points what it compares
-===================== ====== ==================================================================
-``F.hand_cases``      2      the small hand-made cases of :data:`HAND_CASES` (scalars, the two
-                             muscle groups, small matrices); score = fraction of cases right
-``F.full_dataset``    2      the function on every sample of the dataset (N x 2 or N x 43),
-                             given the reference's own inputs, so errors do not cascade; for
-                             ``activation_increment`` half is the vectorised increment, half
-                             the Euler trajectory of :func:`~workshop_lib.pipeline.
-                             integrate_activation`; for ``muscle_torques`` half flexion, half
-                             deviation; score = fraction of elements right
-``F.inputs_unchanged`` 1     the function does not modify its input arrays in place
-===================== ====== ==================================================================
+- ``F.hand_cases`` (2 points): the small hand-made cases of :data:`HAND_CASES` (scalars, the
+  two muscle groups, small matrices); score = fraction of the cases right.
+- ``F.full_dataset`` (2 points): the function on every sample of the dataset (N x 2 or
+  N x 43), given the reference's own inputs so that errors do not cascade; for
+  ``activation_increment`` half is the vectorised increment and half the Euler trajectory of
+  :func:`workshop_lib.pipeline.integrate_activation`, for ``muscle_torques`` half flexion and
+  half deviation; score = fraction of the elements right.
+- ``F.inputs_unchanged`` (1 point): the function does not modify its input arrays in place.
 
 Total: 5 points per function, 20 in all. A stub gives every check of its function the same
 message, "not implemented yet: edit workshop_lib/exercises.py, function F", so the gradebook
@@ -710,7 +705,8 @@ def _diagnose_force_length(cases):
         i = int(np.argmax(both)) % curve0.size
         a = 0 if np.argmax(both) < curve0.size else 1
         return [(f"F_FL exceeds 1 (got {_fmt(both.max())} for l̄ = {_fmt(_L_CURVE[i])}, "
-                 f"a = {a}): it must peak at 1 at the optimum", GENERAL_HINT["force_length_factor"])]
+                 f"a = {a}): it must peak at 1 at the optimum",
+                 GENERAL_HINT["force_length_factor"])]
     peak0, peak1 = _curve_peak(curve0), _curve_peak(curve1)
     if peak0 is not None and peak1 is not None:
         step = 1.5 * (_L_CURVE[1] - _L_CURVE[0])
