@@ -25,7 +25,8 @@ from pathlib import Path
 
 import psutil
 
-CHROMIUM = "/usr/bin/chromium"
+#: Debian's chromium; $WORKSHOP_CHROMIUM names another Chromium-family executable.
+CHROMIUM = os.environ.get("WORKSHOP_CHROMIUM", "/usr/bin/chromium")
 CHROMIUM_ARGS = [
     "--no-sandbox", "--disable-gpu", "--disable-background-networking",
     "--disable-component-update", "--disable-sync", "--no-first-run",
@@ -48,8 +49,8 @@ WIDGET_ERROR_TEXT = ("Error displaying widget", "Error rendering", "model not fo
 def chromium_missing_reason():
     """Why the browser test cannot run here, or None when it can."""
     if not Path(CHROMIUM).is_file():
-        return (f"{CHROMIUM} not found: install Debian's chromium "
-                "(apt-get install -y chromium) to run the browser test")
+        return (f"{CHROMIUM} not found: install Debian's chromium (apt-get install -y "
+                "chromium) or set WORKSHOP_CHROMIUM to run the browser test")
     try:
         import playwright.sync_api  # noqa: F401
     except ImportError:
