@@ -27,6 +27,7 @@ NOTEBOOKS = {
     "04_muscle_force.ipynb": (None, "activation_increment"),
     "05_joint_torque.ipynb": ("muscle_torques", "muscle_torques"),
     "06_stiffness.ipynb": (None, "activation_increment"),
+    "07_own_recording.ipynb": (None, "activation_increment"),
 }
 MATLAB_FILES = {
     "activation_increment": "activation_function.m",

@@ -592,3 +592,41 @@ def command_msk(args):
     print(f"wrote:     {len(report.files)} files in {report.out} in {report.seconds:.1f} s")
     print(f"next:      python -m workshop_lib run --data {report.out} --out results.npz")
     return 0
+
+
+# ---------------------------------------------------------------------------------------------
+# Notebook helpers: every team's recordings
+
+def team_recordings(root):
+    """{team: [recording paths]} for ``root/<team>/*.mat`` (Day-2 layout), sorted; {} if absent."""
+    root = Path(root)
+    if not root.is_dir():
+        return {}
+    teams = {folder.name: sorted(folder.glob("*.mat")) for folder in sorted(root.iterdir())
+             if folder.is_dir()}
+    return {team: paths for team, paths in teams.items() if paths}
+
+
+def plot_team_torques(team, results_by_recording):
+    """One figure per team: the torque about the cued axis of each recording (N·m vs s).
+
+    ``results_by_recording`` maps a recording name (e.g. 'FlexExt_rec1') to (task, Results).
+    """
+    from .plots import new_figure
+
+    figure, axes = new_figure(1, 2, width=10.0, height=3.2)
+    for axis, task, label in ((axes[0, 0], "flexion", "flexion (+) torque (N·m)"),
+                              (axes[0, 1], "deviation", "abduction (+) torque (N·m)")):
+        shown = False
+        for name, (recording_task, results) in results_by_recording.items():
+            if recording_task != task:
+                continue
+            torque = results.torque_flexion if task == "flexion" else results.torque_deviation
+            axis.plot(results.time, torque, label=name, linewidth=1)
+            shown = True
+        axis.set_xlabel("time (s)")
+        axis.set_ylabel(label)
+        axis.set_title(f"team {team}: {task} trials" if shown else f"team {team}: no {task} trial")
+        if shown:
+            axis.legend(fontsize=8)
+    return figure
