@@ -126,15 +126,18 @@ def move_and_wait_for_redraw(page, slider):
     Returns its value before and after, and whether its cell's figure changed within
     REDRAW_TIMEOUT_S.
     """
-    before_value, before_plot = lab.slider_value(slider), lab.figure_snapshot(slider)
+    def readable_snapshot():
+        snapshot = lab.figure_snapshot(slider)
+        return snapshot if snapshot and None not in snapshot else None
+
+    before_value = lab.slider_value(slider)
+    wait_until(lambda: readable_snapshot() is not None, REDRAW_TIMEOUT_S, page)
+    before_plot = readable_snapshot()
     lab.nudge_slider(slider, key="ArrowRight")
     if not wait_until(lambda: lab.slider_value(slider) != before_value, 2.0, page):
         lab.nudge_slider(slider, key="ArrowLeft")
-    def plot_changed():
-        now = lab.figure_snapshot(slider)
-        return bool(now) and None not in now and now != before_plot
-
-    redrawn = wait_until(plot_changed, REDRAW_TIMEOUT_S, page)
+    redrawn = wait_until(lambda: readable_snapshot() not in (None, before_plot),
+                         REDRAW_TIMEOUT_S, page)
     return before_value, lab.slider_value(slider), redrawn
 
 
@@ -150,6 +153,9 @@ def test_probe_notebook_proves_the_checks(page, server):
 
     assert (code_cells, ran) == (6, 5)    # Run All stops at the failing cell
     assert saved_errors == ["cell 5: ValueError: the probe fails here on purpose"]
+    warning = page.locator(f"{lab.CURRENT_NOTEBOOK} {lab.ERROR_OUTPUT}",
+                           has_text="UserWarning: a warning is not an error")
+    assert warning.count() == 1        # shown on stderr, yet not counted below
     shown = lab.error_outputs(page)
     assert len(shown) == 2, shown
     assert shown[0].startswith("✗ a check that fails")
