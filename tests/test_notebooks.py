@@ -95,22 +95,13 @@ def run_with_nbclient(name, extra_env):
     from nbclient.exceptions import CellExecutionError
 
     notebook = read(name)
-    saved = {key: os.environ.get(key) for key in extra_env}
-    os.environ.update(extra_env)
+    client = NotebookClient(notebook, timeout=300, kernel_name="python3",
+                            resources={"metadata": {"path": str(NOTEBOOK_DIR)}})
     try:
-        client = NotebookClient(notebook, timeout=300, kernel_name="python3",
-                                resources={"metadata": {"path": str(NOTEBOOK_DIR)}})
-        try:
-            client.execute()
-        except CellExecutionError as error:
-            return notebook, error
-        return notebook, None
-    finally:
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
+        client.execute(env=dict(os.environ, **extra_env))  # the kernel's environment
+    except CellExecutionError as error:
+        return notebook, error
+    return notebook, None
 
 
 def test_student_stubs_are_untouched():

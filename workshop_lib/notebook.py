@@ -266,17 +266,9 @@ def store_checked_outputs(path, timeout_s=600):
 
     path = os.fspath(path)
     notebook = nbformat.read(path, as_version=4)
-    saved = os.environ.get(MODEL_ENV_VAR)
-    os.environ[MODEL_ENV_VAR] = "solution"
-    try:
-        NotebookClient(notebook, timeout=timeout_s, kernel_name="python3",
-                       resources={"metadata": {"path": os.path.dirname(os.path.abspath(path))}}
-                       ).execute()
-    finally:
-        if saved is None:
-            os.environ.pop(MODEL_ENV_VAR)
-        else:
-            os.environ[MODEL_ENV_VAR] = saved
+    NotebookClient(notebook, timeout=timeout_s, kernel_name="python3",
+                   resources={"metadata": {"path": os.path.dirname(os.path.abspath(path))}}
+                   ).execute(env=dict(os.environ, **{MODEL_ENV_VAR: "solution"}))
     printed = "".join(output.get("text", "") for cell in notebook.cells
                       for output in cell.get("outputs", []))
     if DEMO_NOTE in printed:

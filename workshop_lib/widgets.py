@@ -157,6 +157,9 @@ class _Explorer:
                 self.sliders[name].value = value
         finally:
             self._holding = False
+        for axis, limits in self._initial_limits:     # undo any axis growth
+            axis.set_ylim(limits)
+        self._background = None
         self.update(**self.values())
 
     def _torque_panel(self, axis, reference_torque, reference_label, title, **title_kw):
@@ -187,6 +190,7 @@ class _Explorer:
         self.dynamic_artists = list(dynamic_artists)
         for artist in self.dynamic_artists:
             artist.set_animated(True)
+        self._initial_limits = [(axis, axis.get_ylim()) for axis in self.figure.axes]
         self._background = None
 
     def _fit_y(self, line, values):
@@ -364,7 +368,7 @@ class ForceLengthExplorer(_Explorer):
         self.scatter_is_flexor = np.tile(self.muscles.is_flexor, l_bar.shape[0])
         super().__init__()
         self._build_figure(reference_torque)
-        self._prepare_canvas([self.handout_curve, self.curve, self.points, self.optimum_line]
+        self._prepare_canvas([self.handout_curve, self.curve, *self.points, self.optimum_line]
                              + ([self.torque_line] if self.torque_line is not None else []))
         self.update(**self.values())
 
@@ -383,10 +387,13 @@ class ForceLengthExplorer(_Explorer):
                                         label="handout (0.45, 0.15)")
         self.curve, = left.plot(l_bar, np.zeros_like(l_bar), color="k", lw=2,
                                 label="slider values")
-        colours = np.where(self.scatter_is_flexor, GROUP_COLOURS["flexor"],
-                           GROUP_COLOURS["extensor"])
-        self.points = left.scatter(self.scatter_l_norm, np.zeros_like(self.scatter_l_norm),
-                                   c=colours, s=3, alpha=0.4)
+        # One marker line per group: Agg draws markers of a Line2D much faster than a
+        # scatter's collection, which matters on every slider move.
+        self.points = [
+            left.plot(self.scatter_l_norm[mask], np.zeros(mask.sum()), ".", ms=2.5, alpha=0.5,
+                      color=GROUP_COLOURS[group])[0]
+            for group, mask in (("flexor", self.scatter_is_flexor),
+                                ("extensor", ~self.scatter_is_flexor))]
         self.optimum_line = left.axvline(1.0, color="k", ls=":", lw=0.8)
         left.set_xlim(l_bar[0], l_bar[-1])
         left.set_ylim(-0.03, 1.05)
@@ -421,7 +428,8 @@ class ForceLengthExplorer(_Explorer):
         curve, handout, points, torque = self.compute(width, shift, activation)
         self.curve.set_ydata(curve)
         self.handout_curve.set_ydata(handout)
-        self.points.set_offsets(np.column_stack((self.scatter_l_norm, points)))
+        self.points[0].set_ydata(points[self.scatter_is_flexor])
+        self.points[1].set_ydata(points[~self.scatter_is_flexor])
         optimum = 1.0 + shift * (1.0 - activation)
         self.optimum_line.set_xdata([optimum, optimum])
         if torque is not None:

@@ -1,0 +1,174 @@
+"""Figures and slider explorers on the real dataset (the demo subject when it is absent).
+
+The explorers must reproduce the pipeline at the handout's values, follow the handout's
+equations with other constants (checked against an independent transcription here), run the
+model's own functions (stubs stop them with the one-line message) and redraw on a slider move.
+"""
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+from workshop_lib import plots, simulate, widgets
+from workshop_lib.model import ModelFunctions, student_functions
+from workshop_lib.notebook import ExerciseNotReady
+from workshop_lib.pipeline import dataset_geometry, integrate_activation
+
+
+@pytest.fixture(scope="module")
+def results(dataset, solution_functions):
+    return simulate(dataset, solution_functions)
+
+
+def handout_increment(tau_act, tau_deact, gain):
+    """The handout's activation increment with other constants (for comparison only)."""
+    def increment(e, a, dt):
+        shape = 0.5 + gain * a
+        tau = np.where(e > a, tau_act * shape, tau_deact / shape)
+        return (e - a) / tau * dt
+    return increment
+
+
+def handout_force_length(l_bar, a, width, shift):
+    return np.exp(-(((l_bar - (1 + shift * (1 - a))) / width) ** 2))
+
+
+def labelled(figure):
+    """Every axis has a y label and a title (its own or the figure's); the last an x label."""
+    for axis in figure.axes:
+        assert axis.get_ylabel(), f"axis without y label in {figure}"
+        assert axis.get_title() or figure.get_suptitle() or axis.get_title(loc="left")
+    assert figure.axes[-1].get_xlabel(), "bottom axis without x label"
+    return True
+
+
+def test_every_figure_of_the_original_and_the_summary(dataset, results, solution_functions):
+    figures = {
+        "muscle_properties": plots.muscle_properties(dataset),
+        "raw_and_envelope_emg": plots.raw_and_envelope_emg(dataset),
+        "emg_envelopes": plots.emg_envelopes(results),
+        "activations": plots.activations(results),
+        "normalised_length (EDCL)": plots.normalised_length(results, "EDCL"),
+        "force_length_curves": plots.force_length_curves(solution_functions.force_length_factor,
+                                                         results=results),
+        "muscle_force (EDM)": plots.muscle_force(results, "EDM"),
+        "muscle_torques": plots.muscle_torques(results),
+        "total_torques": plots.total_torques(results),
+        "stiffness flexion": plots.stiffness(results, "flexion"),
+        "stiffness deviation": plots.stiffness(results, "deviation"),
+        "chain": plots.chain(results, "FCU"),
+    }
+    for name, figure in figures.items():
+        assert isinstance(figure, Figure), name
+        assert labelled(figure), name
+        figure.canvas.draw()  # renders headless without error
+    units = " ".join(axis.get_ylabel() for axis in figures["total_torques"].axes)
+    assert "N·m" in units
+    assert "(N)" in figures["muscle_force (EDM)"].axes[1].get_ylabel()
+    # Per-muscle torques: one line per EMG-driven muscle, in the flexor and extensor colours.
+    colours = {line.get_color() for line in figures["muscle_torques"].axes[0].get_lines()}
+    assert {plots.GROUP_COLOURS["flexor"], plots.GROUP_COLOURS["extensor"]} <= colours
+    # The chain figure shows one muscle's e, a, l̄, F_FL, F^M and T.
+    assert len(figures["chain"].axes) == 6
+    # The stiffness figure shows the three estimates.
+    assert len(figures["stiffness flexion"].axes) == 3
+
+
+def test_pipeline_diagram_names_the_four_exercises():
+    figure = plots.pipeline_diagram()
+    text = " ".join(t.get_text() for t in figure.axes[0].texts)
+    for name in ("activation_increment", "normalized_fibre_length", "force_length_factor",
+                 "muscle_torques"):
+        assert name in text
+
+
+def test_activation_explorer_reproduces_the_pipeline_at_handout_values(dataset, results,
+                                                                       solution_functions):
+    explorer = widgets.ActivationExplorer(dataset, solution_functions)
+    activation, torque = explorer.update(**explorer.defaults)
+    np.testing.assert_array_equal(activation, results.activation)
+    np.testing.assert_allclose(torque, results.torque_flexion, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("tau_act, tau_deact, gain", [(0.02, 0.03, 2.0), (0.005, 0.1, 0.0),
+                                                      (0.01, 0.04, 3.0)])
+def test_activation_explorer_follows_the_equation_with_other_constants(
+        dataset, solution_functions, tau_act, tau_deact, gain):
+    explorer = widgets.ActivationExplorer(dataset, solution_functions)
+    activation, _ = explorer.compute(tau_act, tau_deact, gain)
+    expected = integrate_activation(handout_increment(tau_act, tau_deact, gain),
+                                    dataset_geometry(dataset)["emg"], dataset.time)
+    np.testing.assert_allclose(activation, expected, rtol=1e-9, atol=1e-12)
+
+
+def test_force_length_explorer_follows_the_equation(dataset, results, solution_functions):
+    explorer = widgets.ForceLengthExplorer(dataset, solution_functions)
+    curve, torque = explorer.update(**explorer.defaults)
+    np.testing.assert_allclose(torque, results.torque_flexion, rtol=1e-12, atol=1e-12)
+    for width, shift, a in [(0.3, 0.3, 0.7), (0.6, 0.0, 0.0), (0.45, 0.15, 1.0)]:
+        curve, torque = explorer.update(width, shift, a)
+        np.testing.assert_allclose(
+            curve, handout_force_length(explorer.curve_l_norm, a, width, shift), rtol=1e-12)
+        # The torque with the reshaped curve, recomputed from the pipeline's own arrays.
+        force_length = handout_force_length(results.l_norm, results.muscle_activation, width,
+                                            shift)
+        expected = np.sum(results.L_flex * dataset.F0M * results.muscle_activation
+                          * force_length, axis=1)
+        np.testing.assert_allclose(torque, expected, rtol=1e-9, atol=1e-9)
+
+
+def test_slider_moves_redraw_and_reset_restores(dataset, solution_functions):
+    explorer = widgets.ActivationExplorer(dataset, solution_functions)
+    initial = explorer.image.value
+    assert initial[:8] == b"\x89PNG\r\n\x1a\n"
+    explorer.sliders["tau_deact"].value = 0.12       # as the browser does: through the widget
+    moved = explorer.image.value
+    assert moved != initial
+    explorer.reset()
+    assert explorer.values() == explorer.defaults
+    assert explorer.image.value == initial
+
+    fl = widgets.ForceLengthExplorer(dataset, solution_functions)
+    before = fl.image.value
+    fl.sliders["width"].value = 0.3
+    assert fl.image.value != before
+    fl.reset()
+    assert fl.image.value == before
+
+
+def test_explorers_stop_with_the_stub_message(dataset):
+    stubs = student_functions()
+    with pytest.raises(ExerciseNotReady, match="not implemented yet: edit workshop_lib/"
+                                               "exercises.py, function activation_increment"):
+        widgets.ActivationExplorer(dataset, stubs)
+    with pytest.raises(ExerciseNotReady, match="function normalized_fibre_length"):
+        widgets.ForceLengthExplorer(dataset, stubs)
+
+
+def test_torque_panel_says_which_exercise_is_missing(dataset, solution_functions):
+    """After exercise 1 only, the activation explorer works and names the missing function."""
+    stubs = student_functions()
+    only_first = ModelFunctions(activation_increment=solution_functions.activation_increment,
+                                normalized_fibre_length=stubs.normalized_fibre_length,
+                                force_length_factor=stubs.force_length_factor,
+                                muscle_torques=stubs.muscle_torques, origin="mixed")
+    explorer = widgets.ActivationExplorer(dataset, only_first)
+    assert explorer.torque_line is None
+    assert "function normalized_fibre_length" in explorer.torque_note
+    activation, torque = explorer.update(0.02, 0.04, 1.5)
+    assert torque is None and activation.shape == (dataset.n_samples, 2)
+
+
+def test_explorer_uses_the_model_it_is_given(dataset, solution_functions):
+    """A (buggy) student function is explored as it is: the explorer holds no reference."""
+    doubled = ModelFunctions(
+        activation_increment=lambda e, a, dt: 2 * solution_functions.activation_increment(
+            e, a, dt),
+        normalized_fibre_length=solution_functions.normalized_fibre_length,
+        force_length_factor=solution_functions.force_length_factor,
+        muscle_torques=solution_functions.muscle_torques, origin="doubled")
+    explorer = widgets.ActivationExplorer(dataset, doubled)
+    activation, _ = explorer.update(**explorer.defaults)
+    expected = integrate_activation(doubled.activation_increment,
+                                    dataset_geometry(dataset)["emg"], dataset.time)
+    np.testing.assert_array_equal(activation, expected)
