@@ -35,16 +35,18 @@ COPIED_FILES = ("requirements.txt", "pyproject.toml", ".gitignore", "Input_data/
 STUDENT_README = Path(__file__).resolve().parent / "README_students.md"
 #: Parts of workshop_lib that stay with the instructor.
 EXCLUDED_FROM_PACKAGE = {"grading", "__pycache__", "_reference.npz", ".ipynb_checkpoints"}
-#: Lines of a solution body too generic to prove a leak (they occur in any numpy code).
-GENERIC_LINES = {"return", "pass", "else:", ")", "]", "}"}
+#: Solution lines shorter than this (e.g. ``rising = emg > a``) are too generic to prove a
+#: leak, unless they are the function's ``return`` expression.
+MIN_LEAK_CHARACTERS = 20
 #: A file listing the release's contents, written into it.
 MANIFEST_NAME = "MANIFEST.txt"
 
 
 def solution_body_lines(path=None):
-    """The code lines of the solution functions' bodies (no docstrings, comments, blanks).
+    """The code lines of the solution functions' bodies that must never be released.
 
-    These must never appear in the student release.
+    Docstrings, comments and short generic lines are left out; every ``return`` line and
+    every line of at least MIN_LEAK_CHARACTERS characters is kept.
     """
     path = Path(path or PROJECT_ROOT / "solutions" / "exercises.py")
     source = path.read_text(encoding="utf-8")
@@ -60,22 +62,29 @@ def solution_body_lines(path=None):
             for statement in body:
                 for number in range(statement.lineno, statement.end_lineno + 1):
                     text = lines[number - 1].split("#", 1)[0].strip()
-                    if text and text not in GENERIC_LINES:
+                    if text.startswith("return ") or len(text) >= MIN_LEAK_CHARACTERS:
                         found.append(text)
     return found
 
 
 def find_leaks(folder, body_lines):
-    """(file, line) pairs where a solution body line occurs in ``folder``'s files."""
+    """(file, line) pairs where a file of ``folder`` has a solution body line as a line.
+
+    Like ``grep -x``: each line of each file, stripped of indentation and comments, is
+    compared with the solution's lines (a notebook's JSON source lines included).
+    """
+    wanted = set(body_lines)
     leaks = []
-    needles = [line.encode() for line in body_lines]
     for path in sorted(Path(folder).rglob("*")):
         if not path.is_file():
             continue
-        data = path.read_bytes()
-        for line, needle in zip(body_lines, needles):
-            if needle in data:
-                leaks.append((str(path.relative_to(folder)), line))
+        text = path.read_bytes().decode("utf-8", "ignore")
+        if path.suffix == ".ipynb":
+            text = text.replace("\\n", "\n").replace('\\"', '"')
+        for line in text.splitlines():
+            code = line.split("#", 1)[0].strip().strip('",').strip()
+            if code in wanted:
+                leaks.append((str(path.relative_to(folder)), code))
     return leaks
 
 
@@ -180,6 +189,9 @@ def build_release(out, data_dir=None, project_root=None):
                 (bundle / relative).parent.mkdir(parents=True, exist_ok=True)
                 shutil.copyfile(root / relative, bundle / relative)
         shutil.copyfile(STUDENT_README, bundle / "README.md")
+        with open(bundle / ".gitignore", "a", encoding="utf-8") as handle:
+            # The project ignores *.npz; a release kept in git must keep its reference.
+            handle.write(f"\n!{PACKAGE}/_reference.npz\n")
         leaks = find_leaks(bundle, solution_body_lines(root / "solutions" / "exercises.py"))
         if leaks:
             where, line = leaks[0]
