@@ -21,8 +21,8 @@ import numpy as np
 import pytest
 import scipy.io
 
-from conftest import REPO_ROOT
-
+# Not imported from conftest: notebooks/conftest.py shares that module name in one session.
+REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED = REPO_ROOT.parent / "shared"
 MSK_DIR = SHARED / "MSK_modelling"
 MODEL = MSK_DIR / "Wrist_Model.osim"
