@@ -62,10 +62,16 @@ def test_committed_clean_with_only_checked_outputs(name):
             texts = [output.get("text", "") for output in cell.outputs]
             assert any(texts), f"{name}: checked cell has no stored output:\n{cell.source}"
             assert all(output.output_type == "stream" for output in cell.outputs)
+            # nbval refuses stored outputs on a cell without an execution count.
+            assert cell.execution_count == 1, \
+                f"{name}: checked cell stored without execution count 1 (use " \
+                f"python -m workshop_lib.notebook store-outputs):\n{cell.source}"
         else:
             assert cell.outputs == [] and cell.execution_count is None, \
                 f"{name}: an unchecked cell carries outputs:\n{cell.source}"
     assert "widgets" not in notebook.metadata
+    assert not any("execution" in cell.metadata for cell in code_cells(notebook)), \
+        f"{name}: execution timestamps stored in cell metadata"
 
 
 @pytest.mark.parametrize("name", sorted(NOTEBOOKS))
