@@ -1,8 +1,11 @@
-"""Shared fixtures: the real workshop dataset when it is at hand.
+"""Shared fixtures: the real workshop dataset when it is at hand, else the demo subject.
 
 The dataset is found through the loader's own setting, $WORKSHOP_DATA; when that is unset and
 ``../shared/Input_data`` exists beside the repository (developer machines and CI), it is
-pointed there for the whole session.
+pointed there for the whole session. Tests that hold on any dataset in the workshop's format
+take ``dataset`` / ``data_dir`` / ``results`` (the real data when it is at hand, else the
+synthetic demo subject); tests of the real subject's own numbers take the ``real_*`` fixtures
+and skip, saying why, without it.
 """
 
 import os
@@ -69,3 +72,21 @@ def dataset(request):
     if real_data_available():
         return request.getfixturevalue("real_dataset")
     return request.getfixturevalue("demo_dataset")
+
+
+@pytest.fixture(scope="session")
+def data_dir():
+    """The real data folder when it is at hand, else the demo subject's cached folder."""
+    if real_data_available():
+        return REAL_DATA_DIR
+    from workshop_lib.demo import demo_data_dir
+
+    return demo_data_dir()
+
+
+@pytest.fixture(scope="session")
+def results(dataset, solution_functions):
+    """The solution model on ``dataset``."""
+    from workshop_lib import simulate
+
+    return simulate(dataset, solution_functions)

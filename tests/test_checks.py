@@ -29,18 +29,18 @@ def _report_text(results):
 
 # --- the reference implementation and the stubs ------------------------------------------------
 
-def test_solution_passes_every_check_on_the_real_dataset(real_dataset, solution_functions):
-    report = check_all(solution_functions, dataset=real_dataset)
+def test_solution_passes_every_check_on_the_dataset(dataset, solution_functions):
+    report = check_all(solution_functions, dataset=dataset)
     assert [r.check_id for r in report.results] == [c[0] for c in visible_checks()]
     failed = [(r.check_id, r.message) for r in report.results if not r.passed]
     assert not failed
     assert report.passed and report.earned == report.points == 20
     text = str(report)
     assert text.count("✓") == 4 and "✗" not in text
-    n, m = real_dataset.lMT.shape
+    n, m = dataset.lMT.shape
     assert f"matches the reference on {n}×{m} samples of the full dataset" in text
     # The ✓ line names the figure it reproduces, with the number.
-    peak = np.abs(simulate_torque(real_dataset, solution_functions)).max()
+    peak = np.abs(simulate_torque(dataset, solution_functions)).max()
     assert f"peak flexion torque {peak:.4g} N·m" in text
 
 
@@ -50,9 +50,9 @@ def simulate_torque(dataset, functions):
     return simulate(dataset, functions).torque_flexion
 
 
-def test_stubs_say_not_implemented(real_dataset):
+def test_stubs_say_not_implemented(dataset):
     # Default functions: the student's workshop_lib/exercises.py, which ships as stubs.
-    report = check_all(dataset=real_dataset)
+    report = check_all(dataset=dataset)
     assert {r.status for r in report.results} == {"not_implemented"}
     assert all(r.score == 0 for r in report.results)
     lines = str(report).splitlines()
@@ -76,8 +76,8 @@ def test_points_are_documented_and_total_20():
 
 @pytest.mark.parametrize("function_name, mistake, implementation, words", MISTAKES,
                          ids=[f"{m[0]}-{m[1]}" for m in MISTAKES])
-def test_planted_mistake_is_named(real_dataset, function_name, mistake, implementation, words):
-    results = run_checks(function_name, implementation, real_dataset)
+def test_planted_mistake_is_named(dataset, function_name, mistake, implementation, words):
+    results = run_checks(function_name, implementation, dataset)
     assert [r.check_id for r in results] == [f"{function_name}.{k}" for k in CHECK_KINDS]
     assert not all(r.passed for r in results)
     assert sum(r.earned for r in results) < sum(r.points for r in results)
@@ -92,18 +92,18 @@ def test_at_least_three_planted_mistakes_per_function():
         assert sum(entry[0] == name for entry in MISTAKES) >= 3
 
 
-def test_issue_examples_read_as_promised(real_dataset):
+def test_issue_examples_read_as_promised(dataset):
     """The messages of the issue: tau at a = 0.2, shape, NaN for l̄ = 1.5."""
     def tau_act_is_tau_deact(emg, a, dt):
         shape = 0.5 + 1.5 * a
         return (emg - a) / np.where(emg > a, 0.05 * shape, 0.04 / shape) * dt
-    results = run_checks("activation_increment", tau_act_is_tau_deact, real_dataset)
+    results = run_checks("activation_increment", tau_act_is_tau_deact, dataset)
     assert "tau for emg > a is wrong: for a = 0.2 expected 0.008 s, got 0.04 s" in \
         results[0].message
 
     def one_column(lMT, lsT, l0M):
         return ((lMT - lsT) / l0M)[..., :1]
-    results = run_checks("normalized_fibre_length", one_column, real_dataset)
+    results = run_checks("normalized_fibre_length", one_column, dataset)
     assert "shape (8240, 1), expected (8240, 43)" in results[1].message
 
 
@@ -143,43 +143,43 @@ def _recurses(*args):
     (None, "no function named"),
 ])
 @pytest.mark.parametrize("function_name", EXERCISE_NAMES)
-def test_bad_behaviour_becomes_a_message(real_dataset, function_name, implementation, words):
-    results = run_checks(function_name, implementation, real_dataset)
+def test_bad_behaviour_becomes_a_message(dataset, function_name, implementation, words):
+    results = run_checks(function_name, implementation, dataset)
     by_kind = {r.kind: r for r in results}
     assert not by_kind["hand_cases"].passed and not by_kind["full_dataset"].passed
     assert any(words in r.message for r in results), _report_text(results)
 
 
-def test_check_reports_a_syntax_error_in_the_module(tmp_path, real_dataset):
+def test_check_reports_a_syntax_error_in_the_module(tmp_path, dataset):
     broken = tmp_path / "exercises.py"
     broken.write_text("def activation_increment(emg, a, dt)\n    return 0\n")
-    report = check("activation_increment", functions=str(broken), dataset=real_dataset)
+    report = check("activation_increment", functions=str(broken), dataset=dataset)
     assert not report.passed
     assert "syntax" in str(report).lower() and "Traceback" not in str(report)
 
 
-def test_unknown_name_and_function_object(real_dataset, solution_functions):
+def test_unknown_name_and_function_object(dataset, solution_functions):
     assert "unknown exercise 'force_length'" in str(check("force_length"))
-    report = check(solution_functions.muscle_torques, dataset=real_dataset)
+    report = check(solution_functions.muscle_torques, dataset=dataset)
     assert report.passed and report.functions() == ["muscle_torques"]
 
 
-def test_prints_inside_the_euler_loop_are_hidden_and_counted(real_dataset, solution_functions,
+def test_prints_inside_the_euler_loop_are_hidden_and_counted(dataset, solution_functions,
                                                               capsys):
     def chatty(emg, a, dt):
         print("da")
         return solution_functions.activation_increment(emg, a, dt)
-    results = run_checks("activation_increment", chatty, real_dataset)
+    results = run_checks("activation_increment", chatty, dataset)
     assert all(r.passed for r in results)
     assert "printed" in results[1].message
     assert capsys.readouterr().out.count("da") < 50
 
 
-def test_html_rendering_escapes_and_marks(real_dataset, solution_functions):
+def test_html_rendering_escapes_and_marks(dataset, solution_functions):
     from mistakes import torques_summed
 
-    good = check("muscle_torques", solution_functions, real_dataset)._repr_html_()
-    bad = check("muscle_torques", {"muscle_torques": torques_summed}, real_dataset)
+    good = check("muscle_torques", solution_functions, dataset)._repr_html_()
+    bad = check("muscle_torques", {"muscle_torques": torques_summed}, dataset)
     html = bad._repr_html_()
     assert "✓" in good and "✗" in html and "summed over muscles" in html
     assert "<script" not in html and "hint:" in html
@@ -187,24 +187,25 @@ def test_html_rendering_escapes_and_marks(real_dataset, solution_functions):
 
 # --- the reference: live, baked, self-contained -------------------------------------------------
 
-def test_baked_reference_gives_the_live_verdicts(tmp_path, real_dataset):
-    bundle = build_reference_bundle(tmp_path / "_reference.npz", [real_dataset])
+def test_baked_reference_gives_the_live_verdicts(tmp_path, dataset):
+    bundle = build_reference_bundle(tmp_path / "_reference.npz", [dataset])
     assert bundle.stat().st_size < 5e6
     baked = Reference.load(bundle)
     assert baked.solution is None
     for name, _, implementation, _ in MISTAKES[::4]:
-        live = run_checks(name, implementation, real_dataset)
-        from_bundle = run_checks(name, implementation, real_dataset, reference=baked)
+        live = run_checks(name, implementation, dataset)
+        from_bundle = run_checks(name, implementation, dataset, reference=baked)
         assert [(r.check_id, r.score, r.message) for r in live] == \
             [(r.check_id, r.score, r.message) for r in from_bundle]
 
 
-def test_dataset_missing_from_the_bundle_checks_hand_cases_only(tmp_path, real_dataset,
+def test_dataset_missing_from_the_bundle_checks_hand_cases_only(tmp_path, dataset,
                                                                 solution_functions):
-    bundle = build_reference_bundle(tmp_path / "_reference.npz", datasets=[])
+    bundle = build_reference_bundle(tmp_path / "_reference.npz", datasets=[],
+                                    include_demo=False)
     baked = Reference.load(bundle)
     results = run_checks("force_length_factor", solution_functions.force_length_factor,
-                         real_dataset, reference=baked)
+                         dataset, reference=baked)
     by_kind = {r.kind: r for r in results}
     assert by_kind["hand_cases"].passed and by_kind["inputs_unchanged"].passed
     assert by_kind["full_dataset"].status == "skipped"
@@ -214,9 +215,9 @@ def test_dataset_missing_from_the_bundle_checks_hand_cases_only(tmp_path, real_d
     assert "not in the baked reference" in text
 
 
-def test_self_contained_reference_runs_without_the_dataset(tmp_path, real_dataset,
+def test_self_contained_reference_runs_without_the_dataset(tmp_path, dataset,
                                                            solution_functions):
-    live = Reference.from_solution(solution_functions, [real_dataset])
+    live = Reference.from_solution(solution_functions, [dataset])
     path = live.save(tmp_path / "grader_reference.npz", include_inputs=True, compress=False)
     reference = Reference.load(path)
     assert reference.self_contained_case() is not None
@@ -250,13 +251,13 @@ RELEASE_SCRIPT = textwrap.dedent("""
 
 
 @pytest.mark.slow
-def test_checks_work_from_a_bundle_without_solutions(tmp_path, real_dataset, real_data_dir):
+def test_checks_work_from_a_bundle_without_solutions(tmp_path, dataset, data_dir):
     """A copy of workshop_lib alone, with the baked bundle, in a Python without the project's
     editable install (``-S`` skips its .pth finder): the checks still run."""
     release = tmp_path / "release"
     shutil.copytree(REPO_ROOT / "workshop_lib", release / "workshop_lib",
                     ignore=shutil.ignore_patterns("__pycache__", "_reference.npz"))
-    build_reference_bundle(release / "workshop_lib" / "_reference.npz", [real_dataset])
+    build_reference_bundle(release / "workshop_lib" / "_reference.npz", [dataset])
     # A student's correct answer and a wrong one (both are files a student could hand in).
     correct = tmp_path / "correct.py"
     shutil.copy(REPO_ROOT / "solutions" / "exercises.py", correct)
@@ -267,7 +268,7 @@ def test_checks_work_from_a_bundle_without_solutions(tmp_path, real_dataset, rea
     completed = subprocess.run(
         [sys.executable, "-S", "-c", RELEASE_SCRIPT, str(correct), str(wrong)],
         cwd=release, capture_output=True, text=True, timeout=240,
-        env={"PYTHONPATH": f"{release}:{site_packages}", "WORKSHOP_DATA": str(real_data_dir),
+        env={"PYTHONPATH": f"{release}:{site_packages}", "WORKSHOP_DATA": str(data_dir),
              "PATH": "/usr/bin:/bin", "HOME": str(tmp_path), "MPLBACKEND": "Agg"})
     assert completed.returncode == 0, completed.stderr
     out = json.loads(completed.stdout.strip().splitlines()[-1])
@@ -279,20 +280,20 @@ def test_checks_work_from_a_bundle_without_solutions(tmp_path, real_dataset, rea
     assert "the optimum does not move with activation" in out["mistake"]
 
 
-def test_check_follows_workshop_model(monkeypatch, real_dataset):
+def test_check_follows_workshop_model(monkeypatch, dataset):
     monkeypatch.setenv("WORKSHOP_MODEL", "solution")
-    report = check("normalized_fibre_length", dataset=real_dataset)
+    report = check("normalized_fibre_length", dataset=dataset)
     assert report.passed
     assert "checked the 'solution' model" in str(report)
 
 
-def test_an_endless_loop_becomes_a_message(monkeypatch, real_dataset):
+def test_an_endless_loop_becomes_a_message(monkeypatch, dataset):
     monkeypatch.setattr(checks, "CHECK_TIME_LIMIT_S", 0.5)
 
     def endless(l_norm, a):
         while True:
             pass
-    report = check("force_length_factor", {"force_length_factor": endless}, real_dataset)
+    report = check("force_length_factor", {"force_length_factor": endless}, dataset)
     assert not report.passed
     assert "did not finish within 0.5 s: is there a loop that never ends?" in str(report)
     assert {r.status for r in report.results} == {"failed"}

@@ -1,7 +1,8 @@
 """Every bad input gives a one-line DataError naming the file, the variable and what was
 expected, through load_dataset and through the CLI (exit code 2, no traceback, no output).
 
-Each case copies the real dataset into a temporary folder and breaks one thing.
+Each case copies the dataset (the real one when it is at hand, else the demo subject, which
+is written in the same formats) into a temporary folder and breaks one thing.
 """
 
 import shutil
@@ -19,11 +20,11 @@ from workshop_lib.muscles import ALL_MUSCLES
 
 
 @pytest.fixture
-def data_copy(real_data_dir, tmp_path):
+def data_copy(data_dir, tmp_path):
     folder = tmp_path / "Input_data"
     folder.mkdir()
     for name in REQUIRED_FILES:
-        shutil.copy(real_data_dir / name, folder / name)
+        shutil.copy(data_dir / name, folder / name)
     return folder
 
 

@@ -25,7 +25,10 @@ TIMEOUT_S = 1800
 def test_readme_commands_work_on_a_fresh_clone_without_data():
     completed = subprocess.run(["bash", str(SCRIPT)], capture_output=True, text=True,
                                timeout=TIMEOUT_S)
-    output = completed.stdout + completed.stderr
-    assert completed.returncode == 0, output[-6000:]
+    # pip's index warnings would fill the message: keep the lines that say what failed.
+    stderr = "\n".join(line for line in completed.stderr.splitlines()
+                       if not line.startswith("WARNING: Location"))
+    assert completed.returncode == 0, (f"stdout (end):\n{completed.stdout[-8000:]}\n"
+                                       f"stderr (end):\n{stderr[-3000:]}")
     assert DEMO_NOTE in completed.stdout
     assert "fresh-clone: passed" in completed.stdout

@@ -1,5 +1,6 @@
 """The class autograder end to end: a class of real and hostile submissions, graded by the
-real ``python -m workshop_lib grade`` in a subprocess, on the real dataset.
+real ``python -m workshop_lib grade`` in a subprocess, on the real dataset (the demo subject
+when it is absent).
 
 Every row of the gradebook and every status is asserted; a re-run must give the same bytes;
 a run that fails or is killed must leave the previous gradebook as it was.
@@ -147,7 +148,7 @@ def read_gradebook(path):
 
 
 @pytest.fixture(scope="module")
-def graded_class(tmp_path_factory, real_data_dir):
+def graded_class(tmp_path_factory, data_dir):
     root = tmp_path_factory.mktemp("grading")
     submissions = root / "submissions"
     submissions.mkdir()

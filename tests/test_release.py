@@ -21,7 +21,7 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def release(tmp_path_factory, real_data_dir):
+def release(tmp_path_factory, data_dir):
     out = tmp_path_factory.mktemp("release") / "student"
     result = subprocess.run([sys.executable, "-m", "workshop_lib", "release", "--out", str(out)],
                             capture_output=True, text=True, cwd=REPO_ROOT, timeout=600)
