@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from workshop_lib import muscles, simulate
-from workshop_lib.emg import envelope, representative_emg
+from workshop_lib.emg import (EXTENSOR_CHANNELS, FLEXOR_CHANNELS, envelope, group_envelopes,
+                              representative_emg)
 from workshop_lib.pipeline import INITIAL_ACTIVATION
 from workshop_lib.stiffness import FD_MIN_LENGTH_STEP
 
@@ -203,6 +204,23 @@ def test_envelope_of_a_sine_is_its_rectified_mean():
     np.testing.assert_allclose(middle, 2 * amplitude / np.pi, rtol=0.02)
 
 
+def test_group_envelope_is_the_mean_of_its_channels_envelopes(dataset):
+    """group_envelopes low-passes each group's mean once: the same as averaging envelopes."""
+    fs = dataset.sampling_rate_hz
+    per_channel = envelope(dataset.emg_raw, fs)
+    groups = group_envelopes(dataset.emg_raw, fs)
+    scale = np.abs(per_channel).max()
+    np.testing.assert_allclose(groups[:, muscles.FLEXOR_GROUP],
+                               per_channel[:, FLEXOR_CHANNELS].mean(axis=1),
+                               rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(groups[:, muscles.EXTENSOR_GROUP],
+                               per_channel[:, EXTENSOR_CHANNELS].mean(axis=1),
+                               rtol=0, atol=1e-12 * scale)
+    only_flexors = group_envelopes(dataset.emg_raw, fs, groups=(muscles.FLEXOR_GROUP,))
+    assert np.array_equal(only_flexors[:, muscles.FLEXOR_GROUP], groups[:, muscles.FLEXOR_GROUP])
+    assert np.isnan(only_flexors[:, muscles.EXTENSOR_GROUP]).all()
+
+
 def test_emg_is_normalised_by_the_mvc_peak(real_dataset):
     import dataclasses
 
@@ -212,3 +230,24 @@ def test_emg_is_normalised_by_the_mvc_peak(real_dataset):
     assert emg[:, muscles.FLEXOR_GROUP].max() == pytest.approx(1.0)
     task = representative_emg(real_dataset)
     assert 0.2 < task.max() < 1.5 and task.min() > -0.05
+
+
+@pytest.mark.parametrize("setting, expected", [(None, True), ("0", False)])
+def test_freed_memory_is_kept_on_glibc_unless_turned_off(setting, expected):
+    """workshop_lib._memory: glibc's thresholds set at import (off with WORKSHOP_MALLOC_TUNING=0)."""
+    import os
+    import subprocess
+    import sys
+
+    from workshop_lib._memory import _running_on_glibc
+
+    if not _running_on_glibc():
+        pytest.skip("not a glibc system: keep_freed_memory does nothing here")
+    env = {k: v for k, v in os.environ.items() if k != "WORKSHOP_MALLOC_TUNING"}
+    if setting is not None:
+        env["WORKSHOP_MALLOC_TUNING"] = setting
+    code = "import workshop_lib, workshop_lib._memory as m; print(m._applied)"
+    completed = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                               text=True, timeout=120)
+    assert completed.returncode == 0, completed.stderr
+    assert completed.stdout.strip() == str(expected)

@@ -28,6 +28,24 @@ def _filtfilt_matlab(b, a, signal):
     return scipy.signal.filtfilt(b, a, signal, axis=-1, padtype="odd", padlen=padlen)
 
 
+def _rectified_band(raw, fs_hz, highpass_hz, bandlimit_hz, order):
+    """High-pass, band-limit, de-mean and rectify each channel; rows are channels (C x N)."""
+    # Filter channel by channel along contiguous rows (C x N): several times faster than
+    # filtering down the columns of the N x C array.
+    x = np.ascontiguousarray(np.asarray(raw, dtype=np.float64).T)
+    b, a = scipy.signal.butter(order, highpass_hz, btype="highpass", fs=fs_hz)
+    x = _filtfilt_matlab(b, a, x)
+    if bandlimit_hz < fs_hz / 2:
+        b, a = scipy.signal.butter(order, bandlimit_hz, btype="lowpass", fs=fs_hz)
+        x = _filtfilt_matlab(b, a, x)
+    return np.abs(x - x.mean(axis=1, keepdims=True))
+
+
+def _smooth(rows, fs_hz, lowpass_hz, order):
+    b, a = scipy.signal.butter(order, lowpass_hz, btype="lowpass", fs=fs_hz)
+    return _filtfilt_matlab(b, a, rows)
+
+
 def envelope(raw, fs_hz, highpass_hz=HIGHPASS_HZ, bandlimit_hz=BANDLIMIT_HZ,
              lowpass_hz=ENVELOPE_LOWPASS_HZ, order=FILTER_ORDER):
     """Linear envelope of each EMG channel.
@@ -48,25 +66,29 @@ def envelope(raw, fs_hz, highpass_hz=HIGHPASS_HZ, bandlimit_hz=BANDLIMIT_HZ,
     ndarray, shape (N, C)
         The envelope of each channel (same units as ``raw``).
     """
-    # Filter channel by channel along contiguous rows (C x N): several times faster than
-    # filtering down the columns of the N x C array.
-    x = np.ascontiguousarray(np.asarray(raw, dtype=np.float64).T)
-    b, a = scipy.signal.butter(order, highpass_hz, btype="highpass", fs=fs_hz)
-    x = _filtfilt_matlab(b, a, x)
-    if bandlimit_hz < fs_hz / 2:
-        b, a = scipy.signal.butter(order, bandlimit_hz, btype="lowpass", fs=fs_hz)
-        x = _filtfilt_matlab(b, a, x)
-    x = np.abs(x - x.mean(axis=1, keepdims=True))
-    b, a = scipy.signal.butter(order, lowpass_hz, btype="lowpass", fs=fs_hz)
-    return _filtfilt_matlab(b, a, x).T
+    rectified = _rectified_band(raw, fs_hz, highpass_hz, bandlimit_hz, order)
+    return _smooth(rectified, fs_hz, lowpass_hz, order).T
 
 
-def group_envelopes(raw, fs_hz):
-    """Mean envelope of the flexor channels and of the extensor channels, shape (N, 2)."""
-    env = envelope(raw, fs_hz)
-    out = np.empty((env.shape[0], 2))
-    out[:, FLEXOR_GROUP] = env[:, FLEXOR_CHANNELS].mean(axis=1)
-    out[:, EXTENSOR_GROUP] = env[:, EXTENSOR_CHANNELS].mean(axis=1)
+def group_envelopes(raw, fs_hz, groups=(FLEXOR_GROUP, EXTENSOR_GROUP)):
+    """Mean envelope of the flexor channels and of the extensor channels, shape (N, 2).
+
+    Equal to averaging :func:`envelope` over each group's channels (to rounding), but the
+    envelope low-pass, like MATLAB's padded ``filtfilt``, is linear, so it is applied once to
+    each group's mean rectified signal instead of to every channel; channels of no requested
+    group (channel 7, or a group not in ``groups``) are not filtered at all. Columns of groups
+    not requested are NaN.
+    """
+    channels_of = {FLEXOR_GROUP: FLEXOR_CHANNELS, EXTENSOR_GROUP: EXTENSOR_CHANNELS}
+    used = sorted({channel for group in groups for channel in channels_of[group]})
+    raw = np.asarray(raw, dtype=np.float64)
+    rectified = _rectified_band(raw[:, used], fs_hz, HIGHPASS_HZ, BANDLIMIT_HZ, FILTER_ORDER)
+    means = np.stack([rectified[[used.index(c) for c in channels_of[group]]].mean(axis=0)
+                      for group in groups])
+    smoothed = _smooth(means, fs_hz, ENVELOPE_LOWPASS_HZ, FILTER_ORDER)
+    out = np.full((raw.shape[0], 2), np.nan)
+    for row, group in enumerate(groups):
+        out[:, group] = smoothed[row]
     return out
 
 
@@ -79,8 +101,11 @@ def representative_emg(dataset):
     """
     fs_hz = dataset.sampling_rate_hz
     task = group_envelopes(dataset.emg_raw, fs_hz)
-    peak_flexion = group_envelopes(dataset.mvc_flexion_raw, fs_hz)[:, FLEXOR_GROUP].max()
-    peak_extension = group_envelopes(dataset.mvc_extension_raw, fs_hz)[:, EXTENSOR_GROUP].max()
+    # Each MVC recording normalises one group only, so only that group is filtered.
+    peak_flexion = group_envelopes(dataset.mvc_flexion_raw, fs_hz,
+                                   groups=(FLEXOR_GROUP,))[:, FLEXOR_GROUP].max()
+    peak_extension = group_envelopes(dataset.mvc_extension_raw, fs_hz,
+                                     groups=(EXTENSOR_GROUP,))[:, EXTENSOR_GROUP].max()
     task[:, FLEXOR_GROUP] /= peak_flexion
     task[:, EXTENSOR_GROUP] /= peak_extension
     return task

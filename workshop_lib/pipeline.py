@@ -12,11 +12,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import stiffness as stiff
+from ._memory import keep_freed_memory
 from .emg import representative_emg
 from .errors import ExerciseError
 from .kinematics import flexion_angle_from_cue
 from .model import EXERCISE_SECTIONS
 from .muscles import EXTENSOR_GROUP, EXTENSOR_MUSCLES, FLEXOR_GROUP, FLEXOR_MUSCLES
+
+# The model's large arrays reuse freed memory instead of page-faulting fresh pages each run.
+keep_freed_memory()
 
 #: Active state of both groups at t = 0 (dimensionless).
 INITIAL_ACTIVATION = 0.01
