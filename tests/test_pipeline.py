@@ -1,5 +1,10 @@
-"""The pipeline end to end on the real dataset: shapes, physical ranges, conventions, and the
-MATLAB-compatible activation against an independent transcription of the original code."""
+"""The pipeline end to end: shapes, physical ranges, conventions, and the MATLAB-compatible
+activation against an independent transcription of the original code.
+
+Laws that hold on any subject (shapes, mapping by name, the three stiffness formulas) take the
+``dataset``/``results`` fixtures and run on the demo subject when the real data is absent;
+the real subject's own numbers take the ``real_*`` fixtures and skip without it.
+"""
 
 import numpy as np
 import pytest
@@ -11,9 +16,9 @@ from workshop_lib.pipeline import INITIAL_ACTIVATION
 from workshop_lib.stiffness import FD_MIN_LENGTH_STEP
 
 
-def test_shapes_of_every_result(real_dataset, real_results):
-    n, m = real_dataset.n_samples, 43
-    r = real_results
+def test_shapes_of_every_result(dataset, results):
+    n, m = dataset.n_samples, 43
+    r = results
     for name in ("emg", "activation"):
         assert getattr(r, name).shape == (n, 2), name
     for name in ("muscle_activation", "l_norm", "force_length", "muscle_force",
@@ -42,21 +47,21 @@ def test_physical_ranges(real_dataset, real_results):
     assert np.abs(r.torque_deviation).max() < 10
 
 
-def test_activations_are_mapped_by_name(real_dataset, real_results):
-    r = real_results
-    for name in real_dataset.muscles:
-        column = r.muscle_activation[:, real_dataset.muscle_index(name)]
+def test_activations_are_mapped_by_name(dataset, results):
+    r = results
+    for name in dataset.muscles:
+        column = r.muscle_activation[:, dataset.muscle_index(name)]
         group = muscles.muscle_group(name)
         if group == "flexor":
             np.testing.assert_array_equal(column, r.activation[:, muscles.FLEXOR_GROUP])
         elif group == "extensor":
             np.testing.assert_array_equal(column, r.activation[:, muscles.EXTENSOR_GROUP])
         else:
-            assert not column.any() and not r.muscle_force[:, real_dataset.muscle_index(name)].any()
+            assert not column.any() and not r.muscle_force[:, dataset.muscle_index(name)].any()
 
 
-def test_torques_are_moment_arm_times_force_and_sum(real_results):
-    r = real_results
+def test_torques_are_moment_arm_times_force_and_sum(results):
+    r = results
     np.testing.assert_allclose(r.torque_flexion_muscles, r.L_flex * r.muscle_force)
     np.testing.assert_allclose(r.torque_flexion, r.torque_flexion_muscles.sum(axis=1))
     np.testing.assert_allclose(r.torque_deviation, (r.L_dev * r.muscle_force).sum(axis=1))
@@ -105,9 +110,9 @@ def per_group_activation(emg, time, initial=0.01):
     return a
 
 
-def test_default_activation_follows_the_per_group_equation(real_dataset, real_results):
-    expected = per_group_activation(real_results.emg, real_dataset.time)
-    np.testing.assert_allclose(real_results.activation, expected, rtol=1e-12, atol=1e-14)
+def test_default_activation_follows_the_per_group_equation(dataset, results):
+    expected = per_group_activation(results.emg, dataset.time)
+    np.testing.assert_allclose(results.activation, expected, rtol=1e-12, atol=1e-14)
 
 
 def test_matlab_compatible_matches_the_original_code_and_differs_where_it_should(
@@ -154,8 +159,8 @@ def test_moment_arms_obey_virtual_work(real_dataset, real_results):
             assert e < 0.02 * s + 1e-6, f"{name}: median |L + dlMT/dθ| = {e:.2e} m"
 
 
-def test_finite_difference_stiffness_is_the_original_formula(real_results):
-    r = real_results
+def test_finite_difference_stiffness_is_the_original_formula(results):
+    r = results
     dF = np.diff(r.muscle_force, axis=0)
     dl = np.diff(r.l_norm, axis=0)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -164,14 +169,14 @@ def test_finite_difference_stiffness_is_the_original_formula(real_results):
     np.testing.assert_allclose(r.stiffness_deviation_fd, np.nansum(r.L_dev[1:] ** 2 * K, axis=1))
 
 
-def test_analytic_stiffness_is_the_derivative_of_the_force(real_dataset, real_results,
+def test_analytic_stiffness_is_the_derivative_of_the_force(dataset, results,
                                                            solution_functions):
     """Σ L²·k with k from the closed-form Gaussian slope, and the geometric term from dL/dθ."""
-    r = real_results
+    r = results
     a, l_bar = r.muscle_activation, r.l_norm
     optimum = 1 + 0.15 * (1 - a)
     slope = -2 * (l_bar - optimum) / 0.45 ** 2 * r.force_length      # ∂F_FL/∂l̄
-    k = real_dataset.F0M * a * slope / real_dataset.l0M               # N/m
+    k = dataset.F0M * a * slope / dataset.l0M               # N/m
     np.testing.assert_allclose(r.stiffness_deviation_analytic, (r.L_dev ** 2 * k).sum(axis=1),
                                rtol=1e-6, atol=1e-9)
     # Geometric term: compare the fitted dL/dθ with finite differences where the wrist moves.
@@ -186,9 +191,9 @@ def test_analytic_stiffness_is_the_derivative_of_the_force(real_dataset, real_re
     assert close.mean() > 0.99
 
 
-def test_short_range_stiffness(real_dataset, real_results):
-    r = real_results
-    k = 23 * r.muscle_force / real_dataset.l0M
+def test_short_range_stiffness(dataset, results):
+    r = results
+    k = 23 * r.muscle_force / dataset.l0M
     np.testing.assert_allclose(r.stiffness_flexion_short_range, (r.L_flex ** 2 * k).sum(axis=1))
     assert r.stiffness_flexion_short_range.min() >= 0
 
