@@ -694,7 +694,10 @@ def _diagnose_force_length(cases):
         return [(f"F_FL has a minimum instead of a maximum at the optimum (got "
                  f"{_fmt(curve1[lowest])} at l̄ = {_fmt(_L_CURVE[lowest])}, a = 1): a minus "
                  f"sign is missing in the exponent", "F_FL = exp(−x²), x = (l̄ − l0(a))/0.45")]
-    left, right = (int(np.argmin(np.abs(_L_CURVE - (optimum1 + d)))) for d in (-0.3, 0.3))
+    # Symmetry about the student's own peak when the curve has one: a curve that is merely
+    # shifted (e.g. l0 = 1 + 0.15·a) is symmetric about its peak and is diagnosed below.
+    centre = _curve_peak(curve1) or optimum1
+    left, right = (int(np.argmin(np.abs(_L_CURVE - (centre + d)))) for d in (-0.3, 0.3))
     if np.all(np.isfinite(curve1)) and not _nearly(curve1[left], curve1[right], 1e-3):
         return [(f"F_FL is not symmetric about its optimum: at a = 1, l̄ = "
                  f"{_fmt(_L_CURVE[left])} gives {_fmt(curve1[left])} but l̄ = "

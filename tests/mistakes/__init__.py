@@ -117,6 +117,10 @@ def fl_shift_wrong_way(l_norm, a):
     return np.exp(-(((l_norm - (1.0 - 0.15 * (1 - a))) / 0.45) ** 2))
 
 
+def fl_shift_without_one_minus(l_norm, a):
+    return np.exp(-(((l_norm - (1.0 + 0.15 * a)) / 0.45) ** 2))
+
+
 def fl_wrong_width(l_norm, a):
     return np.exp(-(((l_norm - (1.0 + 0.15 * (1 - a))) / 0.5) ** 2))
 
@@ -203,6 +207,8 @@ MISTAKES = [
     ("force_length_factor", "if on arrays", fl_if_on_arrays,
      "your function uses `if` on an array: use np.where"),
     ("force_length_factor", "shift the wrong way", fl_shift_wrong_way,
+     "the optimum moves the wrong way with activation"),
+    ("force_length_factor", "0.15·a instead of 0.15·(1 − a)", fl_shift_without_one_minus,
      "the optimum moves the wrong way with activation"),
     ("force_length_factor", "wrong width", fl_wrong_width, "width is wrong"),
     ("force_length_factor", "forgot the square", fl_no_square, "forget the square"),
