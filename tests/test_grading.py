@@ -75,6 +75,11 @@ def class_of_submissions(root, out_dir):
         "calls_os_exit": (replace(with_body("normalized_fibre_length", "    os._exit(0)\n"),
                                   "import numpy as np", "import os\nimport numpy as np"),
                           "crash", ("normalized_fibre_length",)),
+        "kills_itself": (replace(with_body("muscle_torques",
+                                           "    os.kill(os.getpid(), signal.SIGKILL)\n"),
+                                 "import numpy as np",
+                                 "import os\nimport signal\nimport numpy as np"),
+                         "forbidden", ("muscle_torques",)),
         "allocates_10gb": (with_body("activation_increment", (
             "    hoard = np.ones(10 * 1024**3 // 8)\n"
             "    return hoard[:1] * 0 + (emg - a) / 0.01 * dt\n")),
@@ -198,7 +203,7 @@ def test_every_row_and_status(graded_class):
     assert float(rows["correct"]["total"]) == MAX_TOTAL
     assert float(rows["zipped"]["total"]) == MAX_TOTAL
     assert float(rows["prints_megabytes"]["total"]) == MAX_TOTAL
-    assert "19 submissions" in result.stdout
+    assert "20 submissions" in result.stdout
 
 
 def test_feedback_names_the_problem_and_hides_hidden_inputs(graded_class):
@@ -212,6 +217,7 @@ def test_feedback_names_the_problem_and_hides_hidden_inputs(graded_class):
     assert "out of memory" in feedback["allocates_10gb"]
     assert "SystemExit" in feedback["calls_sys_exit"]
     assert "exited with code 0" in feedback["calls_os_exit"]
+    assert "not allowed while grading: os.kill" in feedback["kills_itself"]
     assert "does not parse" in feedback["syntax_error"] and "line" in feedback["syntax_error"]
     assert "no exercises.py found" in feedback["missing_file"]
     assert "undefined_constant" in feedback["import_error"]
