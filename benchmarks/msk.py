@@ -49,6 +49,7 @@ def main(argv):
                           unit="s"))
     geometry = last["geometry"]
     figures[-1].note = (f"{seconds:.2f} s of EMG, {geometry.poses} poses + "
+                        f"{geometry.refined_values} refinement values + "
                         f"{geometry.direct_values} direct values, error estimate "
                         f"{geometry.error_estimate_m:.1e} m")
 

@@ -26,10 +26,11 @@ envelope: 1 is the strongest contraction of the trial, not a maximal voluntary o
 Speed: one OpenSim pose costs about 1.5 ms for the 43 lengths and about 0.25 ms per moment arm
 (86 per pose). Rather than every sample, :func:`trajectory_geometry` evaluates a grid of
 angles (step ``grid_step_rad``) and its midpoints, interpolates each quantity with cubic
-splines, and checks the interpolation at every midpoint; where the check misses
-``tolerance_m`` (the model's wrapping surfaces make some lengths and moment arms jump at a few
-angles), that muscle's quantity is computed with OpenSim at every sample angle of the
-interval instead. ``opensim`` is imported only here, when a model is loaded.
+splines, and checks the interpolation at every midpoint. Where the check misses
+``tolerance_m``, that interval is refined for the quantities that missed: local grids of 8,
+then 16 sub-intervals, checked the same way; where even the finest check misses (the model's
+wrapping surfaces make some lengths and moment arms jump at a few angles), that muscle's
+quantity is computed with OpenSim at every sample angle of the interval instead. ``opensim`` is imported only here, when a model is loaded.
 """
 
 from __future__ import annotations
@@ -56,8 +57,14 @@ EMG_RATE_HZ = 1000.0
 #: 0.0025 rad for 0.17 rad deviation). Fixed values, so recordings of one task share nodes.
 GRID_STEPS_RAD = (0.01, 0.005, 0.0025, 0.001, 0.0005, 0.00025, 0.0001)
 MIN_GRID_INTERVALS = 60
-#: Interpolation tolerance (m): a grid interval whose check misses it is computed directly.
+#: Interpolation tolerance (m): a grid interval whose check misses it is refined, then
+#: computed directly where the finest check still misses it.
 DEFAULT_TOLERANCE_M = 1e-9
+#: Refinement of a flagged grid interval: local grids of 2**level sub-intervals, in turn.
+REFINE_LEVELS = (3, 4)
+#: Their checks must meet this fraction of the tolerance (a midpoint check only estimates the
+#: error, and a refined interval is one where it was hard to meet).
+REFINE_TOLERANCE_FACTOR = 0.25
 #: The model's coordinates that the cue drives.
 FLEXION_COORDINATE = "flexion"
 DEVIATION_COORDINATE = "deviation"
@@ -282,6 +289,7 @@ class Geometry:
     method: str
     poses: int                       # full OpenSim poses evaluated (all 43 muscles)
     direct_values: int = 0           # single quantities computed at sample angles (grid)
+    refined_values: int = 0          # single quantities computed at refinement nodes (grid)
     error_estimate_m: float = 0.0    # grid: largest midpoint check error kept (m)
     notes: list = field(default_factory=list)
 
@@ -398,31 +406,67 @@ def _grid_geometry(model, flexion, deviation, step, tolerance_m, progress):
             out[samples, column] = spline(angle[samples])
             start = stop
 
-    # Flagged intervals: those quantities directly at every distinct sample angle in them.
+    # Flagged intervals: refine each with a finer local grid of its flagged quantities only
+    # (REFINE_LEVELS), checked like the coarse grid; a quantity whose finest check still
+    # misses is computed directly at every distinct sample angle of the interval.
     n_muscles = len(model.muscles)
-    direct = 0
+    direct = refined = 0
     todo = [(i, np.flatnonzero(flagged[i])) for i in range(n_intervals) if flagged[i].any()]
-    per_interval = [(i, columns, np.unique(angle[interval == i])) for i, columns in todo]
     if bar is not None:
-        bar.total = len(fine) + sum(len(a) for _, _, a in per_interval)
+        bar.total = len(fine) + len(todo)
         bar.refresh()
-    for i, columns, angles in per_interval:
+    finest = 2 ** REFINE_LEVELS[-1]
+    for i, columns in todo:
         samples = np.flatnonzero(interval == i)
-        for value in angles:
-            model.set_pose(*pose(value))
-            at = samples[angle[samples] == value]
-            for column in columns:
-                out[at, column] = model.quantity(column // n_muscles, column % n_muscles)
-            direct += len(columns)
-            if bar is not None:
-                bar.update()
+        if samples.size:
+            nodes = np.linspace(fine[2 * i], fine[2 * i + 2], finest + 1)
+            table = np.full((finest + 1, columns.size), np.nan)
+            table[[0, finest // 2, finest]] = flat[2 * i: 2 * i + 3, columns]
+            remaining = np.arange(columns.size)
+            for level in REFINE_LEVELS:
+                rows = np.arange(0, finest + 1, finest >> level)
+                for row in rows:
+                    missing = remaining[np.isnan(table[row, remaining])]
+                    if missing.size:
+                        model.set_pose(*pose(nodes[row]))
+                        for j in missing:
+                            table[row, j] = model.quantity(columns[j] // n_muscles,
+                                                           columns[j] % n_muscles)
+                        refined += missing.size
+                # Check: a spline through every other node of this level, at the others.
+                check_rows, test_rows = rows[::2], rows[1::2]
+                predicted = CubicSpline(nodes[check_rows], table[np.ix_(check_rows, remaining)],
+                                        axis=0)(nodes[test_rows])
+                error = np.abs(predicted - table[np.ix_(test_rows, remaining)]).max(axis=0)
+                # Stricter than the coarse grid's check: these intervals were hard already.
+                passed = error <= tolerance_m * REFINE_TOLERANCE_FACTOR
+                for j in remaining[passed]:
+                    spline = CubicSpline(nodes[rows], table[rows, j])
+                    out[samples, columns[j]] = spline(angle[samples])
+                if passed.any():
+                    error_estimate = max(error_estimate, float(error[passed].max()))
+                remaining = remaining[~passed]
+                if not remaining.size:
+                    break
+            distinct_angles = np.unique(angle[samples]) if remaining.size else ()
+            for value in distinct_angles:
+                model.set_pose(*pose(value))
+                at = samples[angle[samples] == value]
+                for j in remaining:
+                    out[at, columns[j]] = model.quantity(columns[j] // n_muscles,
+                                                         columns[j] % n_muscles)
+                direct += remaining.size
+        if bar is not None:
+            bar.update()
     if bar is not None:
         bar.close()
     out = out.reshape(angle.shape[0], 3, n_muscles)
     return Geometry(out[:, 0], out[:, 1], out[:, 2], method="grid", poses=len(fine),
-                    direct_values=direct, error_estimate_m=error_estimate,
+                    direct_values=direct, refined_values=refined,
+                    error_estimate_m=error_estimate,
                     notes=[f"{int(flagged.sum())} of {flagged.size} interval checks missed "
-                           f"{tolerance_m:g} m and were computed directly"])
+                           f"{tolerance_m:g} m: those intervals were refined "
+                           f"({refined} values), {direct} values computed directly"])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -586,7 +630,8 @@ def command_msk(args):
     print(f"angles:    {report.task} {low:+.3f} to {high:+.3f} rad; other coordinate 0")
     print(f"emg:       {report.normalisation}")
     detail = (f", interpolation error estimate {geometry.error_estimate_m:.1e} m, "
-              f"{geometry.direct_values} values computed directly"
+              f"{geometry.refined_values} values at refinement nodes, "
+              f"{geometry.direct_values} computed directly"
               if geometry.method == "grid" else "")
     print(f"opensim:   {geometry.method}: {geometry.poses} poses{detail}")
     print(f"wrote:     {len(report.files)} files in {report.out} in {report.seconds:.1f} s")
