@@ -176,7 +176,7 @@ def test_analytic_stiffness_is_the_derivative_of_the_force(dataset, results,
     a, l_bar = r.muscle_activation, r.l_norm
     optimum = 1 + 0.15 * (1 - a)
     slope = -2 * (l_bar - optimum) / 0.45 ** 2 * r.force_length      # ∂F_FL/∂l̄
-    k = dataset.F0M * a * slope / dataset.l0M               # N/m
+    k = dataset.F0M * a * slope / dataset.l0M                         # N/m
     np.testing.assert_allclose(r.stiffness_deviation_analytic, (r.L_dev ** 2 * k).sum(axis=1),
                                rtol=1e-6, atol=1e-9)
     # Geometric term: compare the fitted dL/dθ with finite differences where the wrist moves.
@@ -239,7 +239,7 @@ def test_emg_is_normalised_by_the_mvc_peak(real_dataset):
 
 @pytest.mark.parametrize("setting, expected", [(None, True), ("0", False)])
 def test_freed_memory_is_kept_on_glibc_unless_turned_off(setting, expected):
-    """workshop_lib._memory: glibc's thresholds set at import (off with WORKSHOP_MALLOC_TUNING=0)."""
+    """workshop_lib._memory sets glibc's thresholds at import; WORKSHOP_MALLOC_TUNING=0: not."""
     import os
     import subprocess
     import sys

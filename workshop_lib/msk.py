@@ -30,7 +30,8 @@ splines, and checks the interpolation at every midpoint. Where the check misses
 ``tolerance_m``, that interval is refined for the quantities that missed: local grids of 8,
 then 16 sub-intervals, checked the same way; where even the finest check misses (the model's
 wrapping surfaces make some lengths and moment arms jump at a few angles), that muscle's
-quantity is computed with OpenSim at every sample angle of the interval instead. ``opensim`` is imported only here, when a model is loaded.
+quantity is computed with OpenSim at every sample angle of the interval instead.
+``opensim`` is imported only here, when a model is loaded.
 """
 
 from __future__ import annotations
@@ -406,56 +407,21 @@ def _grid_geometry(model, flexion, deviation, step, tolerance_m, progress):
             out[samples, column] = spline(angle[samples])
             start = stop
 
-    # Flagged intervals: refine each with a finer local grid of its flagged quantities only
-    # (REFINE_LEVELS), checked like the coarse grid; a quantity whose finest check still
-    # misses is computed directly at every distinct sample angle of the interval.
+    # Flagged intervals: refined for their flagged quantities only (_refine_interval).
     n_muscles = len(model.muscles)
     direct = refined = 0
     todo = [(i, np.flatnonzero(flagged[i])) for i in range(n_intervals) if flagged[i].any()]
     if bar is not None:
         bar.total = len(fine) + len(todo)
         bar.refresh()
-    finest = 2 ** REFINE_LEVELS[-1]
     for i, columns in todo:
         samples = np.flatnonzero(interval == i)
         if samples.size:
-            nodes = np.linspace(fine[2 * i], fine[2 * i + 2], finest + 1)
-            table = np.full((finest + 1, columns.size), np.nan)
-            table[[0, finest // 2, finest]] = flat[2 * i: 2 * i + 3, columns]
-            remaining = np.arange(columns.size)
-            for level in REFINE_LEVELS:
-                rows = np.arange(0, finest + 1, finest >> level)
-                for row in rows:
-                    missing = remaining[np.isnan(table[row, remaining])]
-                    if missing.size:
-                        model.set_pose(*pose(nodes[row]))
-                        for j in missing:
-                            table[row, j] = model.quantity(columns[j] // n_muscles,
-                                                           columns[j] % n_muscles)
-                        refined += missing.size
-                # Check: a spline through every other node of this level, at the others.
-                check_rows, test_rows = rows[::2], rows[1::2]
-                predicted = CubicSpline(nodes[check_rows], table[np.ix_(check_rows, remaining)],
-                                        axis=0)(nodes[test_rows])
-                error = np.abs(predicted - table[np.ix_(test_rows, remaining)]).max(axis=0)
-                # Stricter than the coarse grid's check: these intervals were hard already.
-                passed = error <= tolerance_m * REFINE_TOLERANCE_FACTOR
-                for j in remaining[passed]:
-                    spline = CubicSpline(nodes[rows], table[rows, j])
-                    out[samples, columns[j]] = spline(angle[samples])
-                if passed.any():
-                    error_estimate = max(error_estimate, float(error[passed].max()))
-                remaining = remaining[~passed]
-                if not remaining.size:
-                    break
-            distinct_angles = np.unique(angle[samples]) if remaining.size else ()
-            for value in distinct_angles:
-                model.set_pose(*pose(value))
-                at = samples[angle[samples] == value]
-                for j in remaining:
-                    out[at, columns[j]] = model.quantity(columns[j] // n_muscles,
-                                                         columns[j] % n_muscles)
-                direct += remaining.size
+            refined_here, direct_here, error_here = _refine_interval(
+                model, pose, fine[2 * i: 2 * i + 3], flat[2 * i: 2 * i + 3, columns], columns,
+                angle, samples, out, tolerance_m)
+            refined, direct = refined + refined_here, direct + direct_here
+            error_estimate = max(error_estimate, error_here)
         if bar is not None:
             bar.update()
     if bar is not None:
@@ -468,6 +434,61 @@ def _grid_geometry(model, flexion, deviation, step, tolerance_m, progress):
                            f"{tolerance_m:g} m: those intervals were refined "
                            f"({refined} values), {direct} values computed directly"])
 
+
+
+def _refine_interval(model, pose, ends, end_values, columns, angle, samples, out,
+                     tolerance_m):
+    """Fill ``out[samples, columns]`` for one grid interval whose check missed the tolerance.
+
+    Local grids of 2**level sub-intervals (REFINE_LEVELS), of the flagged quantities only, are
+    checked like the coarse grid (a spline through every other node, at the others) but to
+    REFINE_TOLERANCE_FACTOR of the tolerance; a quantity that passes is interpolated through
+    that level's nodes, one whose finest check still misses is computed at every distinct
+    sample angle. ``ends`` are the interval's start, midpoint and end (rad), ``end_values``
+    their values (3 x len(columns)). Returns (values at refinement nodes, values computed
+    directly, largest check error kept in m).
+    """
+    from scipy.interpolate import CubicSpline
+
+    n_muscles = len(model.muscles)
+
+    def value_of(column):                   # at the model's current pose
+        return model.quantity(column // n_muscles, column % n_muscles)
+
+    finest = 2 ** REFINE_LEVELS[-1]
+    nodes = np.linspace(ends[0], ends[2], finest + 1)
+    table = np.full((finest + 1, columns.size), np.nan)
+    table[[0, finest // 2, finest]] = end_values
+    remaining = np.arange(columns.size)
+    refined, error_estimate = 0, 0.0
+    for level in REFINE_LEVELS:
+        rows = np.arange(0, finest + 1, finest >> level)
+        for row in rows:
+            missing = remaining[np.isnan(table[row, remaining])]
+            if missing.size:
+                model.set_pose(*pose(nodes[row]))
+                table[row, missing] = [value_of(columns[j]) for j in missing]
+                refined += missing.size
+        check_rows, test_rows = rows[::2], rows[1::2]
+        predicted = CubicSpline(nodes[check_rows], table[np.ix_(check_rows, remaining)],
+                                axis=0)(nodes[test_rows])
+        error = np.abs(predicted - table[np.ix_(test_rows, remaining)]).max(axis=0)
+        # Stricter than the coarse grid's check: these intervals were hard already.
+        passed = error <= tolerance_m * REFINE_TOLERANCE_FACTOR
+        for j in remaining[passed]:
+            out[samples, columns[j]] = CubicSpline(nodes[rows], table[rows, j])(angle[samples])
+        if passed.any():
+            error_estimate = max(error_estimate, float(error[passed].max()))
+        remaining = remaining[~passed]
+        if not remaining.size:
+            return refined, 0, error_estimate
+    distinct_angles = np.unique(angle[samples])
+    for value in distinct_angles:
+        model.set_pose(*pose(value))
+        at = samples[angle[samples] == value]
+        for j in remaining:
+            out[at, columns[j]] = value_of(columns[j])
+    return refined, remaining.size * distinct_angles.size, error_estimate
 
 # ---------------------------------------------------------------------------------------------
 # Input_data from a recording
