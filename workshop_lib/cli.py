@@ -10,12 +10,12 @@ import argparse
 import importlib
 import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from .data.caches import CACHE_SWITCH, write_atomically
 from .errors import WorkshopError
 from .model.memory import keep_freed_memory
 
@@ -61,7 +61,9 @@ CSV_COLUMNS = (
 )
 
 
-def build_parser():
+def build_parser(with_command_modules: bool = True):
+    """The command line's parser; ``with_command_modules=False`` leaves out the commands of
+    :data:`COMMAND_MODULES` (``run`` alone, without importing the grader, msk and lite)."""
     parser = argparse.ArgumentParser(
         prog="python -m workshop_lib",
         description="wrist-torque workbook: an EMG-driven model of 43 forearm and hand "
@@ -94,11 +96,16 @@ def build_parser():
                           "the first time, then cached): exact analytic stiffness, geometric "
                           "terms included. Without it dL/dθ about flexion comes from a fit "
                           "and the deviation estimate is the active part only")
+    run.add_argument("--no-cache", action="store_true",
+                     help="read the nine files and filter the EMG again instead of using the "
+                          "cache of a dataset seen before (same as WORKSHOP_CACHE=0)")
     run.add_argument("--out", required=True, metavar="FILE",
                      help="output file: .npz (every array) or .csv (time, torques, "
                           "stiffness)")
     run.set_defaults(handler=command_run)
 
+    if not with_command_modules:
+        return parser
     for module_name in COMMAND_MODULES:
         importlib.import_module(module_name).register(subparsers)
     # msk lives in data/, which cannot use the model's EMG envelopes: the check of the cue's
@@ -128,7 +135,12 @@ def command_msk_with_cue_check(args):
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m workshop_lib COMMAND ...``: run one command, return the exit code."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    # `run` is the command people wait for: the other commands' modules (the grader, msk,
+    # lite: ~60 ms of imports) are loaded only when one of them, or the overall --help, is
+    # asked for.
+    command = next((word for word in argv if not word.startswith("-")), None)
+    parser = build_parser(with_command_modules=command != "run")
     args = parser.parse_args(argv)
     # An entry point, so the process's allocator is tuned here, not at import (see memory.py).
     keep_freed_memory()
@@ -151,26 +163,6 @@ def _output_path(path_text):
     if not folder.is_dir():
         raise WorkshopError(f"{path}: output folder {folder} does not exist")
     return path
-
-
-def write_atomically(path, write):
-    """Call ``write(file_object)`` on a temporary file beside ``path``, then rename it over.
-
-    An error or an interruption leaves ``path`` as it was (absent, or the previous file).
-    """
-    path = Path(path)
-    handle = tempfile.NamedTemporaryFile(dir=path.parent or ".", prefix=f".{path.name}.",
-                                         suffix=".tmp", delete=False)
-    try:
-        with handle:
-            write(handle)
-        os.replace(handle.name, path)
-    except BaseException:
-        try:
-            os.unlink(handle.name)
-        except FileNotFoundError:
-            pass
-        raise
 
 
 def results_arrays(results):
@@ -214,6 +206,8 @@ def command_run(args):
     from .model import get_model_functions, simulate
 
     out = _output_path(args.out)
+    if args.no_cache:         # for this process: the dataset and the EMG envelopes' caches
+        os.environ[CACHE_SWITCH] = "0"
     started = time.perf_counter()
     dataset = load_dataset(args.data)
     functions = get_model_functions(args.model)

@@ -17,6 +17,8 @@ import os
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 #: The folder under the user's cache folder that holds every cache of the workbook.
 CACHE_FOLDER_NAME = "wrist-torque-workbook"
 #: The environment variable that turns the caches off ("0", "no", "off", "false").
@@ -49,27 +51,72 @@ def content_key(paths=(), *extra) -> str:
     return digest.hexdigest()[:24]
 
 
-def write_atomically(path, write) -> bool:
-    """Call ``write(file_object)`` on a temporary file beside ``path``, then rename it there.
+def write_atomically(path, write) -> None:
+    """Call ``write(file_object)`` on a temporary file beside ``path``, then rename it over.
 
-    Returns False (and leaves nothing behind) when the folder cannot be written: a cache that
-    cannot be kept is not an error, the caller has its result anyway.
+    An error or an interruption leaves ``path`` as it was (absent, or the previous file) and
+    no temporary file behind; the error is raised.
     """
     path = Path(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        handle = tempfile.NamedTemporaryFile("wb", dir=path.parent, prefix=f".{path.name}.",
-                                             suffix=".tmp", delete=False)
-    except OSError:
-        return False
+    handle = tempfile.NamedTemporaryFile("wb", dir=path.parent, prefix=f".{path.name}.",
+                                         suffix=".tmp", delete=False)
     try:
         with handle:
             write(handle)
         os.replace(handle.name, path)
-        return True
-    except OSError:
-        Path(handle.name).unlink(missing_ok=True)
-        return False
     except BaseException:
         Path(handle.name).unlink(missing_ok=True)
         raise
+
+
+def keep_in_cache(path, write) -> bool:
+    """:func:`write_atomically` into a cache folder (created), or False when it cannot be
+    written (a read-only or full disk): a cache that cannot be kept is not an error, the
+    caller has its result anyway."""
+    try:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        write_atomically(path, write)
+    except OSError:
+        return False
+    return True
+
+
+def read_cached_arrays(path) -> dict | None:
+    """The arrays of a cache entry (.npz), or None when it is absent or unreadable (a
+    truncated or foreign file is a miss, never an error: the entry is simply made again)."""
+    import zipfile
+
+    try:
+        with np.load(path, allow_pickle=False) as stored:
+            return {name: stored[name] for name in stored.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile):
+        return None
+
+
+def keep_arrays(path, arrays: dict) -> bool:
+    """Store ``arrays`` as an uncompressed .npz cache entry (see :func:`keep_in_cache`)."""
+    return keep_in_cache(path, lambda handle: np.savez(handle, **arrays))
+
+
+def source_stamp(*files) -> bytes:
+    """The bytes of the workbook's own source files that compute a cached value: any edit of
+    the code makes a new key."""
+    return b"".join(Path(name).read_bytes() for name in files)
+
+
+def library_stamp(*packages) -> str:
+    """Which version of each installed package is there, cheaply: the path, size and
+    modification time of its ``__init__.py`` (an upgrade rewrites it). importlib.metadata
+    would take about 90 ms; ``find_spec`` of a top-level package imports nothing."""
+    from importlib.util import find_spec
+
+    parts = []
+    for package in packages:
+        spec = find_spec(package)
+        origin = spec.origin if spec is not None else None
+        if origin is None:
+            parts.append(f"{package}:absent")
+            continue
+        status = os.stat(origin)
+        parts.append(f"{package}:{origin}:{status.st_size}:{status.st_mtime_ns}")
+    return ";".join(parts)

@@ -13,12 +13,14 @@ from __future__ import annotations
 
 import os
 import warnings
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import DataError
+from .caches import caches_enabled
+from .dataset import Dataset
+from .dataset_cache import cached_dataset, dataset_key, keep_dataset
 from .demo import DEMO_NOTE, demo_data_dir
 from .formats import (
     ALL_MUSCLES,
@@ -30,76 +32,6 @@ from .formats import (
     N_MUSCLES,
     REQUIRED_FILES,
 )
-
-
-@dataclass(frozen=True)
-class Dataset:
-    """One subject's validated inputs, as named arrays (N samples, 43 muscles, 12 channels).
-
-    Attributes
-    ----------
-    muscles : tuple of str
-        Muscle names, in the column order of every N x 43 array.
-    F0M, l0M, lsT : ndarray, shape (43,)
-        Maximal isometric force (N), optimal fibre length (m), tendon slack length (m).
-    time : ndarray, shape (N,)
-        Sample times (s), strictly increasing.
-    lMT, L_flex, L_dev : ndarray, shape (N, 43)
-        Muscle-tendon lengths (m); moment arms (m) about wrist flexion (+)/extension (-) and
-        about deviation, + ulnar deviation (adduction) / - radial deviation (abduction).
-    emg_raw : ndarray, shape (N, 12)
-        Raw EMG of the task, one column per armband channel.
-    mvc_flexion_raw, mvc_extension_raw : ndarray, shape (M, 12)
-        Raw EMG of the flexion and extension maximal voluntary contractions.
-    labels : ndarray, shape (K, 2)
-        The cues the subject followed (column 0 deviation, column 1 flexion), in % of range.
-    angle_convention : str
-        How the cue became the wrist angle behind lMT and the moment arms: "cue" (the
-        workshop's files), or what ``msk --angle`` recorded in ``msk_provenance.json``.
-    source : str
-        Where the data was read from.
-    """
-
-    muscles: tuple
-    F0M: np.ndarray
-    l0M: np.ndarray
-    lsT: np.ndarray
-    time: np.ndarray
-    lMT: np.ndarray
-    L_flex: np.ndarray
-    L_dev: np.ndarray
-    emg_raw: np.ndarray
-    mvc_flexion_raw: np.ndarray
-    mvc_extension_raw: np.ndarray
-    labels: np.ndarray
-    source: str = ""
-    angle_convention: str = "cue"
-    notes: tuple = field(default=())
-    #: Quantities derived from the data alone (EMG envelopes, geometry), computed once by
-    #: the pipeline and reused by every later run on this dataset (sliders, checks, grading).
-    derived: dict = field(default_factory=dict, compare=False, repr=False)
-
-    @property
-    def n_samples(self):
-        return self.time.shape[0]
-
-    @property
-    def dt(self):
-        """Time steps between consecutive samples (s), shape (N-1,)."""
-        return np.diff(self.time)
-
-    @property
-    def sampling_rate_hz(self):
-        """Sampling rate (Hz) derived from ``time`` (the EMG shares the time base)."""
-        return 1.0 / float(np.median(np.diff(self.time)))
-
-    def muscle_index(self, name):
-        """Column of muscle ``name`` in the N x 43 arrays."""
-        try:
-            return self.muscles.index(name)
-        except ValueError:
-            raise KeyError(f"no muscle named {name!r} in this dataset") from None
-
 
 #: The project's own Input_data folder (beside workshop_lib/), for notebooks run from notebooks/.
 PROJECT_DATA_DIR = Path(__file__).resolve().parents[2] / DEFAULT_DATA_DIR
@@ -120,7 +52,8 @@ def resolve_data_dir(path: str | os.PathLike | None = None) -> Path:
     return local if local.is_dir() else PROJECT_DATA_DIR
 
 
-def load_dataset(path: str | os.PathLike | None = None) -> Dataset:
+def load_dataset(path: str | os.PathLike | None = None, *,
+                 cache: bool | None = None) -> Dataset:
     """Load and validate the nine workshop files from a data folder.
 
     Parameters
@@ -130,6 +63,9 @@ def load_dataset(path: str | os.PathLike | None = None) -> Dataset:
         given and that Input_data/ holds none of the nine files, the synthetic demo subject
         (workshop_lib.demo) is loaded instead, from its cached files and through this same
         code; that is said once per process on stderr and recorded in ``Dataset.notes``.
+    cache : bool, optional
+        Use the dataset cache (:mod:`workshop_lib.data.dataset_cache`): a folder whose files
+        were read before loads from one .npz. Default: on unless ``WORKSHOP_CACHE=0``.
 
     Returns
     -------
@@ -143,11 +79,21 @@ def load_dataset(path: str | os.PathLike | None = None) -> Dataset:
     """
     folder = resolve_data_dir(path)
     if path is None and not os.environ.get(DATA_ENV_VAR) and not _holds_any_input_file(folder):
-        return _load_demo_dataset()
+        return _load_demo_dataset(cache)
     if not folder.is_dir():
         raise DataError(f"{folder}: data folder not found (expected a folder holding "
                         f"{', '.join(REQUIRED_FILES)})")
+    key = dataset_key(folder) if (caches_enabled() if cache is None else cache) else None
+    dataset = cached_dataset(folder, key) if key else None
+    if dataset is None:
+        dataset = _read_dataset(folder)
+        if key:
+            keep_dataset(dataset, key)
+    return dataset
 
+
+def _read_dataset(folder: Path) -> Dataset:
+    """Parse and validate the nine files of ``folder`` (the readers below)."""
     muscles = _read_muscle_list(folder / "Muscle_list.mat")
     properties = _read_v5_array(folder / "Muscle_properties.mat", "Muscle_properties")
     _expect_shape(folder / "Muscle_properties.mat", "Muscle_properties", properties,
@@ -228,14 +174,14 @@ def _holds_any_input_file(folder):
     return folder.is_dir() and any((folder / name).exists() for name in REQUIRED_FILES)
 
 
-def _load_demo_dataset():
+def _load_demo_dataset(cache):
     """The demo subject's files (generated once, cached), read by load_dataset itself."""
     import dataclasses
     import sys
 
 
     global _demo_announced
-    dataset = load_dataset(demo_data_dir())
+    dataset = load_dataset(demo_data_dir(), cache=cache)
     if not _demo_announced:
         _demo_announced = True
         print(DEMO_NOTE, file=sys.stderr)

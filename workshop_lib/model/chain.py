@@ -18,13 +18,13 @@ from typing import Callable
 
 import numpy as np
 
+from ..data.dataset import Dataset
 from ..data.formats import EXTENSOR_GROUP, EXTENSOR_MUSCLES, FLEXOR_GROUP, FLEXOR_MUSCLES
-from ..data.kinematics import apply_convention, flexion_angle_from_cue
-from ..data.reading import Dataset
+from ..data.kinematics import apply_convention
 from ..errors import WorkshopError
 from . import stiffness as stiff
-from .emg import representative_emg
 from .functions import ModelFunctions, call_exercise, exercise_error
+from .signal_cache import emg_and_cue_angle
 from .student_code import describe_exception
 
 #: Active state of both groups at t = 0 (dimensionless).
@@ -175,16 +175,15 @@ def dataset_geometry(dataset):
         L_flex = floor_moment_arms(dataset.L_flex)
         L_dev = floor_moment_arms(dataset.L_dev)
         # The angle behind the dataset's geometry: the cue, under msk's --angle convention.
-        wrist_angle = apply_convention(
-            flexion_angle_from_cue(dataset.labels, dataset.n_samples),
-            dataset.angle_convention)
+        emg, cue_angle = emg_and_cue_angle(dataset)
+        wrist_angle = apply_convention(cue_angle, dataset.angle_convention)
         # Columns of the muscles that receive an EMG activation (flexors and extensors).
         driven = np.array([column for column, name in enumerate(dataset.muscles)
                            if name in FLEXOR_MUSCLES or name in EXTENSOR_MUSCLES])
         dL_flex = (None if wrist_angle is None
                    else stiff.moment_arm_slope(L_flex[:, driven], wrist_angle))
         cache.update(
-            emg=representative_emg(dataset), L_flex=L_flex, L_dev=L_dev,
+            emg=emg, L_flex=L_flex, L_dev=L_dev,
             wrist_angle=wrist_angle, driven=driven, L_flex_driven=L_flex[:, driven],
             L_dev_driven=L_dev[:, driven], dL_flex_dtheta_driven=dL_flex,
         )

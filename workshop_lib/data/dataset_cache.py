@@ -1,0 +1,88 @@
+"""The parsed dataset, kept once per content: loading a dataset seen before reads one .npz
+instead of parsing nine MAT files (and imports neither scipy.io, h5py nor mat-io).
+
+An entry's key is a digest of the nine files' names and bytes (and of ``msk_provenance.json``
+when it is there), of the source of the code that parses them and of the installed readers'
+versions (:func:`workshop_lib.data.caches.library_stamp`): editing one byte of one file, the
+reader or a library makes a new key, so a stale entry is never read. Entries live in the
+user's cache folder (``datasets``, see :mod:`workshop_lib.data.caches`), are written
+atomically, and are skipped with ``WORKSHOP_CACHE=0`` or ``load_dataset(..., cache=False)``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .caches import (
+    content_key,
+    keep_arrays,
+    library_stamp,
+    read_cached_arrays,
+    source_stamp,
+    user_cache_dir,
+)
+from .dataset import Dataset
+from .formats import REQUIRED_FILES
+
+#: Bumped when an entry's layout changes (the code's own edits change the key anyway).
+CACHE_VERSION = "dataset-1"
+#: The file beside the data that ``msk`` writes; it sets the dataset's angle convention.
+PROVENANCE_FILE = "msk_provenance.json"
+#: The numeric fields of a Dataset, stored as they are.
+ARRAY_FIELDS = ("F0M", "l0M", "lsT", "time", "lMT", "L_flex", "L_dev", "emg_raw",
+                "mvc_flexion_raw", "mvc_extension_raw")
+
+
+def cache_root() -> Path:
+    """The datasets' cache folder (see :mod:`workshop_lib.data.caches`)."""
+    return user_cache_dir("datasets")
+
+
+#: The source files (beside this one) whose code turns the files into a Dataset.
+READER_SOURCES = tuple(Path(__file__).with_name(name) for name in
+                       ("reading.py", "dataset.py", "formats.py", "kinematics.py"))
+
+
+def dataset_key(folder) -> str | None:
+    """The cache key of the data in ``folder``, or None when a required file is missing
+    (the reader then says which, in its own words)."""
+    folder = Path(folder)
+    files = [folder / name for name in REQUIRED_FILES]
+    if not all(path.is_file() for path in files):
+        return None
+    provenance = folder / PROVENANCE_FILE
+    if provenance.is_file():
+        files.append(provenance)
+    try:
+        return content_key(files, CACHE_VERSION, source_stamp(*READER_SOURCES),
+                           library_stamp("numpy", "scipy", "h5py", "matio"))
+    except OSError:           # unreadable now: the reader will say so
+        return None
+
+
+def _entry(key):
+    return cache_root() / f"{key}.npz"
+
+
+def cached_dataset(folder, key) -> Dataset | None:
+    """The Dataset of entry ``key`` with ``source`` set to ``folder``, or None on a miss."""
+    stored = read_cached_arrays(_entry(key))
+    if stored is None or not all(name in stored for name in ARRAY_FIELDS):
+        return None
+    labels = stored.get("labels") if bool(stored.get("has_labels", False)) else None
+    return Dataset(muscles=tuple(str(name) for name in stored["muscles"]),
+                   labels=labels, source=str(folder),
+                   angle_convention=str(stored["angle_convention"]),
+                   **{name: stored[name] for name in ARRAY_FIELDS})
+
+
+def keep_dataset(dataset: Dataset, key: str) -> bool:
+    """Store ``dataset`` as entry ``key``; False when the cache folder cannot be written."""
+    arrays = {name: getattr(dataset, name) for name in ARRAY_FIELDS}
+    arrays.update(muscles=np.array(dataset.muscles), angle_convention=dataset.angle_convention,
+                  has_labels=dataset.labels is not None)
+    if dataset.labels is not None:
+        arrays["labels"] = dataset.labels
+    return keep_arrays(_entry(key), arrays)
