@@ -99,7 +99,9 @@ def command_grade(args: argparse.Namespace) -> int:
     except WorkshopError as error:
         raise GradingError(f"grading needs the instructor's copy with solutions/: {error}") \
             from None
-    dataset = load_dataset(args.data)
+    # Grades come from the files themselves, never from a cache entry a process of the
+    # same user could have written: the parse costs about a second, once per class.
+    dataset = load_dataset(args.data, cache=False)
     project = Path(__file__).resolve().parents[2]
     grader = ClassGrader(dataset, solution, args.timeout, args.memory,
                          forbidden_roots=[project, submissions_dir, out],
