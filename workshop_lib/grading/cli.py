@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
 
+from ..data.caches import CACHE_SWITCH
 from .grader import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT_S
 from .hidden import GradingError
 from .statuses import STATUSES
@@ -99,9 +101,11 @@ def command_grade(args: argparse.Namespace) -> int:
     except WorkshopError as error:
         raise GradingError(f"grading needs the instructor's copy with solutions/: {error}") \
             from None
-    # Grades come from the files themselves, never from a cache entry a process of the
-    # same user could have written: the parse costs about a second, once per class.
-    dataset = load_dataset(args.data, cache=False)
+    # Grades come from the files themselves, never from a cache entry (the dataset's or the
+    # EMG envelopes') that another process of the same user could have written: parsing
+    # and filtering again cost about a second, once per class.
+    os.environ[CACHE_SWITCH] = "0"
+    dataset = load_dataset(args.data)
     project = Path(__file__).resolve().parents[2]
     grader = ClassGrader(dataset, solution, args.timeout, args.memory,
                          forbidden_roots=[project, submissions_dir, out],
