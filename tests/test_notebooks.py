@@ -78,15 +78,17 @@ def test_committed_clean_with_only_checked_outputs(name):
 
 @pytest.mark.parametrize("name", sorted(NOTEBOOKS))
 def test_structure_follows_the_workshop(name):
-    """No autoreload, setup second, the equation, the exercise with a link to the student's
+    """No autoreload, setup first, the equation, the exercise with a link to the student's
     file, its check, a question."""
     notebook = read(name)
     cells = code_cells(notebook)
     # autoreload prints tracebacks on a syntax error and keeps stale copies: the live model
     # reads exercises.py at every use instead.
     assert not any("autoreload" in cell.source for cell in cells)
-    assert "%matplotlib inline" in cells[0].source
-    assert "dataset, model = setup()" in cells[1].source
+    # The first cell is the imports and setup(): no %matplotlib (it imports pyplot, half a
+    # second); the first figure switches the inline display on (teaching/plots.py).
+    assert not any("%matplotlib" in cell.source for cell in cells)
+    assert "dataset, model = setup()" in cells[0].source
     links = "(../workshop_lib/exercises.py)"
     markdown = "\n".join(cell.source for cell in notebook.cells if cell.cell_type == "markdown")
     if name != "00_introduction.ipynb":
@@ -139,7 +141,7 @@ def test_student_mode_stops_at_the_first_exercise(name):
     _, stop_at = NOTEBOOKS[name]
     notebook, error = run_with_nbclient(name, {"WORKSHOP_MODEL": "student", **KERNEL_ENV})
     cells = code_cells(notebook)
-    setup_output = "".join(output.get("text", "") for output in cells[1].outputs)
+    setup_output = "".join(output.get("text", "") for output in cells[0].outputs)
     assert "model: student" in setup_output and "data: " in setup_output
     if stop_at is None:
         assert error is None, f"{name} failed in student mode: {error}"

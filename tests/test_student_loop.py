@@ -127,7 +127,7 @@ def test_in_a_kernel_out_of_order_cells_and_edits_never_show_a_traceback(dataset
         Path(workshop_lib.__file__).with_name("exercises.py").write_text({text!r})
         """)
     cells = _run_cells(workbook, [
-            "%matplotlib inline\nfrom workshop_lib.teaching.notebook import run, setup\n"
+            "from workshop_lib.teaching.notebook import run, setup\n"
             "from workshop_lib.checks import check\ndataset, model = setup()\n"
             "import workshop_lib\nprint('package:', workshop_lib.__file__)",
             'results = run(dataset, model, until="fibre_length")',      # the stub

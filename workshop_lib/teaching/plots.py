@@ -8,15 +8,16 @@ introduction, the pipeline diagram and one summary figure of the whole chain for
 Figures are built with :class:`matplotlib.figure.Figure`, not pyplot: a notebook shows the
 figure a cell returns exactly once (the inline backend's formatter), nothing piles up in
 pyplot's figure list across slider moves, and the same code renders headless with Agg.
+matplotlib is imported at the first figure, not with this module (it costs 0.3-0.7 s, most of
+a notebook's first cell), and the inline display is switched on then (:func:`blank_figure`).
 Muscles are addressed by name; colours: flexors blue, extensors red, intrinsic grey.
 """
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
-from matplotlib.figure import Figure
-from matplotlib.lines import Line2D
-from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
 
 from ..data.formats import EXTENSOR_GROUP, FLEXOR_GROUP, muscle_group
 from ..model.emg import EXTENSOR_CHANNELS, FLEXOR_CHANNELS, envelope
@@ -28,14 +29,38 @@ LENGTH_MUSCLE = "EDCL"
 FORCE_MUSCLE = "EDM"
 
 
+def _show_figures_inline():
+    """In a Jupyter kernel, show the Figures a cell returns inline, as ``%matplotlib inline``
+    would: once, and only when nobody chose a backend (a ``%matplotlib`` magic imports
+    pyplot, so a student's ``%matplotlib widget`` is kept)."""
+    if "matplotlib.pyplot" in sys.modules or "IPython" not in sys.modules:
+        return
+    from IPython import get_ipython
+
+    shell = get_ipython()
+    # Any kernel's shell (ipykernel's, JupyterLite's); not the terminal's, which has no inline.
+    if shell is not None and type(shell).__name__ != "TerminalInteractiveShell":
+        shell.run_line_magic("matplotlib", "inline")
+
+
+def blank_figure(size):
+    """An empty pyplot-free Figure of ``size`` (inches), constrained layout."""
+    from matplotlib.figure import Figure
+
+    _show_figures_inline()
+    return Figure(figsize=size, layout="constrained")
+
+
 def new_figure(rows=1, cols=1, width=9.0, height=3.2, sharex=False, **subplot_kw):
     """A pyplot-free figure with a grid of axes (height in inches per row)."""
-    figure = Figure(figsize=(width, height * rows), layout="constrained")
+    figure = blank_figure((width, height * rows))
     axes = figure.subplots(rows, cols, sharex=sharex, squeeze=False, subplot_kw=subplot_kw)
     return figure, axes
 
 
 def _group_legend(axis, groups=("flexor", "extensor"), **kwargs):
+    from matplotlib.lines import Line2D
+
     handles = [Line2D([], [], color=GROUP_COLOURS[g], label=f"{g}s") for g in groups]
     axis.legend(handles=handles, **kwargs)
 
@@ -72,19 +97,23 @@ class _Diagram:
     width, height = 0.9, 0.62
 
     def __init__(self, size, xlim, ylim):
-        self.figure = Figure(figsize=size, layout="constrained")
+        self.figure = blank_figure(size)
         self.axis = self.figure.add_subplot()
         self.axis.set_xlim(*xlim)
         self.axis.set_ylim(*ylim)
         self.axis.axis("off")
 
     def box(self, x, y, text, kind):
+        from matplotlib.patches import FancyBboxPatch
+
         self.axis.add_patch(FancyBboxPatch(
             (x - self.width / 2, y - self.height / 2), self.width, self.height,
             boxstyle="round,pad=0.03", facecolor=_BOX_COLOURS[kind], edgecolor="0.3"))
         self.axis.text(x, y, text, ha="center", va="center", fontsize=7.5)
 
     def arrow(self, start, end):
+        from matplotlib.patches import FancyArrowPatch
+
         self.axis.add_patch(FancyArrowPatch(start, end, arrowstyle="-|>", mutation_scale=12,
                                             color="0.25", shrinkA=0, shrinkB=0))
 
@@ -98,6 +127,8 @@ class _Diagram:
         return xs
 
     def legend(self, entries):
+        from matplotlib.patches import FancyBboxPatch
+
         handles = [FancyBboxPatch((0, 0), 1, 1, facecolor=_BOX_COLOURS[kind], edgecolor="0.3",
                                   label=label) for label, kind in entries]
         self.axis.legend(handles=handles, loc="upper right", fontsize=8, frameon=False)
