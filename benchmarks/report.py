@@ -31,7 +31,8 @@ NOT_BENCHMARKS = {"_common.py", Path(__file__).name}
 #: The benchmarks the issues ask for (loading and pipeline, slider callback, slider latency in
 #: the browser, grading per submission, msk per recording): a full report says so when one of
 #: them is absent.
-EXPECTED_BENCHMARKS = ("pipeline.py", "sliders.py", "slider_latency.py", "grading.py", "msk.py")
+EXPECTED_BENCHMARKS = ("pipeline.py", "sliders.py", "slider_latency.py", "grading.py", "msk.py",
+                       "startup.py")
 #: Exit status of a benchmark that cannot run here and says why on stderr (no browser, no
 #: Pyodide folder): reported as not run, like a missing package. The same number as
 #: benchmarks/_common.py's NOT_RUN_EXIT (imported there by the scripts, not here: report.py

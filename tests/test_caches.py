@@ -161,7 +161,7 @@ def test_two_processes_writing_the_same_entry_at_once(cache_home, data_copy):
     assert len(digests) == 1
     for kind in ("datasets", "signals"):
         names = [path.name for path in entries(cache_home, kind)]
-        assert len(names) == 1 and names[0].endswith(".npz"), names   # no .tmp left
+        assert len(names) == 1 and names[0].endswith(caches.ARRAYS_SUFFIX), names   # no .tmp left
     # ...and the entry they left is the dataset, read back.
     assert_same_dataset(load_dataset(data_copy, cache=False), load_dataset(data_copy))
 

@@ -1,4 +1,4 @@
-"""The parsed dataset, kept once per content: loading a dataset seen before reads one .npz
+"""The parsed dataset, kept once per content: loading a dataset seen before reads one file
 instead of parsing nine MAT files (and imports neither scipy.io, h5py nor mat-io).
 
 An entry's key is a digest of the nine files' names and bytes (and of ``msk_provenance.json``
@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .caches import (
+    ARRAYS_SUFFIX,
     content_key,
     keep_arrays,
     library_stamp,
@@ -63,7 +64,7 @@ def dataset_key(folder) -> str | None:
 
 
 def _entry(key):
-    return cache_root() / f"{key}.npz"
+    return cache_root() / f"{key}{ARRAYS_SUFFIX}"
 
 
 def cached_dataset(folder, key) -> Dataset | None:

@@ -65,7 +65,7 @@ def load_dataset(path: str | os.PathLike | None = None, *,
         code; that is said once per process on stderr and recorded in ``Dataset.notes``.
     cache : bool, optional
         Use the dataset cache (:mod:`workshop_lib.data.dataset_cache`): a folder whose files
-        were read before loads from one .npz. Default: on unless ``WORKSHOP_CACHE=0``.
+        were read before loads from one file. Default: on unless ``WORKSHOP_CACHE=0``.
 
     Returns
     -------

@@ -3,7 +3,7 @@ normalised EMG envelopes (:func:`workshop_lib.model.emg.representative_emg`) and
 angle resampled from the cue (:func:`workshop_lib.data.kinematics.flexion_angle_from_cue`).
 
 Computing them costs the import of scipy.signal (about 0.7 s) plus ~10 ms; reading them back
-costs one small .npz. The key is a digest of the very arrays they are computed from (the raw
+costs one small file. The key is a digest of the very arrays they are computed from (the raw
 EMG of the task and of both MVCs, the time base, the cue), of the source of the code that
 computes them and of numpy's and scipy's versions, so a dataset changed in memory, an edited
 filter or an upgraded scipy makes a new key: a stale entry is never read. Entries live in the
@@ -19,6 +19,7 @@ import numpy as np
 
 from ..data import kinematics
 from ..data.caches import (
+    ARRAYS_SUFFIX,
     caches_enabled,
     content_key,
     keep_arrays,
@@ -55,7 +56,7 @@ def signals_key(dataset: Dataset) -> str:
 
 def emg_and_cue_angle(dataset: Dataset) -> tuple[np.ndarray, np.ndarray | None]:
     """(normalised envelopes (N, 2), flexion angle from the cue (N,) rad or None)."""
-    path = cache_root() / f"{signals_key(dataset)}.npz" if caches_enabled() else None
+    path = cache_root() / f"{signals_key(dataset)}{ARRAYS_SUFFIX}" if caches_enabled() else None
     stored = read_cached_arrays(path) if path is not None else None
     if stored is not None and "emg" in stored:
         return stored["emg"], stored.get("cue_angle")
