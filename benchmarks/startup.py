@@ -150,8 +150,10 @@ def main():
     figures = [
         _spread("whole process: python -c 'import numpy' (the machine's floor)", floor, "s"),
         _spread("whole process: run --matlab-compatible --out x.npz (caches warm)", warm, "s",
-                target=0.5, note=f"{statistics.median(warm) / statistics.median(floor):.1f}x "
-                f"the numpy floor"),
+                target=0.5, note=f"beside a bare python -c 'import numpy': "
+                f"{statistics.median(floor):.2f} s, so {statistics.median(warm):.2f} s is "
+                f"{statistics.median(warm) / statistics.median(floor):.1f}x the machine's "
+                f"floor"),
         _spread("whole process: run ... --no-cache (a dataset's first run)", cold, "s"),
         _spread("import workshop_lib (in a fresh process)",
                 _timed_in_process("import workshop_lib", environment, runs), "s", target=0.15),
