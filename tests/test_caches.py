@@ -207,3 +207,19 @@ def test_a_hit_imports_no_reader_and_no_filter(cache_home, data_copy):
                                env={**os.environ, "XDG_CACHE_HOME": str(cache_home)})
     assert completed.returncode == 0, completed.stderr
     assert completed.stdout.strip() == ""
+
+
+def test_the_least_recently_used_entries_are_removed(cache_home, monkeypatch):
+    monkeypatch.setattr(caches, "MAX_ENTRIES", 3)
+    folder = cache_home / "entries"
+
+    def entry(index):
+        return folder / f"{index}{caches.ARRAYS_SUFFIX}"
+
+    for index in range(3):                    # three old entries, used 1970-01-01 00:00:0i
+        assert caches.keep_arrays(entry(index), {"value": np.arange(index + 1)})
+        os.utime(entry(index), ns=(index * 10**9,) * 2)
+    assert caches.read_cached_arrays(entry(0))["value"].tolist() == [0]   # 0: used now
+    for index in (3, 4):                      # each new entry pushes out the oldest
+        assert caches.keep_arrays(entry(index), {"value": np.arange(index + 1)})
+    assert sorted(path.stem for path in folder.iterdir()) == ["0", "3", "4"]

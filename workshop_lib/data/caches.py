@@ -69,16 +69,44 @@ def write_atomically(path, write) -> None:
         raise
 
 
+#: Entries kept per cache folder: the least recently used beyond these are removed when a new
+#: one is written (a dataset's entry is 11 MB; notebook 07 rebuilds a team's recordings).
+MAX_ENTRIES = 24
+
+
 def keep_in_cache(path, write) -> bool:
     """:func:`write_atomically` into a cache folder (created), or False when it cannot be
     written (a read-only or full disk): a cache that cannot be kept is not an error, the
-    caller has its result anyway."""
+    caller has its result anyway. The folder keeps its :data:`MAX_ENTRIES` most recently
+    used entries."""
+    path = Path(path)
     try:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        path.parent.mkdir(parents=True, exist_ok=True)
         write_atomically(path, write)
     except OSError:
         return False
+    _remove_least_recently_used(path.parent, path.suffix)
     return True
+
+
+def mark_used(path) -> None:
+    """Note that an entry was just read (its modification time), for the pruning."""
+    try:
+        os.utime(path)
+    except OSError:                  # a read-only cache: nothing is pruned there either
+        pass
+
+
+def _remove_least_recently_used(folder, suffix):
+    try:
+        entries = [(entry.stat().st_mtime_ns, entry) for entry in folder.iterdir()
+                   if entry.suffix == suffix and not entry.name.startswith(".")]
+    except OSError:
+        return
+    for _, entry in sorted(entries, reverse=True)[MAX_ENTRIES:]:
+        # Another process may have removed it first, or be reading it: a reader that
+        # loses its entry simply computes it again.
+        entry.unlink(missing_ok=True)
 
 
 #: The suffix of an entry of named arrays (:func:`keep_arrays`).
@@ -110,7 +138,8 @@ def read_cached_arrays(path) -> dict | None:
             arrays = {str(name): np.load(handle, allow_pickle=False) for name in names}
             if handle.read(1):                 # more than was written: not our entry
                 return None
-            return arrays
+        mark_used(path)
+        return arrays
     except (OSError, ValueError, EOFError, TypeError):
         return None
 
