@@ -30,8 +30,11 @@ from .hidden import GradingError
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = "workshop_lib"
-#: Files copied as they are, relative to the project root.
+#: Files copied as they are, relative to the project root (pyproject.toml with its package
+#: list narrowed: :func:`_narrow_packages`).
 COPIED_FILES = ("pyproject.toml", ".gitignore", "Input_data/README.md")
+#: The packages a non-editable install of the release holds (``pip install DIR``).
+RELEASED_PACKAGES = f'include = ["{PACKAGE}*"]'
 #: The student README and requirements (what the notebooks need, none of the instructor's
 #: test tools), templates beside this module.
 STUDENT_README = Path(__file__).resolve().parent / "README_students.md"
@@ -123,6 +126,17 @@ def _drop_instructor_commands(cli_path):
                         encoding="utf-8")
 
 
+def _narrow_packages(pyproject_path):
+    """The release's pyproject.toml packages workshop_lib alone (never solutions/)."""
+    text = pyproject_path.read_text(encoding="utf-8")
+    narrowed, count = re.subn(r"^include\s*=\s*\[[^\]]*\]", RELEASED_PACKAGES, text,
+                              flags=re.M)
+    if count != 1:
+        raise GradingError(f"{pyproject_path.name}: expected one `include = [...]` line in "
+                           f"[tool.setuptools.packages.find], found {count}: not releasing")
+    pyproject_path.write_text(narrowed, encoding="utf-8")
+
+
 def _check_stubs(exercises_path):
     """Each exercise function of the bundled exercises.py must still raise NotImplementedError."""
     tree = ast.parse(exercises_path.read_text(encoding="utf-8"))
@@ -185,6 +199,7 @@ def build_release(out, data_dir=None, project_root=None):
             if (root / relative).is_file():
                 (bundle / relative).parent.mkdir(parents=True, exist_ok=True)
                 shutil.copyfile(root / relative, bundle / relative)
+        _narrow_packages(bundle / "pyproject.toml")
         shutil.copyfile(STUDENT_README, bundle / "README.md")
         shutil.copyfile(STUDENT_REQUIREMENTS, bundle / "requirements.txt")
         with open(bundle / ".gitignore", "a", encoding="utf-8") as handle:
