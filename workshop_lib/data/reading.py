@@ -30,6 +30,7 @@ from .formats import (
     N_MUSCLES,
     REQUIRED_FILES,
 )
+from .places import project_dir
 
 
 @dataclass(frozen=True)
@@ -109,7 +110,8 @@ def resolve_data_dir(path: str | os.PathLike | None = None) -> Path:
     """Return the folder to read: ``path``, else $WORKSHOP_DATA, else ./Input_data.
 
     When the current directory has no Input_data/ (a notebook runs in notebooks/), the
-    project's own Input_data/ beside workshop_lib/ is used.
+    Input_data/ of the project folder it works in (:func:`.places.project_dir`), else the one
+    beside the imported workshop_lib/, is used.
     """
     if path is not None:
         return Path(path)
@@ -117,7 +119,9 @@ def resolve_data_dir(path: str | os.PathLike | None = None) -> Path:
     if env:
         return Path(env)
     local = Path(DEFAULT_DATA_DIR)
-    return local if local.is_dir() else PROJECT_DATA_DIR
+    project = project_dir()
+    return local if local.is_dir() else (
+        project / DEFAULT_DATA_DIR if project is not None else PROJECT_DATA_DIR)
 
 
 def load_dataset(path: str | os.PathLike | None = None) -> Dataset:

@@ -7,6 +7,12 @@ The student's functions are *live* (:class:`StudentModel`): every access reads
 changed), so a check, a run, a plot or a slider never uses a stale copy, and nothing needs
 ``%autoreload`` or a restarted kernel.
 
+Which ``exercises.py`` is the student's: the one of the project folder the kernel works in
+(:func:`workshop_lib.data.places.student_exercises_path`), not necessarily the imported
+package's. On a shared install (a JupyterHub) the package is the student release installed
+read-only into site-packages and each student edits the copy of the release in their home:
+their notebooks run in that copy's ``notebooks/``, so their own file counts.
+
 Everything downstream (pipeline, checks, notebooks, grader, CLI) takes a :class:`ModelFunctions`,
 so one code path serves whichever implementation is plugged in.
 """
@@ -24,6 +30,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ..data.places import student_exercises_path
 from ..errors import ExerciseError
 from .student_code import STUDENT_FILE, CallTimeout, describe_exception, not_implemented_message
 
@@ -86,7 +93,8 @@ def functions_from_module(module, origin=None):
     return ModelFunctions(origin=origin or module.__name__, **found)
 
 
-#: The student's file on disk (the release ships it at the same place).
+#: The imported package's own exercises.py (the student's file in an editable install; on a
+#: shared install the stub, and the student's file is found from the working folder).
 STUDENT_PATH = Path(__file__).resolve().parents[1] / "exercises.py"
 
 
@@ -102,28 +110,31 @@ class StudentModel:
 
     origin = STUDENT_FILE
 
-    def __init__(self, path: str | os.PathLike = STUDENT_PATH) -> None:
-        self.path = Path(path)
+    def __init__(self, path: str | os.PathLike | None = None) -> None:
+        #: None: found at every access by :func:`student_exercises_path` (the working
+        #: folder's project, so a shared install reads the student's own copy).
+        self._path = Path(path) if path is not None else None
         self._source: bytes | None = None
         self._functions: ModelFunctions | None = None
 
     def snapshot(self) -> ModelFunctions:
         """The four functions of the file as it is now (a frozen ModelFunctions)."""
+        path = self.path
         try:
-            source = self.path.read_bytes()
+            source = path.read_bytes()
         except OSError as error:
             raise ExerciseError(f"{STUDENT_FILE}: cannot be read ({error.strerror or error})"
                                 ) from None
         if source != self._source or self._functions is None:
-            self._functions = self._execute(source)
+            self._functions = self._execute(source, path)
             self._source = source
         return self._functions
 
-    def _execute(self, source: bytes) -> ModelFunctions:
+    def _execute(self, source: bytes, path: Path) -> ModelFunctions:
         import types
 
         try:
-            code = compile(source, str(self.path), "exec")
+            code = compile(source, str(path), "exec")
         except SyntaxError as error:
             line = f" line {error.lineno}" if error.lineno else ""
             raise ExerciseError(f"{STUDENT_FILE} has a syntax error on{line}: {error.msg}"
@@ -131,7 +142,7 @@ class StudentModel:
         except (ValueError, RecursionError, MemoryError) as error:  # null bytes, deep nesting
             raise ExerciseError(f"{STUDENT_FILE} cannot be compiled: {error}") from None
         module = types.ModuleType("workshop_lib.exercises")
-        module.__file__ = str(self.path)
+        module.__file__ = str(path)
         try:
             exec(code, module.__dict__)
         except (KeyboardInterrupt, CallTimeout):
@@ -156,14 +167,20 @@ class StudentModel:
     excitation_from_emg = property(lambda self: self.snapshot().excitation_from_emg)
 
     def __repr__(self) -> str:
-        return f"StudentModel({STUDENT_FILE}, read at every use)"
+        return f"StudentModel({self.path}, read at every use)"
+
+    @property
+    def path(self) -> Path:
+        """The file read: the one given, else the student's (found now)."""
+        return self._path if self._path is not None else student_exercises_path()
 
 
 _STUDENT_MODEL = StudentModel()
 
 
 def student_functions() -> ModelFunctions:
-    """The student's functions from workshop_lib/exercises.py as saved now (a snapshot)."""
+    """The student's functions from their workshop_lib/exercises.py as saved now (a
+    snapshot)."""
     return _STUDENT_MODEL.snapshot()
 
 

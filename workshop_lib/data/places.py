@@ -1,0 +1,54 @@
+"""Where the student's own files are: the project folder a notebook works in, and its
+``workshop_lib/exercises.py``.
+
+Two ways to install the workbook, one rule to find the student's file:
+
+- *One student, one copy* (a laptop): ``pip install -e .`` in the copy; the package imported
+  is the copy itself, so its ``exercises.py`` is the student's.
+- *A class on one shared environment* (a JupyterHub): the student release is installed
+  non-editably (``pip install DIR``) into site-packages, read-only, and each student has their
+  own copy of the release in their home. The package imported is site-packages' copy, whose
+  ``exercises.py`` is the untouched stub; the student's file is the one in their copy.
+
+So the student's file is found from the working folder, not from the imported package:
+``$WORKSHOP_EXERCISES`` when set, else ``workshop_lib/exercises.py`` of the working folder or
+of its parent (a notebook's kernel runs in ``notebooks/``, a command in the project folder),
+else the imported package's own ``exercises.py``. In the instructor's tree and in a student's
+editable copy all three are the same file. Everything else (the checks' baked reference, the
+physics) comes from the imported package, which is the same release.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+#: Environment variable naming the student's exercises.py explicitly (a hub may set it).
+EXERCISES_ENV_VAR = "WORKSHOP_EXERCISES"
+#: The student's file, relative to a project folder.
+EXERCISES_RELATIVE = Path("workshop_lib") / "exercises.py"
+#: The folder that holds the imported package (a project folder, or site-packages).
+PACKAGE_PARENT = Path(__file__).resolve().parents[2]
+
+
+def project_dir(start: str | os.PathLike | None = None) -> Path | None:
+    """The project folder ``start`` (default: the working folder) belongs to: ``start`` or its
+    parent, whichever first holds ``workshop_lib/exercises.py``; None when neither does."""
+    try:
+        here = Path(start) if start is not None else Path.cwd()
+    except OSError:                  # the working folder was removed
+        return None
+    for folder in (here, here.parent):
+        if (folder / EXERCISES_RELATIVE).is_file():
+            return folder.resolve()
+    return None
+
+
+def student_exercises_path() -> Path:
+    """The student's ``exercises.py``: ``$WORKSHOP_EXERCISES``, else the working project
+    folder's, else the imported package's (see the module docstring)."""
+    explicit = os.environ.get(EXERCISES_ENV_VAR)
+    if explicit:
+        return Path(explicit).expanduser()
+    folder = project_dir()
+    return (folder or PACKAGE_PARENT) / EXERCISES_RELATIVE
