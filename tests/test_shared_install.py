@@ -34,8 +34,6 @@ import pytest
 REPO_ROOT = Path(__file__).resolve().parents[1]
 STUDENT = f"wtstudent{os.getpid() % 100000}"
 
-pytestmark = pytest.mark.slow
-
 
 def _others_can_run(path):
     path = Path(path).resolve()
@@ -70,8 +68,8 @@ def _why_not_possible():
 
 
 _REASON = _why_not_possible()
-if _REASON:
-    pytestmark = [pytest.mark.slow, pytest.mark.skip(reason=_REASON)]
+#: The end-to-end tests: slow, and skipped (saying why) where a second user cannot be made.
+shared_install_test = pytest.mark.skipif(_REASON is not None, reason=_REASON or "")
 
 
 #: Run by the second user with the shared venv's Python, in their copy's notebooks/ folder.
@@ -217,6 +215,8 @@ def shared(data_dir):
         shutil.rmtree(root, ignore_errors=True)
 
 
+@pytest.mark.slow
+@shared_install_test
 def test_the_install_holds_the_student_release_only(shared):
     package, site = shared["package"], shared["site"]
     names = {p.relative_to(site).parts[0] for p in site.iterdir()}
@@ -234,6 +234,8 @@ def test_the_install_holds_the_student_release_only(shared):
     print(f"timings: {shared['timings']}")
 
 
+@pytest.mark.slow
+@shared_install_test
 def test_a_second_user_checks_and_runs_their_own_copy(shared):
     home, package, data = shared["home"], shared["package"], shared["data"]
     before = {**snapshot(package), **snapshot(data)}
@@ -267,6 +269,8 @@ def test_a_second_user_checks_and_runs_their_own_copy(shared):
     print(f"probe {probe_s:.1f} s, notebook 01 {notebook_s:.1f} s")
 
 
+@pytest.mark.slow
+@shared_install_test
 def test_no_data_and_an_unwritable_cache_still_check(shared):
     """Without data the demo subject is cached in the user's XDG cache, never the package;
     where that folder cannot be written either, it is made for the process and not kept (and
@@ -290,3 +294,30 @@ def test_no_data_and_an_unwritable_cache_still_check(shared):
         assert demo.is_dir() is kept, (cache, kept)
     assert list(locked.iterdir()) == []
     assert snapshot(package) == before
+
+
+def test_the_instructor_is_warned_when_students_could_read_the_answers(capsys):
+    from workshop_lib.grading.cli import warn_if_private_folders_are_readable
+
+    # Not pytest's tmp_path: that lies in a mode-700 folder, which already hides everything.
+    tmp_path = Path(tempfile.mkdtemp(prefix="wrist-instructor-", dir="/tmp"))
+    try:
+        _warned_when_readable(tmp_path, warn_if_private_folders_are_readable, capsys)
+    finally:
+        shutil.rmtree(tmp_path)
+
+
+def _warned_when_readable(tmp_path, warn_if_private_folders_are_readable, capsys):
+    project = tmp_path / "course"
+    (project / "solutions").mkdir(parents=True)
+    (project / "tests" / "hidden").mkdir(parents=True)
+    for folder in (tmp_path, project, project / "tests"):
+        os.chmod(folder, 0o755)
+    os.chmod(project / "solutions", 0o755)
+    os.chmod(project / "tests" / "hidden", 0o700)
+    assert warn_if_private_folders_are_readable(project) == [str(project / "solutions")]
+    line = capsys.readouterr().err.strip()
+    assert line.count("\n") == 0 and f"chmod -R go-rwx {project / 'solutions'}" in line
+    os.chmod(project, 0o700)              # a private instructor tree: nothing to say
+    assert warn_if_private_folders_are_readable(project) == []
+    assert capsys.readouterr().err == ""

@@ -11,6 +11,35 @@ from .grader import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT_S
 from .hidden import GradingError
 from .statuses import STATUSES
 
+#: The instructor's secrets, relative to the project: the answers and the hidden checks.
+PRIVATE_FOLDERS = ("solutions", "tests/hidden")
+
+
+def readable_by_others(path: Path) -> bool:
+    """True when a user other than the owner (and not in its group) can read a file in
+    ``path``: every folder above it lets others through and ``path`` lets them list or enter
+    it (a file inside that others may read is then open to them by name)."""
+    path = Path(path).resolve()
+    try:
+        if not all(parent.stat().st_mode & 0o001 for parent in path.parents):
+            return False
+        return bool(path.stat().st_mode & 0o005)
+    except OSError:
+        return False
+
+
+def warn_if_private_folders_are_readable(project: Path) -> list[str]:
+    """One line on stderr when solutions/ or the hidden checks are open to other users of
+    this machine (students on a shared server); returns the folders named."""
+    open_folders = [str(Path(project) / name) for name in PRIVATE_FOLDERS
+                    if (Path(project) / name).is_dir()
+                    and readable_by_others(Path(project) / name)]
+    if open_folders:
+        print(f"warning: {' and '.join(open_folders)} can be read by other users of this "
+              f"machine (on a shared server, by students): run  chmod -R go-rwx "
+              f"{' '.join(open_folders)}", file=sys.stderr)
+    return open_folders
+
 
 def _positive(kind):
     def parse(text):
@@ -101,6 +130,7 @@ def command_grade(args: argparse.Namespace) -> int:
             from None
     dataset = load_dataset(args.data)
     project = Path(__file__).resolve().parents[2]
+    warn_if_private_folders_are_readable(project)
     grader = ClassGrader(dataset, solution, args.timeout, args.memory,
                          forbidden_roots=[project, submissions_dir, out],
                          sandboxed=not args.no_sandbox)
@@ -129,6 +159,7 @@ def command_release(args: argparse.Namespace) -> int:
     from .release import build_release
 
     started = time.perf_counter()
+    warn_if_private_folders_are_readable(Path(__file__).resolve().parents[2])
     out, contents = build_release(args.out, data_dir=args.data)
     print(f"wrote:  student release in {out} ({len(contents)} files) in "
           f"{time.perf_counter() - started:.1f} s")
