@@ -12,6 +12,13 @@ leaving it out keeps the sandbox's rules out of students' hands); the bundled ``
 its sub-commands. The build is verified before it is published: the stubs still raise
 NotImplementedError, and no line of a solution function's body occurs in any file.
 
+Two ways to install it: one student, one copy (its ``requirements.txt``: ``pip install -e .``
+of the copy); or one shared environment for a class (``pip install DIR`` of a copy of the
+release, non-editable: site-packages then holds ``workshop_lib`` alone, with the reference as
+package data, since the release's ``pyproject.toml`` packages nothing else), each student
+working in their own copy, whose ``exercises.py`` the notebooks read
+(:mod:`workshop_lib.data.places`). Every file is 0644 and every folder 0755 whatever the umask.
+
 Atomic: built in a temporary folder beside ``--out``, then renamed into place.
 """
 

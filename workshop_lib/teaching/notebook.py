@@ -8,7 +8,9 @@ The first code cell of each notebook is::
 ``setup`` picks the model from $WORKSHOP_MODEL ('solution' for instructors and CI, default
 'student'), loads the dataset with the loader's own search (``load_dataset()``), and prints
 one plain line with the data source and the mode, then every note of the dataset (e.g. that
-the synthetic demo subject is in use).
+the synthetic demo subject is in use), and a note when the kernel runs outside any copy of the
+workbook (no ``workshop_lib/exercises.py`` in its folder or the parent: on a shared install
+the student's file is found from there, see :mod:`workshop_lib.data.places`).
 
 Driver cells run the model with :func:`run` (or any code inside ``with guard():``). A
 :class:`~workshop_lib.errors.WorkshopError`, e.g. a stub's "not implemented yet: edit
@@ -27,6 +29,7 @@ import traceback
 
 import numpy as np
 
+from ..data.places import EXERCISES_ENV_VAR, project_dir
 from ..data.reading import Dataset, load_dataset
 from ..errors import WorkshopError
 from ..model.chain import Results, simulate
@@ -137,6 +140,10 @@ def setup(data: str | os.PathLike | None = None
           f"samples, {duration:.1f} s) | model: {mode} ({model.origin})")
     for note in dataset.notes:
         print(note)
+    if isinstance(model, StudentModel) and project_dir() is None \
+            and not os.environ.get(EXERCISES_ENV_VAR):
+        print(f"note: no workshop_lib/exercises.py in this folder or its parent, so these "
+              f"cells use {model.path}: to use yours, open the notebooks of your own copy")
     return dataset, model
 
 
