@@ -219,6 +219,10 @@ def shared(data_dir):
 @shared_install_test
 def test_the_install_holds_the_student_release_only(shared):
     package, site = shared["package"], shared["site"]
+    release = shared["release"]            # built under umask 077, yet readable by all
+    wrong = [(str(p), oct(stat.S_IMODE(p.stat().st_mode))) for p in [release, *release.rglob(
+        "*")] if stat.S_IMODE(p.stat().st_mode) != (0o755 if p.is_dir() else 0o644)]
+    assert wrong == []
     names = {p.relative_to(site).parts[0] for p in site.iterdir()}
     assert "solutions" not in names and "tests" not in names, names
     assert not (package / "grading").exists()

@@ -130,7 +130,6 @@ def command_grade(args: argparse.Namespace) -> int:
             from None
     dataset = load_dataset(args.data)
     project = Path(__file__).resolve().parents[2]
-    warn_if_private_folders_are_readable(project)
     grader = ClassGrader(dataset, solution, args.timeout, args.memory,
                          forbidden_roots=[project, submissions_dir, out],
                          sandboxed=not args.no_sandbox)
@@ -152,6 +151,7 @@ def command_grade(args: argparse.Namespace) -> int:
     print(f"graded {len(grades)} submissions in {time.perf_counter() - started:.1f} s "
           f"({summary}; {grader.sandbox_description})")
     print(f"wrote:  {path} and {out / 'feedback'}/")
+    warn_if_private_folders_are_readable(project)      # after the work: errors stay one line
     return 0
 
 
@@ -159,8 +159,8 @@ def command_release(args: argparse.Namespace) -> int:
     from .release import build_release
 
     started = time.perf_counter()
-    warn_if_private_folders_are_readable(Path(__file__).resolve().parents[2])
     out, contents = build_release(args.out, data_dir=args.data)
     print(f"wrote:  student release in {out} ({len(contents)} files) in "
           f"{time.perf_counter() - started:.1f} s")
+    warn_if_private_folders_are_readable(Path(__file__).resolve().parents[2])
     return 0
