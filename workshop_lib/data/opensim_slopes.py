@@ -18,14 +18,13 @@ file's bytes and the angles, so a second run costs a file read.
 from __future__ import annotations
 
 import hashlib
-import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .caches import user_cache_dir
+from .caches import user_cache_dir, write_atomically
 from .formats import ALL_MUSCLES, EXTENSOR_MUSCLES, FLEXOR_MUSCLES
 from .opensim_geometry import WristModel, checked_trajectory
 
@@ -180,11 +179,9 @@ def moment_arm_slopes(model_path, flexion, deviation, *, model: WristModel | Non
     result = MomentArmSlopes(flexion, deviation, values[:, 0], values[:, 1], str(model_path),
                              info["method"], info["poses"], info.get("error_estimate_m", 0.0),
                              time.perf_counter() - started, False)
-    if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp.npz")
-        np.savez(temporary, dL_flex_dflexion=result.dL_flex_dflexion,
-                 dL_dev_ddeviation=result.dL_dev_ddeviation, method=result.method,
-                 poses=result.poses, error_estimate=result.error_estimate)
-        os.replace(temporary, path)
+    if path is not None:             # an unwritable cache folder: the result, just not kept
+        write_atomically(path, lambda handle: np.savez(
+            handle, dL_flex_dflexion=result.dL_flex_dflexion,
+            dL_dev_ddeviation=result.dL_dev_ddeviation, method=result.method,
+            poses=result.poses, error_estimate=result.error_estimate))
     return result
