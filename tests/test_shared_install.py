@@ -17,6 +17,7 @@ lets others through, else ``/usr/bin/pythonX.Y`` of the same version.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import pwd
@@ -35,19 +36,19 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 STUDENT = f"wtstudent{os.getpid() % 100000}"
 
 
-def _others_can_run(path):
+def _others_can_enter(path):
+    """Every folder above ``path`` and ``path`` itself let other users through (o+x)."""
     path = Path(path).resolve()
-    folders = [p for p in path.parents]
-    return os.access(path, os.X_OK) and all(p.stat().st_mode & 0o001 for p in folders) \
-        and path.stat().st_mode & 0o001
+    return all(p.stat().st_mode & 0o001 for p in [path, *path.parents])
 
 
+@functools.lru_cache(maxsize=None)
 def shared_python():
     """A Python of this version that an unprivileged user can run, or None."""
     version = f"{sys.version_info.major}.{sys.version_info.minor}"
     for candidate in (getattr(sys, "_base_executable", None), sys.executable,
                       f"/usr/bin/python{version}"):
-        if candidate and Path(candidate).is_file() and _others_can_run(candidate):
+        if candidate and Path(candidate).is_file() and _others_can_enter(candidate):
             probe = subprocess.run([candidate, "-c", "import sys, venv; print(sys.version_info"
                                     "[:2])"], capture_output=True, text=True, timeout=60)
             if probe.returncode == 0 and probe.stdout.strip() == str(sys.version_info[:2]):
@@ -64,6 +65,9 @@ def _why_not_possible():
     if shared_python() is None:
         return (f"no Python {sys.version_info.major}.{sys.version_info.minor} that other "
                 f"users can run ({sys.executable} lies under a folder they cannot enter)")
+    libraries = sysconfig.get_paths()["purelib"]
+    if not _others_can_enter(libraries):
+        return f"{libraries}: other users cannot enter it, so the test venv cannot borrow it"
     return None
 
 
@@ -77,7 +81,7 @@ PROBE = r'''
 import importlib.util, json, os, sys
 import workshop_lib
 from workshop_lib.checks import check
-from workshop_lib.model.functions import StudentModel, get_model_functions
+from workshop_lib.model.functions import get_model_functions
 
 out = {"package": os.path.dirname(workshop_lib.__file__),
        "solutions": importlib.util.find_spec("solutions") is not None,
