@@ -134,13 +134,13 @@ def clean_kernel(tmp_path, clean):
 
 
 def first_cells_with_check(path):
-    """The notebook up to its first check(...) cell (or its first two code cells)."""
+    """The notebook up to its first check(...) cell (or its first code cell, the setup)."""
     import nbformat
 
     notebook = nbformat.read(path, as_version=4)
     code = [i for i, c in enumerate(notebook.cells) if c.cell_type == "code"]
     checks = [i for i in code if "check(" in notebook.cells[i].source]
-    last = checks[0] if checks else code[min(1, len(code) - 1)]
+    last = checks[0] if checks else code[0]
     notebook.cells = notebook.cells[: last + 1]
     notebook.cells.append(nbformat.v4.new_code_cell(PROBE_CELL))
     return notebook, bool(checks)
