@@ -50,7 +50,7 @@ def data_copy(tmp_path, data_dir):
 
 def entries(home, kind):
     folder = home / caches.CACHE_FOLDER_NAME / kind
-    return sorted(folder.iterdir()) if folder.is_dir() else []
+    return sorted(path for path in folder.iterdir() if path.is_file()) if folder.is_dir() else []
 
 
 def assert_same_dataset(a, b):
@@ -90,6 +90,23 @@ def test_editing_one_byte_of_one_file_is_never_served_from_the_cache(cache_home,
         assert str(cached_error.value) == str(error)
     else:
         assert_same_dataset(uncached, load_dataset(data_copy))
+
+
+def test_an_edit_that_keeps_size_and_time_is_still_seen(cache_home, data_copy):
+    """The entry is chosen by the bytes: an edit with the file's size and modification time
+    put back (what the stat-based hint looks at) is not served from the old entry."""
+    path = data_copy / "Muscle_properties.mat"
+    before = load_dataset(data_copy, cache=False)
+    properties = np.vstack([before.F0M, before.l0M, before.lsT])
+    scipy.io.savemat(path, {"Muscle_properties": properties})  # uncompressed: a fixed size
+    load_dataset(data_copy)
+    load_dataset(data_copy)                                    # an entry and its hint
+    status = path.stat()
+    properties[0, 0] *= 2.0                                    # F0M of the first muscle
+    scipy.io.savemat(path, {"Muscle_properties": properties})
+    assert path.stat().st_size == status.st_size
+    os.utime(path, ns=(status.st_atime_ns, status.st_mtime_ns))
+    assert load_dataset(data_copy).F0M[0] == 2.0 * before.F0M[0]
 
 
 def test_a_changed_value_is_read_not_the_old_entry(cache_home, data_copy):

@@ -7,11 +7,19 @@ versions (:func:`workshop_lib.data.caches.library_stamp`): editing one byte of o
 reader or a library makes a new key, so a stale entry is never read. Entries live in the
 user's cache folder (``datasets``, see :mod:`workshop_lib.data.caches`), are written
 atomically, and are skipped with ``WORKSHOP_CACHE=0`` or ``load_dataset(..., cache=False)``.
+
+The files' digest costs about 5 ms. For a folder never seen before it is computed on a
+second thread while the files are parsed (hashlib releases the GIL), so a first load costs
+the parse alone; which case applies is told by a hint keyed by the files' sizes, times and
+inodes. The hint only picks that order: what is served is always chosen by the digest.
 """
 
 from __future__ import annotations
 
+import hashlib
+import threading
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -19,6 +27,7 @@ from .caches import (
     ARRAYS_SUFFIX,
     content_key,
     keep_arrays,
+    keep_in_cache,
     library_stamp,
     read_cached_arrays,
     source_stamp,
@@ -49,18 +58,72 @@ READER_SOURCES = tuple(Path(__file__).with_name(name) for name in
 def dataset_key(folder) -> str | None:
     """The cache key of the data in ``folder``, or None when a required file is missing
     (the reader then says which, in its own words)."""
-    folder = Path(folder)
-    files = [folder / name for name in REQUIRED_FILES]
-    if not all(path.is_file() for path in files):
+    files = _files(Path(folder))
+    if files is None:
         return None
-    provenance = folder / PROVENANCE_FILE
-    if provenance.is_file():
-        files.append(provenance)
     try:
         return content_key(files, CACHE_VERSION, source_stamp(*READER_SOURCES),
                            library_stamp("numpy", "scipy", "h5py", "matio"))
     except OSError:           # unreadable now: the reader will say so
         return None
+
+
+def _files(folder):
+    """The files behind a dataset of ``folder``, or None when a required one is missing."""
+    files = [folder / name for name in REQUIRED_FILES]
+    if not all(path.is_file() for path in files):
+        return None
+    provenance = folder / PROVENANCE_FILE
+    return files + [provenance] if provenance.is_file() else files
+
+
+def _stat_hint(folder) -> str | None:
+    """A digest of the files' names, sizes, modification times and inodes (no bytes read)."""
+    files = _files(folder)
+    if files is None:
+        return None
+    digest = hashlib.sha256(CACHE_VERSION.encode())
+    try:
+        for path in files:
+            status = path.stat()
+            digest.update(f"{path.resolve()}:{status.st_size}:{status.st_mtime_ns}:"
+                          f"{status.st_ino}:{status.st_dev}\0".encode())
+    except OSError:
+        return None
+    return digest.hexdigest()[:24]
+
+
+def _hint_path(hint):
+    return cache_root() / "hints" / f"{hint}.txt"
+
+
+def load_through_cache(folder, parse: Callable[[Path], Dataset]) -> Dataset:
+    """The dataset of ``folder``: from its entry when one holds these bytes, else
+    ``parse(folder)``, then kept (see the module docstring for the order of the work)."""
+    folder = Path(folder)
+    hint = _stat_hint(folder)
+    if hint is None:                  # a file missing or unreadable: the reader says which
+        return parse(folder)
+    if _hint_path(hint).is_file():    # seen before, probably unchanged: the entry, verified
+        key = dataset_key(folder)
+        dataset = cached_dataset(folder, key) if key else None
+        if dataset is not None:
+            return dataset
+        dataset = parse(folder)
+    else:                             # probably new: digest and parse at the same time
+        found = {}
+        thread = threading.Thread(target=lambda: found.update(key=dataset_key(folder)),
+                                  name="dataset-digest", daemon=True)
+        thread.start()
+        try:
+            dataset = parse(folder)
+        finally:
+            thread.join()
+        key = found.get("key")
+    if key:
+        keep_dataset(dataset, key)
+        keep_in_cache(_hint_path(hint), lambda handle: handle.write(key.encode()))
+    return dataset
 
 
 def _entry(key):

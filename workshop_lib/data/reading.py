@@ -20,7 +20,7 @@ import numpy as np
 from ..errors import DataError
 from .caches import caches_enabled
 from .dataset import Dataset
-from .dataset_cache import cached_dataset, dataset_key, keep_dataset
+from .dataset_cache import load_through_cache
 from .demo import DEMO_NOTE, demo_data_dir
 from .formats import (
     ALL_MUSCLES,
@@ -87,13 +87,9 @@ def load_dataset(path: str | os.PathLike | None = None, *,
     if not folder.is_dir():
         raise DataError(f"{folder}: data folder not found (expected a folder holding "
                         f"{', '.join(REQUIRED_FILES)})")
-    key = dataset_key(folder) if (caches_enabled() if cache is None else cache) else None
-    dataset = cached_dataset(folder, key) if key else None
-    if dataset is None:
-        dataset = _read_dataset(folder)
-        if key:
-            keep_dataset(dataset, key)
-    return dataset
+    if caches_enabled() if cache is None else cache:
+        return load_through_cache(folder, _read_dataset)
+    return _read_dataset(folder)
 
 
 def _read_dataset(folder: Path) -> Dataset:
