@@ -240,3 +240,16 @@ def test_the_least_recently_used_entries_are_removed(cache_home, monkeypatch):
     for index in (3, 4):                      # each new entry pushes out the oldest
         assert caches.keep_arrays(entry(index), {"value": np.arange(index + 1)})
     assert sorted(path.stem for path in folder.iterdir()) == ["0", "3", "4"]
+
+
+def test_without_threads_the_first_load_still_works(cache_home, data_copy, monkeypatch):
+    """The browser's Pyodide cannot start a thread: the digest then follows the parse."""
+    import threading
+
+    def refuse(self):
+        raise RuntimeError("can't start new thread")
+
+    monkeypatch.setattr(threading.Thread, "start", refuse)
+    parsed = load_dataset(data_copy)
+    assert len(entries(cache_home, "datasets")) == 1
+    assert_same_dataset(parsed, load_dataset(data_copy))

@@ -111,19 +111,28 @@ def load_through_cache(folder, parse: Callable[[Path], Dataset]) -> Dataset:
             return dataset
         dataset = parse(folder)
     else:                             # probably new: digest and parse at the same time
-        found = {}
-        thread = threading.Thread(target=lambda: found.update(key=dataset_key(folder)),
-                                  name="dataset-digest", daemon=True)
-        thread.start()
-        try:
-            dataset = parse(folder)
-        finally:
-            thread.join()
-        key = found.get("key")
+        dataset, key = _parse_and_digest(folder, parse)
     if key:
         keep_dataset(dataset, key)
         keep_in_cache(_hint_path(hint), lambda handle: handle.write(key.encode()))
     return dataset
+
+
+def _parse_and_digest(folder, parse):
+    """(parse(folder), dataset_key(folder)), the digest on a second thread where there are
+    threads (the browser's Pyodide has none: one after the other there)."""
+    found = {}
+    thread = threading.Thread(target=lambda: found.update(key=dataset_key(folder)),
+                              name="dataset-digest", daemon=True)
+    try:
+        thread.start()
+    except RuntimeError:              # "can't start new thread"
+        return parse(folder), dataset_key(folder)
+    try:
+        dataset = parse(folder)
+    finally:
+        thread.join()
+    return dataset, found.get("key")
 
 
 def _entry(key):
