@@ -161,7 +161,7 @@ def build_input_data(recording_path, model_path, out_dir, *, mvc_dir=None, task=
                      flexion_peak_rad=kinematics.PEAK_FLEXION_RAD,
                      deviation_peak_rad=kinematics.PEAK_DEVIATION_RAD, method="grid",
                      grid_step_rad=None, tolerance_m=DEFAULT_TOLERANCE_M,
-                     progress=False, model=None, angle="cue"):
+                     progress=False, model=None, angle="cue", workers=None, cache=True):
     """Turn one recording into an Input_data folder that ``load_dataset`` and ``run`` accept.
 
     Parameters
@@ -184,6 +184,9 @@ def build_input_data(recording_path, model_path, out_dir, *, mvc_dir=None, task=
     angle : {'cue', 'mirrored', 'neutral'}
         How the cue becomes the angle (:data:`workshop_lib.data.kinematics.ANGLE_CONVENTIONS`);
         recorded in the provenance file, which the loader reads back.
+    workers, cache
+        Processes sharing the grid and whether its nodes are cached
+        (:func:`trajectory_geometry`).
 
     Returns
     -------
@@ -209,7 +212,7 @@ def build_input_data(recording_path, model_path, out_dir, *, mvc_dir=None, task=
     model = model if model is not None else WristModel(model_path)
     flexion, deviation = wrist_angles(recording, flexion_peak_rad, deviation_peak_rad, angle)
     geometry = trajectory_geometry(model, flexion, deviation, method, grid_step_rad,
-                                   tolerance_m, progress)
+                                   tolerance_m, progress, workers, cache)
     F0M, l0M, lsT = model.properties()
     n = recording.emg_raw.shape[0]
     out_dir = Path(out_dir)
@@ -288,6 +291,11 @@ def register(subparsers):
     parser.add_argument("--method", choices=METHODS, default="grid",
                         help="grid (default, checked cubic interpolation), distinct (each "
                              "distinct angle) or per-sample (every sample, slowest)")
+    parser.add_argument("--workers", type=int, metavar="N",
+                        help="processes that share the OpenSim grid (default: one per core)")
+    parser.add_argument("--no-cache", action="store_true",
+                        help="neither read nor keep the OpenSim grid in the cache folder "
+                             "(also WORKSHOP_CACHE=0)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(handler=command_msk)
 
@@ -296,7 +304,8 @@ def command_msk(args):
     report = build_input_data(
         args.recording, args.model, args.out, mvc_dir=args.mvc, task=args.task,
         flexion_peak_rad=args.flexion_peak, deviation_peak_rad=args.deviation_peak,
-        method=args.method, progress=not args.no_progress, angle=args.angle)
+        method=args.method, progress=not args.no_progress, angle=args.angle,
+        workers=args.workers, cache=not args.no_cache)
     geometry = report.geometry
     low, high = report.angle_range_rad
     print(f"recording: {report.recording} ({report.task} trial, {report.n_samples} samples, "
@@ -304,9 +313,10 @@ def command_msk(args):
     print(f"angles:    {report.task} {low:+.3f} to {high:+.3f} rad ({report.angle} convention: "
           f"from the cue, not measured); other coordinate 0")
     print(f"emg:       {report.normalisation}")
-    detail = (f", interpolation error estimate {geometry.error_estimate_m:.1e} m, "
-              f"{geometry.refined_values} values at refinement nodes, "
-              f"{geometry.direct_values} computed directly"
+    detail = (f" ({geometry.grid_nodes}; {geometry.workers} "
+              f"process{'es' if geometry.workers > 1 else ''}), interpolation error estimate "
+              f"{geometry.error_estimate_m:.1e} m, {geometry.refined_values} values at "
+              f"refinement nodes, {geometry.direct_values} computed directly"
               if geometry.method == "grid" else "")
     print(f"opensim:   {geometry.method}: {geometry.poses} poses{detail}")
     print(f"wrote:     {len(report.files)} files in {report.out} in {report.seconds:.1f} s")

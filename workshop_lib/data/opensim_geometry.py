@@ -1,14 +1,17 @@
 """The OpenSim wrist model posed at the task's angles: muscle-tendon lengths and moment arms.
 
-Speed: one OpenSim pose costs about 1.5 ms for the 43 lengths and about 0.25 ms per moment arm
-(86 per pose). Rather than every sample, :func:`trajectory_geometry` evaluates a grid of
-angles (step ``grid_step_rad``) and its midpoints, interpolates each quantity with cubic
-splines, and checks the interpolation at every midpoint. Where the check misses
-``tolerance_m``, that interval is refined for the quantities that missed: local grids of 8,
-then 16 sub-intervals, checked the same way; where even the finest check misses (the model's
-wrapping surfaces make some lengths and moment arms jump at a few angles), that muscle's
-quantity is computed with OpenSim at every sample angle of the interval instead.
-``opensim`` is imported only here, when a model is loaded.
+Speed: one OpenSim pose costs about 1.5 ms for the 43 lengths and 0.33 ms per
+``computeMomentArm`` (86 per pose), or about 2 ms for all 86 moment arms with the shared solve
+of :mod:`.opensim_moment_arms` (checked against ``computeMomentArm``). Rather than every
+sample, :func:`trajectory_geometry` evaluates a grid of angles (step ``grid_step_rad``) and its
+midpoints, interpolates each quantity with cubic splines, and checks the interpolation at every
+midpoint. Where the check misses ``tolerance_m``, that interval is refined for the quantities
+that missed: local grids of 8, then 16 sub-intervals, checked the same way; where even the
+finest check misses (the model's wrapping surfaces make some lengths and moment arms jump at a
+few angles), that muscle's quantity is computed with OpenSim at every sample angle of the
+interval instead. The grid's nodes and refined intervals are shared among worker processes and
+its nodes are cached on disk (:mod:`.opensim_grid`). ``opensim`` is imported only here, when a
+model is loaded.
 """
 
 from __future__ import annotations
@@ -20,28 +23,25 @@ import numpy as np
 
 from ..errors import DataError, WorkshopError
 from .formats import ALL_MUSCLES
+from .opensim_grid import (  # noqa: F401 - the grid's constants, also read from here
+    DEFAULT_TOLERANCE_M,
+    GRID_STEPS_RAD,
+    MIN_GRID_INTERVALS,
+    REFINE_LEVELS,
+    REFINE_TOLERANCE_FACTOR,
+    _progress_bar,
+    grid_geometry,
+)
 
 #: What to tell a user whose environment has no OpenSim.
 OPENSIM_MISSING = ("the msk step needs OpenSim's Python package 'opensim', which is not "
                    "installed: pip install -r requirements-msk.txt")
-#: Grid steps (rad) to choose from: the largest that gives at least
-#: :data:`MIN_GRID_INTERVALS` intervals over the largest angle (0.01 rad for 1.2 rad flexion,
-#: 0.0025 rad for 0.17 rad deviation). Fixed values, so recordings of one task share nodes.
-GRID_STEPS_RAD = (0.01, 0.005, 0.0025, 0.001, 0.0005, 0.00025, 0.0001)
-MIN_GRID_INTERVALS = 60
-#: Interpolation tolerance (m): a grid interval whose check misses it is refined, then
-#: computed directly where the finest check still misses it.
-DEFAULT_TOLERANCE_M = 1e-9
-#: Refinement of a flagged grid interval: local grids of 2**level sub-intervals, in turn.
-REFINE_LEVELS = (3, 4)
-#: Their checks must meet this fraction of the tolerance (a midpoint check only estimates the
-#: error, and a refined interval is one where it was hard to meet).
-REFINE_TOLERANCE_FACTOR = 0.25
 #: The model's coordinates that the cue drives.
 FLEXION_COORDINATE = "flexion"
 DEVIATION_COORDINATE = "deviation"
 #: How the geometry is computed: the checked grid, each distinct angle, or every sample.
 METHODS = ("grid", "distinct", "per-sample")
+
 
 def import_opensim():
     """Import and return the ``opensim`` module, or raise a one-line WorkshopError."""
@@ -106,9 +106,11 @@ class WristModel:
         self._couplers, self._needs_assembly = self._read_constraints(coordinates)
         for coordinate in self._coordinates:
             coordinate.setValue(state, 0.0, False)
+        self._pose = (0.0, 0.0)
         #: Full poses already computed, (flexion, deviation) -> (3, 43) array: recordings of
         #: the same task share their grid nodes, so a second one costs far less.
-        self._geometry_cache = {}
+        self.geometry_cache = {}
+        self._arms = None          # PoseMomentArms, made (and checked) when first needed
 
     def _read_constraints(self, coordinates):
         """Single-input coordinate couplers (applied directly); anything else: assemble."""
@@ -128,6 +130,11 @@ class WristModel:
                              coupler.getFunction()))
         return couplers, needs_assembly
 
+    def cache_identity(self):
+        """What the grid cache keys this model's poses by: the model file (its bytes) and the
+        OpenSim version that computes them."""
+        return [self.path], [f"opensim {self._osim.GetVersion()}", " ".join(self.quantity_names)]
+
     def properties(self):
         """F0M (N), l0M (m), lsT (m), each shape (43,), in :attr:`muscles` order."""
         return (np.array([m.getMaxIsometricForce() for m in self._muscles]),
@@ -137,6 +144,7 @@ class WristModel:
     def set_pose(self, flexion, deviation):
         """Pose the model: the two wrist angles (rad), coupled coordinates from their couplers."""
         state, vector = self._state, self._osim.Vector
+        self._pose = (flexion, deviation)
         self._deviation.setValue(state, float(deviation), False)
         self._flexion.setValue(state, float(flexion), False)
         for independent, dependent, function in self._couplers:
@@ -145,14 +153,33 @@ class WristModel:
         if self._needs_assembly:
             self._model.assemble(state)
         self._model.realizePosition(state)
+        if self._arms is not None:
+            self._arms.new_pose()
+
+    def moment_arms(self):
+        """The :class:`.opensim_moment_arms.PoseMomentArms` of this model (flexion, deviation),
+        checked against ``computeMomentArm`` the first time (at a few poses; the model is
+        posed back where it was)."""
+        if self._arms is None:
+            from .opensim_moment_arms import PoseMomentArms
+
+            arms = PoseMomentArms(self, (self._flexion, self._deviation))
+            pose = self._pose
+            arms.check()
+            self._arms = arms
+            self.set_pose(*pose)
+        return self._arms
+
+    def prepare(self):
+        """What every pose needs, made before worker processes are forked (the moment arms'
+        check)."""
+        self.moment_arms()
 
     def quantity(self, kind, index):
         """One quantity of the current pose: 0 lMT, 1 L_flex, 2 L_dev (m) of muscle ``index``."""
-        muscle = self._muscles[index]
         if kind == 0:
-            return muscle.getLength(self._state)
-        coordinate = self._flexion if kind == 1 else self._deviation
-        return muscle.computeMomentArm(self._state, coordinate)
+            return self._muscles[index].getLength(self._state)
+        return float(self.moment_arms().of_muscles([index])[kind - 1, 0])
 
     def geometry(self, flexion, deviation, cache=True):
         """lMT, L_flex, L_dev (m) of the 43 muscles at one pose, shape (3, 43).
@@ -160,15 +187,15 @@ class WristModel:
         With ``cache`` a pose computed before is returned from memory.
         """
         key = (float(flexion), float(deviation))
-        cached = self._geometry_cache.get(key) if cache else None
+        cached = self.geometry_cache.get(key) if cache else None
         if cached is not None:
             return cached.copy()
+        arms = self.moment_arms()
         self.set_pose(flexion, deviation)
         state = self._state
-        values = np.array([[m.getLength(state) for m in self._muscles],
-                           [m.computeMomentArm(state, self._flexion) for m in self._muscles],
-                           [m.computeMomentArm(state, self._deviation) for m in self._muscles]])
-        self._geometry_cache[key] = values
+        values = np.vstack([[m.getLength(state) for m in self._muscles],
+                            arms.of_muscles(range(len(self._muscles)))])
+        self.geometry_cache[key] = values
         return values.copy()
 
 
@@ -188,19 +215,13 @@ class Geometry:
     refined_values: int = 0          # single quantities computed at refinement nodes (grid)
     error_estimate_m: float = 0.0    # grid: largest midpoint check error kept (m)
     notes: list = field(default_factory=list)
-
-
-def _progress_bar(show, total, description):
-    if not show:
-        return None
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, desc=description, unit="pose", leave=False)
+    grid_nodes: str = ""             # grid: where the nodes came from ("485 computed", ...)
+    workers: int = 1                 # grid: processes that shared it
 
 
 def trajectory_geometry(model, flexion, deviation, method="grid",
                         grid_step_rad=None, tolerance_m=DEFAULT_TOLERANCE_M,
-                        progress=False):
+                        progress=False, workers=None, cache=True):
     """lMT, L_flex and L_dev for every sample of a wrist trajectory.
 
     Parameters
@@ -218,25 +239,33 @@ def trajectory_geometry(model, flexion, deviation, method="grid",
         error (m) accepted before a quantity is computed directly in that grid interval.
     progress : bool
         Show a progress bar (tqdm).
+    workers : int, optional
+        Processes that share the grid (default: one per core; 1 computes in this one).
+    cache : bool
+        Read the grid's nodes from the cache folder and keep them there
+        (:mod:`.opensim_grid`; ``WORKSHOP_CACHE=0`` turns it off too).
 
     Returns
     -------
     Geometry
     """
     values, info = checked_trajectory(model, flexion, deviation, method, grid_step_rad,
-                                      tolerance_m, progress)
+                                      tolerance_m, progress, workers, cache)
     return Geometry(values[:, 0], values[:, 1], values[:, 2], **info)
 
 
 def checked_trajectory(model, flexion, deviation, method="grid", grid_step_rad=None,
-                       tolerance=DEFAULT_TOLERANCE_M, progress=False):
+                       tolerance=DEFAULT_TOLERANCE_M, progress=False, workers=None,
+                       cache=True):
     """Every quantity of ``model`` at every sample of a wrist trajectory, shape (N, K, 43).
 
     ``model`` is a :class:`WristModel` or anything with its interface: ``muscles``,
     ``quantity_names`` (K of them), ``geometry(flexion, deviation, cache)`` -> (K, 43),
     ``set_pose(flexion, deviation)`` and ``quantity(kind, index)`` at that pose (the moment
     arms' derivatives of :mod:`.opensim_slopes` use the same grid). ``method`` and the rest
-    as in :func:`trajectory_geometry`; ``tolerance`` is in the quantities' unit. Returns
+    as in :func:`trajectory_geometry`; ``tolerance`` is in the quantities' unit. The grid's
+    disk cache is used by a model that has ``cache_identity()`` -> (files, extra strings), its
+    memory of computed poses by one with a ``geometry_cache`` dict. Returns
     (values, info) with info the keyword arguments of :class:`Geometry` but the arrays.
     """
     if method not in METHODS:
@@ -245,7 +274,8 @@ def checked_trajectory(model, flexion, deviation, method="grid", grid_step_rad=N
     deviation = np.asarray(deviation, dtype=np.float64)
     varying = [angles for angles in (flexion, deviation) if np.ptp(angles) > 0]
     if method == "grid" and len(varying) == 1:
-        return _grid_geometry(model, flexion, deviation, grid_step_rad, tolerance, progress)
+        return grid_geometry(model, flexion, deviation, grid_step_rad, tolerance, progress,
+                             workers, cache)
     if method == "per-sample":
         poses, inverse = np.column_stack([flexion, deviation]), np.arange(flexion.shape[0])
     else:
@@ -262,139 +292,3 @@ def checked_trajectory(model, flexion, deviation, method="grid", grid_step_rad=N
     if bar is not None:
         bar.close()
     return values[inverse], dict(method=method, poses=len(poses))
-
-
-def _grid_geometry(model, flexion, deviation, step, tolerance_m, progress):
-    from scipy.interpolate import CubicSpline
-
-    along_flexion = np.ptp(flexion) > 0
-    angle = flexion if along_flexion else deviation
-    fixed = float((deviation if along_flexion else flexion)[0])
-    if step is None:
-        largest = float(np.max(np.abs(angle)))
-        step = next((s for s in GRID_STEPS_RAD if largest / s >= MIN_GRID_INTERVALS),
-                    GRID_STEPS_RAD[-1])
-
-    def pose(value):
-        return (value, fixed) if along_flexion else (fixed, value)
-
-    # Nodes at multiples of the step (0, the rest pose, is one) covering the range, and
-    # every midpoint: the fine grid has step/2.
-    low, high = int(np.floor(angle.min() / step)), int(np.ceil(angle.max() / step))
-    high = max(high, low + 2)
-    fine = np.arange(2 * low, 2 * high + 1) * (step / 2)
-    n_intervals = high - low
-    bar = _progress_bar(progress, len(fine), "OpenSim (grid)")
-    values = np.empty((len(fine), len(model.quantity_names), len(model.muscles)))
-    for i, value in enumerate(fine):
-        values[i] = model.geometry(*pose(value))
-        if bar is not None:
-            bar.update()
-    flat = values.reshape(len(fine), -1)          # column = (quantity, muscle)
-
-    # Check: a spline through the coarse nodes, at each midpoint.
-    coarse = CubicSpline(fine[::2], flat[::2], axis=0)
-    check = np.abs(coarse(fine[1::2]) - flat[1::2])     # (intervals, columns)
-    flagged = check > tolerance_m
-    error_estimate = float(check[~flagged].max()) if np.any(~flagged) else 0.0
-
-    # Interpolate each column on its runs of good intervals with the fine nodes.
-    interval = np.clip(np.floor(angle / step).astype(int) - low, 0, n_intervals - 1)
-    out = np.empty((angle.shape[0], flat.shape[1]))
-    for column in range(flat.shape[1]):
-        good = ~flagged[:, column]
-        start = 0
-        while start < n_intervals:
-            if not good[start]:
-                start += 1
-                continue
-            stop = start
-            while stop < n_intervals and good[stop]:
-                stop += 1
-            nodes = slice(2 * start, 2 * stop + 1)
-            spline = CubicSpline(fine[nodes], flat[nodes, column])
-            samples = (interval >= start) & (interval < stop)
-            out[samples, column] = spline(angle[samples])
-            start = stop
-
-    # Flagged intervals: refined for their flagged quantities only (_refine_interval).
-    n_muscles = len(model.muscles)
-    direct = refined = 0
-    todo = [(i, np.flatnonzero(flagged[i])) for i in range(n_intervals) if flagged[i].any()]
-    if bar is not None:
-        bar.total = len(fine) + len(todo)
-        bar.refresh()
-    for i, columns in todo:
-        samples = np.flatnonzero(interval == i)
-        if samples.size:
-            refined_here, direct_here, error_here = _refine_interval(
-                model, pose, fine[2 * i: 2 * i + 3], flat[2 * i: 2 * i + 3, columns], columns,
-                angle, samples, out, tolerance_m)
-            refined, direct = refined + refined_here, direct + direct_here
-            error_estimate = max(error_estimate, error_here)
-        if bar is not None:
-            bar.update()
-    if bar is not None:
-        bar.close()
-    out = out.reshape(angle.shape[0], len(model.quantity_names), n_muscles)
-    return out, dict(method="grid", poses=len(fine), direct_values=direct,
-                     refined_values=refined, error_estimate_m=error_estimate,
-                     notes=[f"{int(flagged.sum())} of {flagged.size} interval checks missed "
-                            f"{tolerance_m:g} {model.unit}: those intervals were refined "
-                            f"({refined} values), {direct} values computed directly"])
-
-
-
-def _refine_interval(model, pose, ends, end_values, columns, angle, samples, out,
-                     tolerance_m):
-    """Fill ``out[samples, columns]`` for one grid interval whose check missed the tolerance.
-
-    Local grids of 2**level sub-intervals (REFINE_LEVELS), of the flagged quantities only, are
-    checked like the coarse grid (a spline through every other node, at the others) but to
-    REFINE_TOLERANCE_FACTOR of the tolerance; a quantity that passes is interpolated through
-    that level's nodes, one whose finest check still misses is computed at every distinct
-    sample angle. ``ends`` are the interval's start, midpoint and end (rad), ``end_values``
-    their values (3 x len(columns)). Returns (values at refinement nodes, values computed
-    directly, largest check error kept in m).
-    """
-    from scipy.interpolate import CubicSpline
-
-    n_muscles = len(model.muscles)
-
-    def value_of(column):                   # at the model's current pose
-        return model.quantity(column // n_muscles, column % n_muscles)
-
-    finest = 2 ** REFINE_LEVELS[-1]
-    nodes = np.linspace(ends[0], ends[2], finest + 1)
-    table = np.full((finest + 1, columns.size), np.nan)
-    table[[0, finest // 2, finest]] = end_values
-    remaining = np.arange(columns.size)
-    refined, error_estimate = 0, 0.0
-    for level in REFINE_LEVELS:
-        rows = np.arange(0, finest + 1, finest >> level)
-        for row in rows:
-            missing = remaining[np.isnan(table[row, remaining])]
-            if missing.size:
-                model.set_pose(*pose(nodes[row]))
-                table[row, missing] = [value_of(columns[j]) for j in missing]
-                refined += missing.size
-        check_rows, test_rows = rows[::2], rows[1::2]
-        predicted = CubicSpline(nodes[check_rows], table[np.ix_(check_rows, remaining)],
-                                axis=0)(nodes[test_rows])
-        error = np.abs(predicted - table[np.ix_(test_rows, remaining)]).max(axis=0)
-        # Stricter than the coarse grid's check: these intervals were hard already.
-        passed = error <= tolerance_m * REFINE_TOLERANCE_FACTOR
-        for j in remaining[passed]:
-            out[samples, columns[j]] = CubicSpline(nodes[rows], table[rows, j])(angle[samples])
-        if passed.any():
-            error_estimate = max(error_estimate, float(error[passed].max()))
-        remaining = remaining[~passed]
-        if not remaining.size:
-            return refined, 0, error_estimate
-    distinct_angles = np.unique(angle[samples])
-    for value in distinct_angles:
-        model.set_pose(*pose(value))
-        at = samples[angle[samples] == value]
-        for j in remaining:
-            out[at, columns[j]] = value_of(columns[j])
-    return refined, remaining.size * distinct_angles.size, error_estimate
