@@ -181,6 +181,22 @@ class WristModel:
             return self._muscles[index].getLength(self._state)
         return float(self.moment_arms().of_muscles([index])[kind - 1, 0])
 
+    def quantities(self, columns):
+        """:meth:`quantity` of several ``columns`` (kind * 43 + muscle) at the current pose,
+        in one pass: each muscle's moment arms come from one solve."""
+        n = len(self._muscles)
+        columns = np.asarray(columns)
+        kinds, muscles = columns // n, columns % n
+        out = np.empty(columns.size)
+        lengths = np.flatnonzero(kinds == 0)
+        out[lengths] = [self._muscles[i].getLength(self._state) for i in muscles[lengths]]
+        arms = np.flatnonzero(kinds > 0)
+        if arms.size:
+            wanted = np.unique(muscles[arms])
+            values = self.moment_arms().of_muscles(wanted)
+            out[arms] = values[kinds[arms] - 1, np.searchsorted(wanted, muscles[arms])]
+        return out
+
     def geometry(self, flexion, deviation, cache=True):
         """lMT, L_flex, L_dev (m) of the 43 muscles at one pose, shape (3, 43).
 

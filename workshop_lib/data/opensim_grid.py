@@ -272,11 +272,15 @@ def grid_geometry(model, flexion, deviation, step, tolerance_m, progress, worker
         flagged = check > tolerance_m
         error_estimate = float(check[~flagged].max()) if np.any(~flagged) else 0.0
 
-        # Interpolate each column on its runs of good intervals with the fine nodes.
+        # Interpolate each column on its runs of good intervals with the fine nodes (the
+        # columns whose checks passed in the same intervals together: one spline each run).
         interval = np.clip(np.floor(angle / step).astype(int) - low, 0, n_intervals - 1)
         out = np.empty((angle.shape[0], flat.shape[1]))
+        alike = {}
         for column in range(flat.shape[1]):
-            good = ~flagged[:, column]
+            alike.setdefault(flagged[:, column].tobytes(), []).append(column)
+        for columns in alike.values():
+            good = ~flagged[:, columns[0]]
             start = 0
             while start < n_intervals:
                 if not good[start]:
@@ -286,9 +290,9 @@ def grid_geometry(model, flexion, deviation, step, tolerance_m, progress, worker
                 while stop < n_intervals and good[stop]:
                     stop += 1
                 nodes = slice(2 * start, 2 * stop + 1)
-                spline = CubicSpline(fine[nodes], flat[nodes, column])
-                samples = (interval >= start) & (interval < stop)
-                out[samples, column] = spline(angle[samples])
+                spline = CubicSpline(fine[nodes], flat[nodes][:, columns], axis=0)
+                samples = np.flatnonzero((interval >= start) & (interval < stop))
+                out[np.ix_(samples, columns)] = spline(angle[samples])
                 start = stop
 
         # Flagged intervals: refined for their flagged quantities only (_refine_interval),
@@ -345,8 +349,10 @@ def _refine_interval(model, along_flexion, fixed, ends, end_values, columns, ang
     n_muscles = len(model.muscles)
     out = np.empty((angles.size, columns.size))
 
-    def value_of(column):                   # at the model's current pose
-        return model.quantity(column // n_muscles, column % n_muscles)
+    def values_of(wanted):                  # at the model's current pose
+        if hasattr(model, "quantities"):
+            return model.quantities(wanted)
+        return [model.quantity(column // n_muscles, column % n_muscles) for column in wanted]
 
     finest = 2 ** REFINE_LEVELS[-1]
     nodes = np.linspace(ends[0], ends[2], finest + 1)
@@ -360,7 +366,7 @@ def _refine_interval(model, along_flexion, fixed, ends, end_values, columns, ang
             missing = remaining[np.isnan(table[row, remaining])]
             if missing.size:
                 model.set_pose(*_posed(along_flexion, fixed, nodes[row]))
-                table[row, missing] = [value_of(columns[j]) for j in missing]
+                table[row, missing] = values_of(columns[missing])
                 refined += missing.size
         check_rows, test_rows = rows[::2], rows[1::2]
         predicted = CubicSpline(nodes[check_rows], table[np.ix_(check_rows, remaining)],
@@ -368,8 +374,9 @@ def _refine_interval(model, along_flexion, fixed, ends, end_values, columns, ang
         error = np.abs(predicted - table[np.ix_(test_rows, remaining)]).max(axis=0)
         # Stricter than the coarse grid's check: these intervals were hard already.
         passed = error <= tolerance_m * REFINE_TOLERANCE_FACTOR
-        for j in remaining[passed]:
-            out[:, j] = CubicSpline(nodes[rows], table[rows, j])(angles)
+        if passed.any():
+            done = remaining[passed]
+            out[:, done] = CubicSpline(nodes[rows], table[np.ix_(rows, done)], axis=0)(angles)
         if passed.any():
             error_estimate = max(error_estimate, float(error[passed].max()))
         remaining = remaining[~passed]
@@ -378,7 +385,5 @@ def _refine_interval(model, along_flexion, fixed, ends, end_values, columns, ang
     distinct_angles = np.unique(angles)
     for value in distinct_angles:
         model.set_pose(*_posed(along_flexion, fixed, value))
-        at = angles == value
-        for j in remaining:
-            out[at, j] = value_of(columns[j])
+        out[np.ix_(angles == value, remaining)] = values_of(columns[remaining])
     return refined, remaining.size * distinct_angles.size, error_estimate, out

@@ -52,6 +52,8 @@ class PoseMomentArms:
         self._n_speeds = self._state.getNU()
         self._n_bodies = self._model.getBodySet().getSize() + 1       # and ground
         self._zero_force = osim.SpatialVec(osim.Vec3(0.0), osim.Vec3(0.0))
+        self._path_forces = osim.Vector(self._n_speeds, 0.0)
+        self._generalized = osim.Vector(self._n_speeds, 0.0)
         self._speed_index = {c.getName(): self._speed_of(c) for c in wrist._coordinates}
         self._paths = [muscle.getGeometryPath() for muscle in wrist._muscles]
         # simbody's own StdVectorInt: ``osim.StdVectorInt`` is moco's, whose wrapper finds no
@@ -102,9 +104,9 @@ class PoseMomentArms:
         if forces is None:
             osim = self._osim
             body_forces = osim.VectorOfSpatialVec(self._n_bodies, self._zero_force)
-            path_forces = osim.Vector(self._n_speeds, 0.0)
+            path_forces, generalized = self._path_forces, self._generalized
+            path_forces.setToZero()
             self._paths[index].addInEquivalentForces(self._state, 1.0, body_forces, path_forces)
-            generalized = osim.Vector(self._n_speeds, 0.0)
             self._matter.multiplyBySystemJacobianTranspose(self._state, body_forces, generalized)
             forces = generalized.to_numpy() + path_forces.to_numpy()
             self._forces[index] = forces
