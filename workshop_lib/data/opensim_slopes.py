@@ -62,6 +62,10 @@ class SlopeModel:
         self._pose = (0.0, 0.0)
         self._cache = {}
 
+    def prepare(self):
+        """The wrist model's :meth:`~.opensim_geometry.WristModel.prepare`, before workers fork."""
+        self.model.prepare()
+
     def set_pose(self, flexion, deviation):
         """Remember the pose: each derivative poses the model on both sides of it."""
         self._pose = (float(flexion), float(deviation))
