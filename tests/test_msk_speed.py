@@ -150,8 +150,14 @@ def test_grid_cache_is_reused_by_another_recording_of_the_same_model(cache_home,
     assert reference.grid_nodes == f"{reference.poses} computed"
     for name in ("lMT", "L_flex", "L_dev"):
         np.testing.assert_array_equal(getattr(second, name), getattr(reference, name))
+    # The same recording again: the refined intervals' tables come from the cache too, only
+    # the values computed directly at its sample angles are computed again.
     third = geometry(WristModel(MODEL), flexion, deviation, **COARSE)
     assert third.grid_nodes == f"{third.poses} from the cache"
+    assert reference.refined_values > 0 and third.refined_values == 0
+    assert third.direct_values == reference.direct_values
+    for name in ("lMT", "L_flex", "L_dev"):
+        np.testing.assert_array_equal(getattr(third, name), getattr(reference, name))
 
 
 def test_one_changed_byte_of_the_model_is_another_grid(cache_home, tmp_path):

@@ -10,10 +10,12 @@ Where the time goes, and what is done about it (issue 16):
   only angles and arrays travel between processes. Where ``fork`` is not available (Windows;
   macOS, where it is unsafe) one process does it all. The result is the same either way: each
   node and each interval is computed by the same code from the same pose;
-* the nodes' values are kept in the user's cache folder (:mod:`.caches`), keyed by the model
+* the nodes' values, and those at the refinement nodes of the intervals that were refined,
+  are kept in the user's cache folder (:class:`GridCache`, :mod:`.caches`), keyed by the model
   file's bytes, the OpenSim version, the grid's axis, fixed angle and step, and
   :data:`GRID_CACHE_VERSION`: another recording of the same model and task reads them instead
-  of posing OpenSim, and computes only the nodes outside the range already kept. A changed
+  of posing OpenSim, and computes only what lies outside what is kept (nodes beyond its range,
+  and the values at its own sample angles where a quantity is computed directly). A changed
   byte of the model gives another key; ``WORKSHOP_CACHE=0`` (or ``cache=False``) turns it off.
 """
 
@@ -166,28 +168,83 @@ def _cache_path(model, along_flexion, fixed, step):
     return cache_root() / f"{key}.npz"
 
 
-def _read_cached(path):
-    """(first node index, values) of a cached grid, or None when absent or unreadable."""
-    try:
-        with np.load(path) as stored:
-            return int(stored["first"]), stored["values"]
-    except (OSError, ValueError, KeyError):
-        return None
+class GridCache:
+    """One grid's cache file: its nodes' values and its refined intervals' tables.
+
+    Nodes are kept as one contiguous run (node k at k·step/2 rad; every grid holds 0, so the
+    runs of two recordings overlap and their union is kept); a refined interval (absolute
+    index j: from j·step to (j+1)·step) as its table of refinement nodes, NaN where a quantity
+    was not needed. ``path`` None: nothing is read or kept.
+    """
+
+    def __init__(self, path, shape):
+        self.path, self.shape = path, shape
+        self.first, self.nodes, self.tables, self.changed = 0, np.empty((0, *shape)), {}, False
+        if path is None or not path.is_file():
+            return
+        try:
+            with np.load(path) as stored:
+                first, nodes = int(stored["first"]), stored["values"]
+                tables = dict(zip(stored["intervals"].tolist(), stored["tables"]))
+        except (OSError, ValueError, KeyError):
+            return                          # unreadable: computed again and rewritten
+        if nodes.shape[1:] == shape:
+            self.first, self.nodes, self.tables = first, nodes, tables
+
+    def node_values(self, indices):
+        """The kept values at the nodes ``indices``, NaN where none is kept."""
+        values = np.full((len(indices), *self.shape), np.nan)
+        inside = (indices >= self.first) & (indices < self.first + len(self.nodes))
+        values[inside] = self.nodes[indices[inside] - self.first]
+        return values
+
+    def add_nodes(self, indices, values):
+        """Keep the union of the kept nodes and these (only these if a gap lies between)."""
+        first = min(int(indices[0]), self.first) if len(self.nodes) else int(indices[0])
+        last = max(int(indices[-1]), self.first + len(self.nodes) - 1)
+        union = np.full((last - first + 1, *self.shape), np.nan)
+        union[self.first - first: self.first - first + len(self.nodes)] = self.nodes
+        union[indices - first] = values
+        if np.isnan(union).any():
+            first, union = int(indices[0]), values
+        self.first, self.nodes, self.changed = first, union, True
+
+    def table(self, interval, columns, rows):
+        """The kept refinement table of ``interval`` for ``columns``, (rows, len(columns))."""
+        kept = self.tables.get(interval)
+        return (np.full((rows, len(columns)), np.nan) if kept is None
+                else kept[:, columns].copy())
+
+    def add_table(self, interval, columns, table):
+        kept = self.tables.setdefault(interval, np.full((len(table), int(np.prod(self.shape))),
+                                                        np.nan))
+        new = np.isnan(kept[:, columns]) & ~np.isnan(table)
+        if new.any():
+            kept[:, columns] = np.where(new, table, kept[:, columns])
+            self.changed = True
+
+    def save(self):
+        if self.path is None or not self.changed:
+            return
+        intervals = sorted(self.tables)
+        rows = next(iter(self.tables.values())).shape if self.tables else (0, 0)
+        tables = (np.array([self.tables[j] for j in intervals]) if intervals
+                  else np.empty((0, *rows)))
+
+        def write(handle):
+            np.savez(handle, first=self.first, values=self.nodes,
+                     intervals=np.array(intervals, dtype=np.int64), tables=tables)
+
+        write_atomically(self.path, write)
 
 
-def _node_values(model, workers, along_flexion, fixed, step, indices, cache, bar):
+def _node_values(model, workers, along_flexion, fixed, step, indices, kept, bar):
     """The model's values at the nodes ``indices`` (node k is at k·step/2 rad), shape
-    (len(indices), K, M), and where they came from (e.g. "485 from the cache")."""
-    shape = (len(model.quantity_names), len(model.muscles))
+    (len(indices), K, M), and where they came from (e.g. "485 from the cache"): the
+    :class:`GridCache` ``kept``, the model's memory of poses, else OpenSim in the workers."""
     angles = indices * (step / 2)
-    values = np.full((len(indices), *shape), np.nan)
+    values = kept.node_values(indices)
     memory = getattr(model, "geometry_cache", None)
-    path = _cache_path(model, along_flexion, fixed, step) if cache and caches_enabled() else None
-    stored = _read_cached(path) if path is not None and path.is_file() else None
-    if stored is not None and stored[1].shape[1:] == shape:
-        first, kept = stored
-        inside = (indices >= first) & (indices < first + len(kept))
-        values[inside] = kept[indices[inside] - first]
     n_cached = int(np.isfinite(values[:, 0, 0]).sum())
     for i, value in enumerate(angles):
         if memory is not None and np.isnan(values[i, 0, 0]):
@@ -207,30 +264,12 @@ def _node_values(model, workers, along_flexion, fixed, step, indices, cache, bar
     if memory is not None:
         for i in missing:
             memory[_posed(along_flexion, fixed, float(angles[i]))] = values[i].copy()
-    if path is not None and len(missing):
-        _write_cached(path, stored, indices, values)
+    if n_cached < len(indices):
+        kept.add_nodes(indices, values)
     counts = ((n_cached, "from the cache"),
               (len(indices) - n_cached - len(missing), "from memory"),
               (len(missing), "computed"))
     return values, ", ".join(f"{n} {how}" for n, how in counts if n)
-
-
-def _write_cached(path, stored, indices, values):
-    """Keep the union of the cached nodes and these (contiguous: the grids all hold 0)."""
-    first, last = int(indices[0]), int(indices[-1])
-    if stored is not None:
-        first, last = min(first, stored[0]), max(last, stored[0] + len(stored[1]) - 1)
-    union = np.full((last - first + 1, *values.shape[1:]), np.nan)
-    if stored is not None:
-        union[stored[0] - first: stored[0] - first + len(stored[1])] = stored[1]
-    union[indices - first] = values
-    if np.isnan(union).any():          # a gap between the ranges: keep only this grid
-        first, union = int(indices[0]), values
-
-    def write(handle):
-        np.savez(handle, first=first, values=union)
-
-    write_atomically(path, write)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -260,9 +299,13 @@ def grid_geometry(model, flexion, deviation, step, tolerance_m, progress, worker
     fine = indices * (step / 2)
     n_intervals = high - low
     bar = _progress_bar(progress, len(fine), "OpenSim (grid)")
+    kept = GridCache(_cache_path(model, along_flexion, fixed, step)
+                     if cache and caches_enabled() else None,
+                     (len(model.quantity_names), len(model.muscles)))
+    finest = 2 ** REFINE_LEVELS[-1]
     pool = _Workers(model, worker_count(workers))
     try:
-        values, source = _node_values(model, pool, along_flexion, fixed, step, indices, cache,
+        values, source = _node_values(model, pool, along_flexion, fixed, step, indices, kept,
                                       bar)
         flat = values.reshape(len(fine), -1)          # column = (quantity, muscle)
 
@@ -304,7 +347,7 @@ def grid_geometry(model, flexion, deviation, step, tolerance_m, progress, worker
                 columns = np.flatnonzero(flagged[i])
                 todo.append((i, along_flexion, fixed, fine[2 * i: 2 * i + 3],
                              flat[2 * i: 2 * i + 3, columns], columns, angle[samples],
-                             tolerance_m))
+                             tolerance_m, kept.table(low + i, columns, finest + 1)))
         if bar is not None:
             bar.total = len(fine) + len(todo)
             bar.refresh()
@@ -316,12 +359,14 @@ def grid_geometry(model, flexion, deviation, step, tolerance_m, progress, worker
         if bar is not None:
             bar.close()
     direct = refined = 0
-    for i, refined_here, direct_here, error_here, filled in (r for part in results
-                                                              for r in part):
+    for i, refined_here, direct_here, error_here, filled, table in (r for part in results
+                                                                     for r in part):
         samples, columns = np.flatnonzero(interval == i), np.flatnonzero(flagged[i])
         out[np.ix_(samples, columns)] = filled
+        kept.add_table(low + i, columns, table)
         refined, direct = refined + refined_here, direct + direct_here
         error_estimate = max(error_estimate, error_here)
+    kept.save()
     out = out.reshape(angle.shape[0], len(model.quantity_names), len(model.muscles))
     return out, dict(method="grid", poses=len(fine), direct_values=direct,
                      refined_values=refined, error_estimate_m=error_estimate,
@@ -332,7 +377,7 @@ def grid_geometry(model, flexion, deviation, step, tolerance_m, progress, worker
 
 
 def _refine_interval(model, along_flexion, fixed, ends, end_values, columns, angles,
-                     tolerance_m):
+                     tolerance_m, table):
     """The values of the quantities ``columns`` at ``angles`` (the samples of one grid interval
     whose check missed the tolerance), shape (len(angles), len(columns)).
 
@@ -341,8 +386,10 @@ def _refine_interval(model, along_flexion, fixed, ends, end_values, columns, ang
     REFINE_TOLERANCE_FACTOR of the tolerance; a quantity that passes is interpolated through
     that level's nodes, one whose finest check still misses is computed at every distinct
     sample angle. ``ends`` are the interval's start, midpoint and end (rad), ``end_values``
-    their values (3 x len(columns)). Returns (values at refinement nodes, values computed
-    directly, largest check error kept in m, the values).
+    their values (3 x len(columns)), ``table`` the values at the refinement nodes known already
+    (2**REFINE_LEVELS[-1] + 1 rows, NaN where unknown; from the cache). Returns (values computed
+    at refinement nodes, values computed directly, largest check error kept in m, the values,
+    the table).
     """
     from scipy.interpolate import CubicSpline
 
@@ -356,7 +403,7 @@ def _refine_interval(model, along_flexion, fixed, ends, end_values, columns, ang
 
     finest = 2 ** REFINE_LEVELS[-1]
     nodes = np.linspace(ends[0], ends[2], finest + 1)
-    table = np.full((finest + 1, columns.size), np.nan)
+    table = np.array(table, dtype=np.float64)
     table[[0, finest // 2, finest]] = end_values
     remaining = np.arange(columns.size)
     refined, error_estimate = 0, 0.0
@@ -381,9 +428,9 @@ def _refine_interval(model, along_flexion, fixed, ends, end_values, columns, ang
             error_estimate = max(error_estimate, float(error[passed].max()))
         remaining = remaining[~passed]
         if not remaining.size:
-            return refined, 0, error_estimate, out
+            return refined, 0, error_estimate, out, table
     distinct_angles = np.unique(angles)
     for value in distinct_angles:
         model.set_pose(*_posed(along_flexion, fixed, value))
         out[np.ix_(angles == value, remaining)] = values_of(columns[remaining])
-    return refined, remaining.size * distinct_angles.size, error_estimate, out
+    return refined, remaining.size * distinct_angles.size, error_estimate, out, table
