@@ -124,7 +124,8 @@ def main(argv):
     figures.append(Figure("per-sample OpenSim, one recording (scaled)", per_sample, per_sample,
                           per_sample, 1, unit="s",
                           note=f"{per_pose * 1e3:.1f} ms per pose x {flexion.shape[0]} "
-                               f"samples, from {len(subset)} poses"))
+                               f"samples, from {len(subset)} poses (moment arms from the "
+                               f"shared solve; computeMomentArm alone: 29 ms per pose)"))
 
     if "--all-teams" in argv:
         recordings = sorted(TEAMS.glob("*/*.mat"))

@@ -123,6 +123,16 @@ def test_rebuilt_geometry_matches_the_workshops_files(workshop_geometry, wrist_m
     np.testing.assert_allclose(np.vstack(wrist_model.properties()), properties, rtol=1e-12)
 
 
+def _opensim_per_sample(model, flexion, deviation):
+    """lMT, L_flex, L_dev at one pose straight from OpenSim: getLength and computeMomentArm
+    (not the shared moment-arm solve that the grid uses)."""
+    model.set_pose(flexion, deviation)
+    state, muscles = model._state, model._muscles
+    return np.array([[m.getLength(state) for m in muscles],
+                     [m.computeMomentArm(state, model._flexion) for m in muscles],
+                     [m.computeMomentArm(state, model._deviation) for m in muscles]])
+
+
 @needs_opensim
 @needs_model
 @needs_workshop_data
@@ -132,7 +142,7 @@ def test_checked_grid_matches_per_sample_opensim(workshop_geometry, wrist_model)
     # Samples spread over the whole trial, and the two extreme angles.
     samples = np.unique(np.r_[np.linspace(0, flexion.shape[0] - 1, 120).astype(int),
                               np.argmax(flexion), np.argmin(flexion)])
-    direct = np.array([wrist_model.geometry(flexion[i], deviation[i], cache=False)
+    direct = np.array([_opensim_per_sample(wrist_model, flexion[i], deviation[i])
                        for i in samples])
     for k, attribute in enumerate(("lMT", "L_flex", "L_dev")):
         error = np.abs(getattr(geometry, attribute)[samples] - direct[:, k]).max()
