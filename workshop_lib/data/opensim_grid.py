@@ -45,6 +45,11 @@ REFINE_LEVELS = (3, 4)
 #: Their checks must meet this fraction of the tolerance (a midpoint check only estimates the
 #: error, and a refined interval is one where it was hard to meet).
 REFINE_TOLERANCE_FACTOR = 0.25
+#: A quantity whose check at one level misses by more than this factor over what the finer
+#: levels could still bring (a cubic spline's error shrinks 16x when its step halves) goes
+#: straight to direct computation. On the team recordings no such quantity ever passed a finer
+#: level: the outputs are the same, without the finer nodes' OpenSim calls.
+REFINE_HOPELESS_FACTOR = 4.0
 #: Bump when what a grid node holds changes: cached grids of older versions are then ignored.
 GRID_CACHE_VERSION = 1
 #: Parts per worker that the nodes and the refined intervals are split into (load balance
@@ -384,8 +389,9 @@ def _refine_interval(model, along_flexion, fixed, ends, end_values, columns, ang
     Local grids of 2**level sub-intervals (REFINE_LEVELS), of the flagged quantities only, are
     checked like the coarse grid (a spline through every other node, at the others) but to
     REFINE_TOLERANCE_FACTOR of the tolerance; a quantity that passes is interpolated through
-    that level's nodes, one whose finest check still misses is computed at every distinct
-    sample angle. ``ends`` are the interval's start, midpoint and end (rad), ``end_values``
+    that level's nodes, one whose finest check still misses (or whose check misses by so much
+    that no finer level can pass, REFINE_HOPELESS_FACTOR) is computed at every distinct sample
+    angle. ``ends`` are the interval's start, midpoint and end (rad), ``end_values``
     their values (3 x len(columns)), ``table`` the values at the refinement nodes known already
     (2**REFINE_LEVELS[-1] + 1 rows, NaN where unknown; from the cache). Returns (values computed
     at refinement nodes, values computed directly, largest check error kept in m, the values,
@@ -405,9 +411,10 @@ def _refine_interval(model, along_flexion, fixed, ends, end_values, columns, ang
     nodes = np.linspace(ends[0], ends[2], finest + 1)
     table = np.array(table, dtype=np.float64)
     table[[0, finest // 2, finest]] = end_values
-    remaining = np.arange(columns.size)
+    remaining, hopeless = np.arange(columns.size), []
     refined, error_estimate = 0, 0.0
-    for level in REFINE_LEVELS:
+    for position, level in enumerate(REFINE_LEVELS):
+        left = len(REFINE_LEVELS) - 1 - position          # finer levels after this one
         rows = np.arange(0, finest + 1, finest >> level)
         for row in rows:
             missing = remaining[np.isnan(table[row, remaining])]
@@ -426,9 +433,15 @@ def _refine_interval(model, along_flexion, fixed, ends, end_values, columns, ang
             out[:, done] = CubicSpline(nodes[rows], table[np.ix_(rows, done)], axis=0)(angles)
         if passed.any():
             error_estimate = max(error_estimate, float(error[passed].max()))
-        remaining = remaining[~passed]
+        beyond = ~passed & (error > tolerance_m * REFINE_TOLERANCE_FACTOR
+                            * REFINE_HOPELESS_FACTOR * 16.0 ** left)
+        hopeless.extend(remaining[beyond])
+        remaining = remaining[~passed & ~beyond]
         if not remaining.size:
-            return refined, 0, error_estimate, out, table
+            break
+    remaining = np.sort(np.r_[remaining, hopeless].astype(int))
+    if not remaining.size:
+        return refined, 0, error_estimate, out, table
     distinct_angles = np.unique(angles)
     for value in distinct_angles:
         model.set_pose(*_posed(along_flexion, fixed, value))
