@@ -70,8 +70,9 @@ def write_atomically(path, write) -> None:
 
 
 #: Entries kept per cache folder: the least recently used beyond these are removed when a new
-#: one is written (a dataset's entry is 11 MB; notebook 07 rebuilds a team's recordings).
-MAX_ENTRIES = 24
+#: one is written. A dataset's entry is 11 MB and notebook 07 rebuilds a team's recordings:
+#: 8 keep a student's cache under 100 MB (on a hub, in every student's home).
+MAX_ENTRIES = 8
 
 
 def keep_in_cache(path, write) -> bool:
