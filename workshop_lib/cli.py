@@ -21,7 +21,8 @@ from .model.memory import keep_freed_memory
 
 #: Modules that add further sub-commands: each defines ``register(subparsers)``.
 COMMAND_MODULES = ["workshop_lib.data.demo", "workshop_lib.data.msk", "workshop_lib.grading.cli",
-                   "workshop_lib.teaching.opensim_comparison", "workshop_lib.grading.lite"]
+                   "workshop_lib.teaching.opensim_comparison", "workshop_lib.grading.lite",
+                   "workshop_lib.grading.collect"]
 
 #: npz array name -> (Results attribute, description with units), in the order written.
 RUN_ARRAYS = {

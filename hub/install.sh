@@ -1,0 +1,55 @@
+#!/usr/bin/env bash
+# Install one class's hub on this machine (README, "Teaching a class on JupyterHub"). As root:
+#   hub/install.sh RELEASE_DIR DATA_DIR
+# RELEASE_DIR: a student release (python -m workshop_lib release --out RELEASE_DIR).
+# DATA_DIR: the subject's nine files. Environment (defaults for a real class):
+#   WORKBOOK_ENV=/opt/workbook-venv  the shared environment (outside every home)
+#   WORKBOOK_CLASS_DIR=/srv/workbook the class: data, release, workbook.git, password, state
+set -euo pipefail
+if [ $# -ne 2 ]; then
+    echo "usage: hub/install.sh RELEASE_DIR DATA_DIR" >&2; exit 2
+fi
+HUB="$(cd "$(dirname "$0")" && pwd)"
+RELEASE="$(cd "$1" && pwd)"
+DATA="$(cd "$2" && pwd)"
+ENV="${WORKBOOK_ENV:-/opt/workbook-venv}"
+CLASS="${WORKBOOK_CLASS_DIR:-/srv/workbook}"
+PYTHON="${WORKBOOK_PYTHON:-/usr/bin/python3}"   # a python every uid can run (not under /root)
+[ -d "$RELEASE/workshop_lib" ] || { echo "error: $RELEASE is not a student release" >&2; exit 2; }
+[ -d "$RELEASE/solutions" ] && { echo "error: $RELEASE holds solutions/: use the release" >&2; exit 2; }
+umask 022
+
+# 1. The shared environment: the release's requirements, the hub's, and the release itself,
+#    installed non-editably (nothing points back at an instructor's tree).
+if [ ! -x "$ENV/bin/jupyterhub" ]; then
+    "$PYTHON" -m venv "$ENV"
+    "$ENV/bin/python" -m pip install -q --upgrade pip
+fi
+grep -v '^-e' "$RELEASE/requirements.txt" > "$ENV/requirements-release.txt"
+"$ENV/bin/python" -m pip install -q -r "$ENV/requirements-release.txt" -r "$HUB/requirements-hub.txt"
+"$ENV/bin/python" -m pip install -q --no-deps --force-reinstall "$RELEASE"
+# JupyterLab shuts a notebook's kernel when its tab closes.
+mkdir -p "$ENV/share/jupyter/lab/settings"
+cp "$HUB/overrides.json" "$ENV/share/jupyter/lab/settings/overrides.json"
+chmod -R a+rX "$ENV"
+
+# 2. The proxy, from npm.
+command -v configurable-http-proxy >/dev/null || npm install -g configurable-http-proxy
+
+# 3. The class folder: one read-only copy of the data, the release, the hub's config.
+mkdir -p "$CLASS/state" "$CLASS/data"
+chmod 755 "$CLASS"
+chmod 700 "$CLASS/state"
+cp "$DATA"/*.mat "$CLASS/data/"
+chown -R root:root "$CLASS/data"
+chmod 755 "$CLASS/data" && chmod 444 "$CLASS/data"/*
+cp "$HUB/jupyterhub_config.py" "$CLASS/jupyterhub_config.py"
+touch "$CLASS/students.txt"
+if [ ! -s "$CLASS/password" ]; then
+    (umask 077; "$PYTHON" -c "import secrets; print(secrets.token_urlsafe(9))" > "$CLASS/password")
+fi
+chmod 600 "$CLASS/password"
+printf '[safe]\n\tdirectory = %s/workbook.git\n' "$CLASS" > "$CLASS/gitconfig"
+chmod 644 "$CLASS/gitconfig"
+"$HUB/publish.sh" "$RELEASE"
+echo "installed: $ENV and $CLASS (class password in $CLASS/password)"

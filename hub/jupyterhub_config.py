@@ -1,0 +1,138 @@
+"""JupyterHub for one class on one machine (README, "Teaching a class on JupyterHub").
+
+One system user per student (created by ``hub/add_students.sh``: ``useradd -K UMASK=077``, so
+no student can read another's home), one class password, one shared environment holding the
+student release only (``hub/install.sh``: ``/opt/workbook-venv``, outside every home, since
+other uids cannot run a python under a mode-700 home), one read-only copy of the data.
+
+Each student's copy of the workbook is ``~/workbook``: copied from the release at their first
+spawn (``WORKBOOK_HANDOUT=copy``, the default) or cloned and later updated by nbgitpuller from
+a bare git clone of the release (``WORKBOOK_HANDOUT=git``; nbgitpuller's merge keeps the
+student's edits). The kernel imports that copy (``PYTHONPATH``), so ``check()`` reads the
+student's own ``workshop_lib/exercises.py``.
+
+Every setting comes from an environment variable with a default for a real class; the load
+benchmark and the slow test use the same file with temporary folders and ports.
+"""
+
+import os
+import pwd
+import subprocess
+import sys
+from pathlib import Path
+from urllib.parse import quote
+
+c = get_config()  # noqa: F821 (JupyterHub's config loader defines get_config)
+
+#: The class's folder: data, release, bare repository, password, hub state.
+CLASS_DIR = Path(os.environ.get("WORKBOOK_CLASS_DIR", "/srv/workbook"))
+DATA = os.environ.get("WORKSHOP_DATA", str(CLASS_DIR / "data"))
+RELEASE = Path(os.environ.get("WORKBOOK_RELEASE", str(CLASS_DIR / "release")))
+REPO = Path(os.environ.get("WORKBOOK_REPO", str(CLASS_DIR / "workbook.git")))
+HANDOUT = os.environ.get("WORKBOOK_HANDOUT", "copy")
+PASSWORD_FILE = Path(os.environ.get("WORKBOOK_PASSWORD_FILE", str(CLASS_DIR / "password")))
+STUDENTS_FILE = Path(os.environ.get("WORKBOOK_STUDENTS_FILE", str(CLASS_DIR / "students.txt")))
+#: The student's copy inside their home (collect --copy reads the same folder).
+COPY = "workbook"
+FIRST_NOTEBOOK = f"{COPY}/notebooks/00_introduction.ipynb"
+#: The shared environment: the python running the hub.
+ENV_BIN = Path(sys.prefix) / "bin"
+
+
+def _fail(message):
+    """Stop the hub with one line (JupyterHub prints a config file's SystemExit as it is)."""
+    print(f"error: hub/jupyterhub_config.py: {message}", file=sys.stderr)
+    raise SystemExit(2)
+
+
+if HANDOUT not in ("copy", "git"):
+    _fail(f"WORKBOOK_HANDOUT must be 'copy' or 'git', got {HANDOUT!r}")
+if not PASSWORD_FILE.is_file():
+    _fail(f"{PASSWORD_FILE}: the class password file is missing (write the password into it, "
+          f"mode 600, or set WORKBOOK_PASSWORD_FILE)")
+if not STUDENTS_FILE.is_file():
+    _fail(f"{STUDENTS_FILE}: the list of students is missing (one user name a line, as "
+          f"hub/add_students.sh creates them; or set WORKBOOK_STUDENTS_FILE)")
+if not Path(DATA).is_dir():
+    _fail(f"{DATA}: the data folder is missing (set WORKSHOP_DATA)")
+if HANDOUT == "copy" and not (RELEASE / "workshop_lib").is_dir():
+    _fail(f"{RELEASE}: not a student release (python -m workshop_lib release --out ...)")
+if HANDOUT == "git" and not (REPO / "HEAD").is_file():
+    _fail(f"{REPO}: not a bare git repository of the release (hub/install.sh makes one)")
+
+# --- where the hub listens, and its state -------------------------------------------------
+c.JupyterHub.bind_url = os.environ.get("WORKBOOK_HUB_URL", "http://:8000")
+c.JupyterHub.hub_bind_url = os.environ.get("WORKBOOK_HUB_API_URL", "http://127.0.0.1:8081")
+c.ConfigurableHTTPProxy.api_url = os.environ.get("WORKBOOK_PROXY_API_URL",
+                                                 "http://127.0.0.1:8001")
+STATE_DIR = Path(os.environ.get("WORKBOOK_STATE_DIR", str(CLASS_DIR / "state")))
+c.JupyterHub.db_url = f"sqlite:///{STATE_DIR / 'jupyterhub.sqlite'}"
+c.JupyterHub.cookie_secret_file = str(STATE_DIR / "jupyterhub_cookie_secret")
+c.ConfigurableHTTPProxy.pid_file = str(STATE_DIR / "jupyterhub-proxy.pid")
+# The start of a class is CPU-bound (about 2.6 s more per student on 2 cores): no spawn may
+# time out while 30-60 students log in at once.
+c.Spawner.start_timeout = 300
+c.Spawner.http_timeout = 300
+c.JupyterHub.concurrent_spawn_limit = 0
+c.JupyterHub.active_server_limit = 0
+
+# --- one class password, the listed students --------------------------------------------
+c.JupyterHub.authenticator_class = "dummy"
+c.DummyAuthenticator.password = PASSWORD_FILE.read_text(encoding="utf-8").strip()
+c.Authenticator.allowed_users = {
+    line.strip() for line in STUDENTS_FILE.read_text(encoding="utf-8").splitlines()
+    if line.strip() and not line.startswith("#")}
+c.Authenticator.admin_users = set(os.environ.get("WORKBOOK_ADMINS", "").split()) - {""}
+
+# --- one system user per student, the shared environment --------------------------------
+c.JupyterHub.spawner_class = "jupyterhub.spawner.LocalProcessSpawner"
+c.Spawner.cmd = [str(ENV_BIN / "jupyterhub-singleuser")]
+c.Spawner.notebook_dir = "~"
+if HANDOUT == "copy":
+    c.Spawner.default_url = f"/lab/tree/{FIRST_NOTEBOOK}"
+else:
+    c.Spawner.default_url = (f"/git-pull?repo={quote(f'file://{REPO}', safe='')}"
+                             f"&branch=main&targetpath={COPY}"
+                             f"&urlpath={quote(f'lab/tree/{FIRST_NOTEBOOK}')}")
+c.Spawner.args = [
+    # Kernels on unix sockets: at 45 students TCP kernels raced for ports ("Address already
+    # in use"); the sockets sit beside each kernel's connection file (pre_spawn_hook).
+    "--KernelManager.transport=ipc",
+    # A kernel idle for 20 minutes is shut down, even with its tab open (a student who left);
+    # JupyterLab's kernelShutdown (overrides.json) shuts a kernel when its tab closes.
+    "--MappingKernelManager.cull_idle_timeout=1200",
+    "--MappingKernelManager.cull_interval=60",
+    "--MappingKernelManager.cull_connected=True",
+    "--MappingKernelManager.cull_busy=False",
+    # A server nobody used for an hour stops (the student logs in again to restart it).
+    "--ServerApp.shutdown_no_activity_timeout=3600",
+]
+c.Spawner.environment = {
+    "PATH": f"{ENV_BIN}:/usr/local/bin:/usr/bin:/bin",
+    "WORKSHOP_DATA": DATA,
+    # git refuses a repository owned by another user unless it is a safe.directory.
+    "GIT_CONFIG_GLOBAL": str(CLASS_DIR / "gitconfig"),
+    "MPLBACKEND": "module://matplotlib_inline.backend_inline",
+}
+
+
+def pre_spawn_hook(spawner):
+    """Point the kernel at the student's copy; copy the release into it at the first spawn."""
+    account = pwd.getpwnam(spawner.user.name)
+    copy = Path(account.pw_dir) / COPY
+    spawner.environment["PYTHONPATH"] = str(copy)
+    # A kernel's unix sockets are named after its connection file (one prefix per kernel, so
+    # two kernels starting together cannot pick the same name) and a socket's path must stay
+    # under 108 bytes: the runtime folder is a short one in the mode-700 home.
+    spawner.environment["JUPYTER_RUNTIME_DIR"] = f"{account.pw_dir}/.kernels"
+    if HANDOUT != "copy" or os.path.lexists(copy):
+        return
+    # As the student (never root writing into their home): cp makes the copy theirs and
+    # refuses to write through a link they planted.
+    subprocess.run(["cp", "-R", "--no-dereference", "--no-preserve=ownership",
+                    str(RELEASE), str(copy)],
+                   user=account.pw_uid, group=account.pw_gid, extra_groups=[], umask=0o077,
+                   cwd="/", check=True, timeout=120)
+
+
+c.Spawner.pre_spawn_hook = pre_spawn_hook

@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Put a (new) student release in front of the class, as root:  hub/publish.sh RELEASE_DIR
+# It replaces WORKBOOK_CLASS_DIR/release (copied into new homes at their first spawn) and
+# commits it to WORKBOOK_CLASS_DIR/workbook.git (what nbgitpuller links pull: a student's
+# next click merges it into their copy and keeps their edited exercises.py).
+set -euo pipefail
+RELEASE="$(cd "$1" && pwd)"
+CLASS="${WORKBOOK_CLASS_DIR:-/srv/workbook}"
+[ -d "$RELEASE/workshop_lib" ] || { echo "error: $RELEASE is not a student release" >&2; exit 2; }
+umask 022
+rm -rf "$CLASS/release.new"
+cp -R "$RELEASE" "$CLASS/release.new"
+chmod -R a+rX,go-w "$CLASS/release.new"
+rm -rf "$CLASS/release.old"
+[ -d "$CLASS/release" ] && mv "$CLASS/release" "$CLASS/release.old"
+mv "$CLASS/release.new" "$CLASS/release"
+rm -rf "$CLASS/release.old"
+
+export GIT_CONFIG_GLOBAL="$CLASS/gitconfig" GIT_AUTHOR_NAME=instructor \
+    GIT_AUTHOR_EMAIL=instructor@localhost GIT_COMMITTER_NAME=instructor \
+    GIT_COMMITTER_EMAIL=instructor@localhost
+[ -d "$CLASS/workbook.git" ] || git init -q --bare -b main "$CLASS/workbook.git"
+WORK="$(mktemp -d)"
+trap 'rm -rf "$WORK"' EXIT
+git clone -q "$CLASS/workbook.git" "$WORK/workbook" 2>/dev/null
+git -C "$WORK/workbook" checkout -q -B main
+find "$WORK/workbook" -mindepth 1 -maxdepth 1 ! -name .git -exec rm -rf {} +
+cp -R "$CLASS/release/." "$WORK/workbook/"
+git -C "$WORK/workbook" add -A
+if git -C "$WORK/workbook" diff --cached --quiet; then
+    echo "published: $CLASS/release (workbook.git already holds it)"
+else
+    git -C "$WORK/workbook" commit -q -m "release $(date -u +%Y-%m-%dT%H:%MZ)"
+    git -C "$WORK/workbook" push -q origin main
+    echo "published: $CLASS/release and a new commit in $CLASS/workbook.git"
+fi
+chmod -R a+rX "$CLASS/workbook.git"

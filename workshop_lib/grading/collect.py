@@ -1,0 +1,190 @@
+"""``python -m workshop_lib collect``: the students' exercises.py from their homes, for grade.
+
+On a class hub (README, "Teaching a class on JupyterHub") every student has a home with their
+copy of the workbook in it (``~/workbook`` by default). ``collect`` copies each student's
+``workbook/workshop_lib/exercises.py`` into the layout ``grade`` reads: one folder per student,
+named after the home, holding that one file. A home without the file still gets its (empty)
+folder, so the gradebook has a ``missing-file`` row for that student, and one line saying so.
+
+A home is the student's ground: nothing in it is trusted. Every part of the path is opened
+relative to the one before with ``O_NOFOLLOW`` (a symbolic link anywhere, at the home itself,
+the copy, ``workshop_lib/`` or ``exercises.py``, could point at someone else's file or at
+``/etc/shadow``: it is refused, and said so), the file must be a regular file owned by the
+home's owner (a hard link to another user's file is refused too), and at most
+MAX_SOURCE_BYTES are read. The output is written into a temporary folder beside ``--out`` and
+renamed into place: an error leaves no half-collected class behind.
+"""
+
+from __future__ import annotations
+
+import argparse
+import errno
+import os
+import shutil
+import stat
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from .hidden import GradingError
+from .submissions import MAX_SOURCE_BYTES, SOURCE_NAME
+
+#: Where the student's file sits inside their copy of the workbook.
+FILE_IN_COPY = ("workshop_lib", SOURCE_NAME)
+#: The copy's folder inside each home: the hub's pre_spawn_hook and nbgitpuller both use it.
+DEFAULT_COPY = "workbook"
+#: Written into --out: what was collected from where, and what was not (grade skips it).
+REPORT_NAME = "COLLECTED.txt"
+#: Home folders that are no student's.
+SKIPPED_HOMES = {"lost+found"}
+
+
+@dataclass(frozen=True)
+class Collected:
+    """One home's outcome: ``source`` is the file's bytes, or None with ``problem`` saying why."""
+
+    student: str
+    source: bytes | None
+    problem: str = ""
+
+
+def _open_below(parent_fd, name, directory):
+    # O_NONBLOCK: a FIFO planted as exercises.py must not hang the collect (fstat refuses it).
+    flags = (os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC
+             | (os.O_DIRECTORY if directory else os.O_NONBLOCK))
+    return os.open(name, flags, dir_fd=parent_fd)
+
+
+def read_home(home: Path, copy: str = DEFAULT_COPY) -> Collected:
+    """The exercises.py of one home, never following a link and within the size limit."""
+    student = home.name
+    parts = [p for p in Path(copy).parts if p not in ("", ".")] + list(FILE_IN_COPY)
+    shown = "/".join(parts)
+    if any(p == ".." for p in parts) or Path(copy).is_absolute():
+        raise GradingError(f"--copy {copy}: must be a folder inside each home, like "
+                           f"'{DEFAULT_COPY}'")
+    fds = []
+    try:
+        try:
+            fds.append(_open_below(None, str(home), directory=True))
+        except OSError as error:
+            if error.errno in (errno.ELOOP, errno.ENOTDIR) and home.is_symlink():
+                return Collected(student, None, f"{home} is a symbolic link: refused, "
+                                                f"not followed")
+            return Collected(student, None, f"{home} cannot be opened ({error.strerror})")
+        owner = os.fstat(fds[0]).st_uid
+        walked = home
+        for index, part in enumerate(parts):
+            last = index == len(parts) - 1
+            walked = walked / part
+            try:
+                fds.append(_open_below(fds[-1], part, directory=not last))
+            except OSError as error:
+                if error.errno == errno.ENOENT:
+                    return Collected(student, None, f"no {shown} in {home}")
+                if error.errno in (errno.ELOOP, errno.ENOTDIR, errno.EMLINK) and \
+                        os.path.islink(walked):
+                    return Collected(student, None, f"{walked} is a symbolic link: refused, "
+                                                    f"not followed (it could point at another "
+                                                    f"student's file)")
+                return Collected(student, None, f"{walked} cannot be opened "
+                                                f"({error.strerror})")
+        info = os.fstat(fds[-1])
+        if not stat.S_ISREG(info.st_mode):
+            return Collected(student, None, f"{walked} is not a regular file: refused")
+        if info.st_uid != owner:
+            return Collected(student, None, f"{walked} belongs to uid {info.st_uid}, not to "
+                                            f"the home's owner (uid {owner}): refused")
+        with os.fdopen(fds.pop(), "rb") as handle:
+            data = handle.read(MAX_SOURCE_BYTES + 1)
+        if len(data) > MAX_SOURCE_BYTES:
+            return Collected(student, None, f"{walked} is larger than "
+                                            f"{MAX_SOURCE_BYTES // (1024 * 1024)} MB: refused")
+        return Collected(student, data)
+    finally:
+        for fd in fds:
+            os.close(fd)
+
+
+def student_homes(homes: Path, students=None):
+    """The homes to collect from: every folder of ``homes`` (or only ``students``), sorted."""
+    if not homes.is_dir():
+        raise GradingError(f"{homes}: --homes must be the folder that holds the students' "
+                           f"homes (e.g. /home)")
+    if students:
+        return [homes / name for name in sorted(set(students))]
+    found = [entry for entry in homes.iterdir()
+             if not entry.name.startswith(".") and entry.name not in SKIPPED_HOMES
+             and (entry.is_dir() or entry.is_symlink())]
+    if not found:
+        raise GradingError(f"{homes}: no homes found")
+    return sorted(found)
+
+
+def collect(homes, out, copy=DEFAULT_COPY, students=None):
+    """Copy every home's exercises.py into ``out/<student>/``; return the Collected list.
+
+    ``out`` is replaced only when it is missing or holds a previous collect (its REPORT_NAME).
+    """
+    out = Path(out)
+    if out.exists() and not (out.is_dir() and (out / REPORT_NAME).is_file()):
+        raise GradingError(f"{out}: exists and is not a previous collect (no {REPORT_NAME}): "
+                           f"pick a new --out")
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.is_dir():
+        raise GradingError(f"{out}: its folder {parent} does not exist")
+    results = [read_home(home, copy) for home in student_homes(Path(homes), students)]
+    building = Path(tempfile.mkdtemp(dir=parent, prefix=f".{out.name}."))
+    try:
+        os.chmod(building, 0o700)              # every student's work: the instructor's only
+        lines = []
+        for result in results:
+            folder = building / result.student
+            folder.mkdir()
+            if result.source is None:
+                lines.append(f"{result.student}: nothing collected: {result.problem}")
+                continue
+            (folder / SOURCE_NAME).write_bytes(result.source)
+            lines.append(f"{result.student}: {len(result.source)} bytes")
+        (building / REPORT_NAME).write_text("\n".join(lines) + "\n", encoding="utf-8")
+        old = None
+        if out.exists():
+            old = Path(tempfile.mkdtemp(dir=parent, prefix=f".{out.name}.old."))
+            os.replace(out, old / out.name)
+        os.replace(building, out)
+        if old is not None:
+            shutil.rmtree(old)
+    except BaseException:
+        shutil.rmtree(building, ignore_errors=True)
+        raise
+    return results
+
+
+def register(subparsers):
+    command = subparsers.add_parser(
+        "collect", help="collect the students' exercises.py from their homes (instructor)",
+        description="Copy each student's exercises.py from their copy of the workbook in their "
+                    "home into one folder per student, the layout `grade` reads. Symbolic "
+                    "links are never followed and files of another owner are refused.")
+    command.add_argument("--homes", default="/home", metavar="DIR",
+                         help="folder holding one home per student (default: /home)")
+    command.add_argument("--copy", default=DEFAULT_COPY, metavar="FOLDER",
+                         help=f"the workbook's folder inside each home (default: "
+                              f"{DEFAULT_COPY})")
+    command.add_argument("--students", metavar="NAME", nargs="+",
+                         help="collect only these homes (default: every folder in --homes)")
+    command.add_argument("--out", required=True, metavar="DIR",
+                         help="folder to create, one folder per student (replaced if it "
+                              "holds a previous collect)")
+    command.set_defaults(handler=command_collect)
+
+
+def command_collect(args: argparse.Namespace) -> int:
+    results = collect(args.homes, args.out, args.copy, args.students)
+    found = sum(result.source is not None for result in results)
+    for result in results:
+        if result.source is None:
+            print(f"{result.student}: nothing collected: {result.problem}")
+    print(f"collected {found} of {len(results)} homes into {args.out} "
+          f"(grade it: python -m workshop_lib grade {args.out})")
+    return 0
