@@ -355,6 +355,15 @@ class Kernel:
                     raise StudentError(f"{student.name}: the kernel did not answer within "
                                        f"{timeout} s") from None
 
+    def _receive(self):
+        """The next message; a binary frame (one with buffers, e.g. a widget's) unpacked."""
+        data = self.ws.recv()
+        if isinstance(data, bytes):       # jupyter_server: count, offsets, JSON, buffers
+            count = int.from_bytes(data[:4], "big")
+            offsets = [int.from_bytes(data[4 + 4 * i:8 + 4 * i], "big") for i in range(count)]
+            data = data[offsets[0]:offsets[1] if count > 1 else None]
+        return json.loads(data)
+
     def _send(self, msg_type, content, channel):
         msg_id = uuid.uuid4().hex
         self.ws.send(json.dumps({
@@ -371,7 +380,7 @@ class Kernel:
         while time.monotonic() < deadline:
             self.ws.settimeout(max(0.1, deadline - time.monotonic()))
             try:
-                message = json.loads(self.ws.recv())
+                message = self._receive()
             except Exception as error:          # noqa: BLE001 (websocket's timeout classes)
                 if "timed out" in str(error).lower():
                     break
@@ -394,7 +403,7 @@ class Kernel:
                 raise StudentError(f"{self.student.name}: a cell ran past {timeout} s: "
                                    f"{code.splitlines()[0][:60]!r}")
             self.ws.settimeout(left)
-            message = json.loads(self.ws.recv())
+            message = self._receive()
             if message.get("parent_header", {}).get("msg_id") != msg_id:
                 continue
             kind, content = message["msg_type"], message["content"]

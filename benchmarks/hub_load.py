@@ -1,0 +1,295 @@
+"""Benchmark: a class of N students on one JupyterHub at once (issue 17).
+
+    python benchmarks/hub_load.py --students N [--json [FILE]] [--env DIR] [--handout git|copy]
+
+Installs a class with the README's scripts (hub/install.sh, hub/add_students.sh) in a
+temporary folder with N temporary system users, starts the hub on 127.0.0.1 (real proxy, real
+single-user servers, real kernels), and lets the N students log in within 3 s. Each one does
+notebook 01's flow as a browser would: the login form, the spawn, nbgitpuller's pull (the
+link; ``--handout copy``: the release copied at spawn instead), a notebook session, the cells
+up to the stub's check (it must say "not implemented"), the instructor's solution saved as
+their exercises.py through the contents API, the check again (it must pass), the tab closed.
+Then one more student opens notebooks 00-07 one after another, runs every cell and closes
+each tab (JupyterLab's kernelShutdown), and the memory of their processes is followed.
+
+Printed: server-ready and first-check p50/p95 (seconds from the student's login), errors,
+peak memory (PSS of every student process, hub and proxy) and memory per student, and the
+all-notebooks student's peak. ``--json FILE`` writes them as JSON (keys ``students``,
+``errors``, ``ready_p95_s``, ``first_check_p95_s``, ``peak_gb``, ``gb_per_student``, ...);
+``--json`` alone prints benchmarks/report.py's figures. Then the users are deleted and
+everything started is stopped, within ``--deadline`` seconds in all. Needs root, useradd, git
+and configurable-http-proxy (npm); without them it exits with code 3 and says why.
+Targets (2 cores, 24 GB): 30 students, 0 errors, first check p95 <= 90 s, <= 0.35 GB per
+student, all notebooks < 0.8 GB.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from _common import NOT_RUN_EXIT, Figure, report  # noqa: E402
+from hub_support import (  # noqa: E402
+    EXERCISES,
+    NOTEBOOK_01,
+    SOLUTION_FILE,
+    ClassHub,
+    Student,
+    hub_missing_reason,
+    processes_pss,
+)
+
+GB = 1024 ** 3
+LOGIN_WINDOW_S = 3.0
+ALL_NOTEBOOKS = [f"workbook/notebooks/{name}" for name in (
+    "00_introduction.ipynb", "01_activation_dynamics.ipynb", "02_fibre_length.ipynb",
+    "03_force_length.ipynb", "04_muscle_force.ipynb", "05_joint_torque.ipynb",
+    "06_stiffness.ipynb", "07_own_recording.ipynb")]
+TARGETS = {"first_check_p95_s": 90.0, "gb_per_student": 0.35, "all_notebooks_peak_gb": 0.8}
+
+
+class MemorySampler(threading.Thread):
+    """PSS of the students' processes (per uid) and of the hub's, every ``interval`` s."""
+
+    def __init__(self, uids, hub_pids, interval=1.0):
+        super().__init__(daemon=True)
+        self.uids, self.hub_pids, self.interval = uids, hub_pids, interval
+        self.peak_students = self.peak_total = 0
+        self.peak_by_uid = dict.fromkeys(uids, 0)
+        self.stopped = threading.Event()
+
+    def hub_pss(self):
+        import psutil
+        total = 0
+        for pid in self.hub_pids():
+            try:
+                total += psutil.Process(pid).memory_full_info().pss
+            except psutil.Error:
+                pass
+        return total
+
+    def run(self):
+        while not self.stopped.wait(self.interval):
+            by_uid = processes_pss(self.uids)
+            students = sum(by_uid.values())
+            self.peak_students = max(self.peak_students, students)
+            self.peak_total = max(self.peak_total, students + self.hub_pss())
+            for uid, value in by_uid.items():
+                self.peak_by_uid[uid] = max(self.peak_by_uid[uid], value)
+
+
+def percentile(values, fraction):
+    if not values:
+        return float("nan")
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, round(fraction * (len(ordered) - 1)))]
+
+
+def notebook_01_flow(hub, name, start_at):
+    """One student's notebook 01; returns {ready_s, first_check_s, fixed_check_s}."""
+    time.sleep(max(0.0, start_at - time.monotonic()))
+    student, started = Student(hub, name), time.monotonic()
+    student.login(timeout=300)
+    ready = time.monotonic() - started
+    if hub.handout == "git":
+        student.pull(hub.class_dir / "workbook.git", timeout=300)
+    kernel = student.open_notebook(NOTEBOOK_01, timeout=300)
+    for code in student.cells(NOTEBOOK_01):
+        status, text, error = kernel.execute(code, timeout=300)
+        if status != "ok":
+            raise RuntimeError(f"{name}: a cell of notebook 01 failed: {error}")
+        if code.startswith("check("):
+            break
+    first_check = time.monotonic() - started
+    if "not implemented" not in text:
+        raise RuntimeError(f"{name}: the stub's check did not say 'not implemented': "
+                           f"{text.strip()[:100]!r}")
+    student.save_file(EXERCISES, SOLUTION_FILE.read_text(encoding="utf-8"))
+    status, text, error = kernel.execute('check("activation_increment")', timeout=300)
+    if status != "ok" or "✓" not in text:
+        raise RuntimeError(f"{name}: the check after the fix did not pass: "
+                           f"{(error or text).strip()[:100]!r}")
+    fixed = time.monotonic() - started
+    student.close_notebook(NOTEBOOK_01)
+    return {"ready_s": ready, "first_check_s": first_check, "fixed_check_s": fixed}
+
+
+def all_notebooks_flow(hub, name, uid):
+    """A finished student opens 00-07, runs every cell, closes each tab; their peak PSS."""
+    student = Student(hub, name)
+    student.login(timeout=300)
+    if hub.handout == "git":
+        student.pull(hub.class_dir / "workbook.git", timeout=300)
+    student.save_file(EXERCISES, SOLUTION_FILE.read_text(encoding="utf-8"))
+    sampler = MemorySampler([uid], lambda: [], interval=0.5)
+    sampler.start()
+    problems, seconds = [], {}
+    try:
+        for path in ALL_NOTEBOOKS:
+            started = time.monotonic()
+            kernel = student.open_notebook(path, timeout=300)
+            for code in student.cells(path):
+                status, _, error = kernel.execute(code, timeout=300)
+                if status != "ok":
+                    problems.append(f"{Path(path).name}: {error}")
+                    break
+            student.close_notebook(path)
+            seconds[Path(path).stem] = round(time.monotonic() - started, 1)
+    finally:
+        sampler.stopped.set()
+        sampler.join()
+    after = processes_pss([uid])[uid]
+    return sampler.peak_students / GB, after / GB, problems, seconds
+
+
+def run_class(args):
+    hub = ClassHub(args.students + 1, handout=args.handout, env=args.env)
+    deadline = time.monotonic() + args.deadline
+    watchdog = threading.Timer(args.deadline, lambda: os.kill(os.getpid(), signal.SIGINT))
+    watchdog.daemon = True
+    watchdog.start()
+    result = {"students": args.students, "handout": args.handout}
+    try:
+        print(f"installing a class of {args.students} (+1) in {hub.root} ...", file=sys.stderr)
+        hub.install()
+        hub.start()
+        uids = hub.uids()
+        class_names, last = hub.names[:-1], hub.names[-1]
+        sampler = MemorySampler([uids[n] for n in class_names], hub_pids(hub))
+        sampler.start()
+        first = time.monotonic() + 0.5
+        timings, errors = [], []
+        with ThreadPoolExecutor(max_workers=args.students) as pool:
+            futures = [pool.submit(notebook_01_flow, hub, name,
+                                   first + LOGIN_WINDOW_S * i / max(1, args.students))
+                       for i, name in enumerate(class_names)]
+            for future in futures:
+                try:
+                    timings.append(future.result(timeout=max(1, deadline - time.monotonic())))
+                except Exception as error:             # noqa: BLE001 (one line per student)
+                    errors.append(str(error).splitlines()[0][:200] or type(error).__name__)
+        time.sleep(2 * sampler.interval)
+        sampler.stopped.set()
+        sampler.join()
+        for key in ("ready_s", "first_check_s", "fixed_check_s"):
+            values = [t[key] for t in timings]
+            result[key.replace("_s", "_p50_s")] = round(percentile(values, 0.5), 2)
+            result[key.replace("_s", "_p95_s")] = round(percentile(values, 0.95), 2)
+        result.update(errors=len(errors), error_lines=errors,
+                      peak_gb=round(sampler.peak_total / GB, 2),
+                      students_peak_gb=round(sampler.peak_students / GB, 2),
+                      gb_per_student=round(sampler.peak_students / GB / args.students, 3),
+                      largest_student_gb=round(max(sampler.peak_by_uid.values()) / GB, 3))
+        if not args.no_all_notebooks:
+            try:
+                peak, after, problems, seconds = all_notebooks_flow(hub, last, uids[last])
+            except Exception as error:                 # noqa: BLE001 (said in one line)
+                raise RuntimeError(f"the all-notebooks student: "
+                                   f"{str(error).splitlines()[0][:200]}") from None
+            result.update(all_notebooks_peak_gb=round(peak, 3),
+                          all_notebooks_after_gb=round(after, 3),
+                          all_notebooks_errors=problems, all_notebooks_seconds=seconds)
+    finally:
+        watchdog.cancel()
+        problems = hub.close()
+        if problems:
+            print(f"clean-up: {'; '.join(problems)}", file=sys.stderr)
+    result["load_average_1min"] = round(os.getloadavg()[0], 2)
+    return result
+
+
+def hub_pids(hub):
+    """The hub's own processes (the hub and its proxy), found from its process group."""
+    import psutil
+
+    def pids():
+        if hub.process is None:
+            return []
+        found = []
+        for process in psutil.process_iter(["pid"]):
+            try:
+                if os.getpgid(process.pid) == hub.process.pid:
+                    found.append(process.pid)
+            except (OSError, psutil.Error):
+                pass
+        return found
+    return pids
+
+
+def figures_of(result):
+    n = result["students"]
+    figures = [
+        Figure(f"server ready p95, {n} students", result["ready_p95_s"],
+               result["ready_p50_s"], result["ready_p95_s"], n, "s"),
+        Figure(f"first check p95 from login, {n} students", result["first_check_p95_s"],
+               result["first_check_p50_s"], result["first_check_p95_s"], n, "s",
+               TARGETS["first_check_p95_s"], "min = p50"),
+        Figure(f"errors, {n} students", result["errors"], result["errors"], result["errors"],
+               1, "errors", 1),
+        Figure("memory per student", result["gb_per_student"], result["gb_per_student"],
+               result["gb_per_student"], 1, "GB", TARGETS["gb_per_student"],
+               f"peak {result['peak_gb']} GB in all"),
+    ]
+    if "all_notebooks_peak_gb" in result:
+        figures.append(Figure("one student, notebooks 00-07, tabs closed",
+                              result["all_notebooks_peak_gb"],
+                              result["all_notebooks_after_gb"],
+                              result["all_notebooks_peak_gb"], 1, "GB",
+                              TARGETS["all_notebooks_peak_gb"], "min = after the last tab"))
+    return figures
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--students", type=int, default=10, help="students (default: 10)")
+    parser.add_argument("--handout", choices=("git", "copy"), default="git",
+                        help="nbgitpuller link (default) or the release copied at spawn")
+    parser.add_argument("--env", default=os.environ.get("WORKBOOK_HUB_ENV"),
+                        help="an existing shared environment to install into (default: "
+                             "$WORKBOOK_HUB_ENV, else a new one in the temporary folder)")
+    parser.add_argument("--deadline", type=float, default=840.0,
+                        help="seconds for everything, clean-up included (default: 840)")
+    parser.add_argument("--no-all-notebooks", action="store_true",
+                        help="skip the one student who opens notebooks 00-07")
+    parser.add_argument("--json", nargs="?", const="-", metavar="FILE",
+                        help="write the results as JSON to FILE (alone: report.py's figures)")
+    args = parser.parse_args()
+    reason = hub_missing_reason()
+    if reason:
+        print(f"not run: {reason}", file=sys.stderr)
+        sys.exit(NOT_RUN_EXIT)
+    def interrupted(signum, frame):
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGTERM, interrupted)    # a killed benchmark still cleans up
+    try:
+        result = run_class(args)
+    except KeyboardInterrupt:
+        print(f"error: stopped (--deadline {args.deadline:g} s or Ctrl+C); users and "
+              f"processes removed", file=sys.stderr)
+        sys.exit(1)
+    except RuntimeError as error:
+        print(f"error: {error}", file=sys.stderr)
+        sys.exit(1)
+    if args.json == "-":
+        report(figures_of(result), ["--json"])
+        return
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=1) + "\n", encoding="utf-8")
+    report(figures_of(result), [])
+    for line in result["error_lines"] + result.get("all_notebooks_errors", []):
+        print(f"  error: {line}")
+    print(f"load average (1 min) at the end: {result['load_average_1min']}")
+
+
+if __name__ == "__main__":
+    main()
