@@ -1,0 +1,132 @@
+"""``python -m workshop_lib collect``: homes in a temporary folder, as a hub leaves them.
+
+Each student's ``workbook/workshop_lib/exercises.py`` lands in ``OUT/<student>/``, the layout
+``grade`` reads; a home without one gets an empty folder and a line; a symbolic link anywhere
+on the way (to another student's file, to /etc/shadow), a FIFO, a file of another owner or
+one over the size limit is refused, saying so; the output is replaced whole or not at all.
+"""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from workshop_lib.grading import collect as collect_module
+from workshop_lib.grading.collect import REPORT_NAME, collect, read_home
+from workshop_lib.grading.hidden import GradingError
+from workshop_lib.grading.submissions import find_submissions, locate_source
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def make_home(homes, name, text=None):
+    home = homes / name
+    (home / "workbook" / "workshop_lib").mkdir(parents=True)
+    if text is not None:
+        (home / "workbook" / "workshop_lib" / "exercises.py").write_text(text)
+    return home
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "workshop_lib", "collect", *args],
+                          capture_output=True, text=True, cwd=ROOT, timeout=60,
+                          env=dict(os.environ, PYTHONPATH=str(ROOT)))
+
+
+def test_collect_copies_each_file_into_the_grader_layout(tmp_path):
+    homes = tmp_path / "homes"
+    make_home(homes, "ada", "def activation_increment(emg, a, dt):\n    return 0\n")
+    make_home(homes, "alan", "# alan's work\n")
+    make_home(homes, "grace")                                  # never saved anything
+    (homes / "lost+found").mkdir()
+    out = tmp_path / "class"
+    result = run_cli("--homes", str(homes), "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.splitlines() == [
+        f"grace: nothing collected: no workbook/workshop_lib/exercises.py in {homes / 'grace'}",
+        f"collected 2 of 3 homes into {out} (grade it: python -m workshop_lib grade {out})"]
+    assert (out / "ada" / "exercises.py").read_text().startswith("def activation_increment")
+    assert (out / "alan" / "exercises.py").read_text() == "# alan's work\n"
+    assert (out / "grace").is_dir() and not any((out / "grace").iterdir())
+    assert "grace: nothing collected" in (out / REPORT_NAME).read_text()
+    # What grade reads: one submission per student, the missing one without a file.
+    submissions = find_submissions(out)
+    assert [s.student for s in submissions] == ["ada", "alan", "grace"]
+    assert locate_source(submissions[2]).problem == "no exercises.py found in the submission"
+    assert locate_source(submissions[0]).where == "exercises.py"
+
+
+def test_symlinks_are_refused_wherever_they_are(tmp_path):
+    homes = tmp_path / "homes"
+    victim = make_home(homes, "victim", "# the victim's own work\n")
+    victim_file = victim / "workbook" / "workshop_lib" / "exercises.py"
+    secret = tmp_path / "shadow"
+    secret.write_text("root:$6$secret\n")
+    # The file itself links to another student's file.
+    mallory = make_home(homes, "mallory")
+    (mallory / "workbook" / "workshop_lib" / "exercises.py").symlink_to(victim_file)
+    # A folder on the way links elsewhere.
+    (homes / "eve" / "workbook").mkdir(parents=True)
+    (homes / "eve" / "workbook" / "workshop_lib").symlink_to(victim_file.parent)
+    # The copy itself, and the whole home.
+    (homes / "oscar").mkdir()
+    (homes / "oscar" / "workbook").symlink_to(victim / "workbook")
+    (homes / "trudy").symlink_to(secret.parent)
+    fifo_home = make_home(homes, "peggy")
+    os.mkfifo(fifo_home / "workbook" / "workshop_lib" / "exercises.py")
+    out = tmp_path / "class"
+    results = {r.student: r for r in collect(homes, out)}
+    assert results["victim"].source == b"# the victim's own work\n"
+    for name in ("mallory", "eve", "oscar", "trudy"):
+        assert results[name].source is None
+        assert "symbolic link: refused, not followed" in results[name].problem, name
+        assert not (out / name / "exercises.py").exists()
+    assert "not a regular file" in results["peggy"].problem
+    assert not any(b"secret" in path.read_bytes() or b"victim" in path.read_bytes()
+                   for path in out.rglob("exercises.py") if path.parent.name != "victim")
+
+
+def test_a_file_of_another_owner_and_an_oversized_file_are_refused(tmp_path, monkeypatch):
+    homes = tmp_path / "homes"
+    big = make_home(homes, "big", "x" * 100)
+    monkeypatch.setattr(collect_module, "MAX_SOURCE_BYTES", 50)
+    assert "larger than" in read_home(big).problem
+    if os.geteuid() != 0:
+        pytest.skip("changing a file's owner needs root")
+    other = make_home(homes, "other", "# someone else's\n")
+    os.chown(other / "workbook" / "workshop_lib" / "exercises.py", 65534, 65534)
+    problem = read_home(other).problem
+    assert "belongs to uid 65534, not to the home's owner" in problem
+
+
+def test_output_is_replaced_whole_or_not_at_all(tmp_path, monkeypatch):
+    homes = tmp_path / "homes"
+    make_home(homes, "ada", "# first\n")
+    out = tmp_path / "class"
+    collect(homes, out)
+    (homes / "ada" / "workbook" / "workshop_lib" / "exercises.py").write_text("# second\n")
+    collect(homes, out)                                       # a previous collect: replaced
+    assert (out / "ada" / "exercises.py").read_text() == "# second\n"
+
+    def broken(*args, **kwargs):
+        raise OSError("disk full")
+    monkeypatch.setattr(collect_module.Path, "write_bytes", broken)
+    with pytest.raises(OSError):
+        collect(homes, out)
+    assert (out / "ada" / "exercises.py").read_text() == "# second\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["class", "homes"]   # no leftovers
+
+
+def test_one_line_errors(tmp_path):
+    (tmp_path / "notes").mkdir()
+    result = run_cli("--homes", str(tmp_path / "missing"), "--out", str(tmp_path / "c"))
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [
+        f"error: {tmp_path / 'missing'}: --homes must be the folder that holds the students' "
+        f"homes (e.g. /home)"]
+    with pytest.raises(GradingError, match="is not a previous collect"):
+        collect(tmp_path, tmp_path / "notes")
+    with pytest.raises(GradingError, match="must be a folder inside each home"):
+        read_home(tmp_path / "notes", copy="../elsewhere")
