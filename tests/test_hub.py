@@ -1,0 +1,147 @@
+"""A class of three on a real JupyterHub, end to end (README, "Teaching a class on JupyterHub").
+
+The class is installed with the README's scripts in a temporary folder (temporary system
+users, homes under it), the hub runs on 127.0.0.1 with the real proxy; each student logs in
+with the class password, lands on nbgitpuller's link to notebook 00, pulls the release, runs
+notebook 01's stub check in a kernel of their own and saves their work; the instructor
+publishes an update mid-course and the students' re-pull brings it in without losing their
+edited exercises.py; ``collect`` gathers the homes into a class that ``grade`` grades. Users,
+processes and folders are removed whatever happens (tests/hub_support.py, ClassHub.close).
+Skips, saying why, without root, useradd, git, configurable-http-proxy or bubblewrap.
+"""
+
+import csv
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+from hub_support import (
+    EXERCISES,
+    FIRST_NOTEBOOK,
+    NOTEBOOK_01,
+    ROOT,
+    SOLUTION_FILE,
+    ClassHub,
+    Student,
+    hub_missing_reason,
+    processes_pss,
+)
+
+pytestmark = pytest.mark.slow
+
+#: A student who did the first exercise only (the solution's body, the other three stubs).
+PARTIAL = '''import numpy as np
+
+
+def activation_increment(emg, a, dt):
+    shape = 0.5 + 1.5 * a
+    tau = np.where(emg > a, 0.01 * shape, 0.04 / shape)
+    return (emg - a) / tau * dt
+
+
+def normalized_fibre_length(lMT, lsT, l0M):
+    raise NotImplementedError("Student exercise: normalized_fibre_length")
+
+
+def force_length_factor(l_norm, a):
+    raise NotImplementedError("Student exercise: force_length_factor")
+
+
+def muscle_torques(L, F_M):
+    raise NotImplementedError("Student exercise: muscle_torques")
+'''
+
+
+def _skip_reason():
+    reason = hub_missing_reason()
+    if reason is None:
+        from workshop_lib.grading.site import SandboxUnavailable, find_bwrap
+        try:
+            find_bwrap()
+        except SandboxUnavailable:
+            reason = "bubblewrap is not installed (grade needs it: apt-get install bubblewrap)"
+    return reason
+
+
+def test_a_class_of_three_on_the_hub(real_data_dir, tmp_path):
+    reason = _skip_reason()
+    if reason:
+        pytest.skip(reason)
+    started = time.monotonic()
+    hub = ClassHub(3, handout="git", env=os.environ.get("WORKBOOK_HUB_ENV"),
+                   data=real_data_dir)
+    try:
+        hub.install()
+        hub.start()
+        repo = hub.class_dir / "workbook.git"
+        students = [Student(hub, name) for name in hub.names]
+        for student in students:
+            student.login()
+        # The hub's default URL is the nbgitpuller link to notebook 00.
+        landing = students[0].http.get(f"{hub.url}/user/{students[0].name}/", timeout=60)
+        assert landing.status_code == 200 and "/git-pull?repo=file%3A%2F%2F" in landing.url
+        assert f"urlpath=lab/tree/{FIRST_NOTEBOOK}" in landing.url
+        for student in students:
+            student.pull(repo)
+        home = hub.home(students[0].name)
+        assert oct(home.stat().st_mode & 0o777) == "0o700"            # useradd -K UMASK=077
+        assert home.joinpath(EXERCISES).stat().st_uid == hub.uids()[students[0].name]
+
+        # Notebook 01 in each student's own kernel: the stub says not implemented, then work.
+        works = [SOLUTION_FILE.read_text(encoding="utf-8"), PARTIAL, None]
+        for student, work in zip(students, works):
+            kernel = student.open_notebook(NOTEBOOK_01)
+            for code in student.cells(NOTEBOOK_01):
+                status, text, error = kernel.execute(code, timeout=120)
+                assert status == "ok", error
+                if code.startswith("check("):
+                    break
+            assert "not implemented yet" in text
+            status, text, error = kernel.execute("import solutions", timeout=60)
+            assert error == "ModuleNotFoundError: No module named 'solutions'"
+            if work is not None:
+                student.save_file(EXERCISES, work)
+                status, text, error = kernel.execute('check("activation_increment")', 120)
+                assert status == "ok" and text.startswith("✓ activation_increment"), text
+            student.close_notebook(NOTEBOOK_01)
+        # A closed tab's kernel is gone (only each student's server is left).
+        assert all(student.api("GET", "kernels").json() == [] for student in students)
+
+        # Mid-course update: published, pulled, the student's edits kept.
+        release_2 = hub.build_release(hub.root / "release-2", note="Update 2: notebook 07.")
+        hub.publish(release_2)
+        for student in students:
+            student.pull(repo)
+        assert students[0].read_file(EXERCISES) == works[0]
+        assert students[1].read_file(EXERCISES) == PARTIAL
+        assert "Update 2: notebook 07." in students[2].read_file("workbook/README.md")
+        assert "raise NotImplementedError" in students[2].read_file(EXERCISES)
+
+        # Collect from the homes, grade the class.
+        collected, graded = tmp_path / "class", tmp_path / "graded"
+        env = dict(os.environ, PYTHONPATH=str(ROOT), WORKSHOP_DATA=str(real_data_dir))
+        result = subprocess.run(
+            [sys.executable, "-m", "workshop_lib", "collect", "--homes", str(hub.homes),
+             "--out", str(collected)], capture_output=True, text=True, env=env, timeout=60)
+        assert result.returncode == 0, result.stderr
+        assert result.stdout.splitlines()[-1].startswith("collected 3 of 3 homes")
+        result = subprocess.run(
+            [sys.executable, "-m", "workshop_lib", "grade", str(collected), "--out",
+             str(graded), "--no-progress"], capture_output=True, text=True, env=env,
+            timeout=600)
+        assert result.returncode == 0, result.stderr
+        with open(graded / "gradebook.csv", newline="", encoding="utf-8") as handle:
+            rows = {row["student"]: row for row in csv.DictReader(handle)}
+        assert sorted(rows) == sorted(hub.names)
+        percents = [float(rows[name]["percent"]) for name in hub.names]
+        assert percents[0] == 100.0 and 0 < percents[1] < 100 and percents[2] == 0.0, rows
+        assert all(rows[name]["status"] == "ok" for name in hub.names)
+    finally:
+        uids = set(hub.uids().values())
+        problems = hub.close()
+    assert problems == []
+    assert hub.uids() == {} and not hub.root.exists()
+    assert processes_pss(uids) == dict.fromkeys(uids, 0)       # no process of theirs is left
+    assert time.monotonic() - started < 300
