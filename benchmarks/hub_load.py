@@ -251,7 +251,7 @@ def figures_of(result):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--students", type=int, default=10, help="students (default: 10)")
+    parser.add_argument("--students", type=int, default=30, help="students (default: 30)")
     parser.add_argument("--handout", choices=("git", "copy"), default="git",
                         help="nbgitpuller link (default) or the release copied at spawn")
     parser.add_argument("--env", default=os.environ.get("WORKBOOK_HUB_ENV"),

@@ -1,6 +1,6 @@
 """Every benchmark's figures in one report: median and spread beside the target.
 
-    python benchmarks/report.py [--data DIR] [--timeout S] [--only NAME ...] [--json]
+    python benchmarks/report.py [--data DIR] [--timeout S] [--only NAME ...] [--json] [--hub]
 
 Runs each ``benchmarks/*.py`` (except ``_common.py`` and this file) one after another, as a
 subprocess with ``--json`` (the convention of ``benchmarks/_common.py``), and prints each of its
@@ -10,6 +10,8 @@ here (a missing package such as opensim, or a benchmark that exits with status 3
 why, such as the browser's without chromium), fails, times out or prints no figures gets one line
 saying so; the others are still reported. Exit status: 0 when every script either reported or
 lacked an optional dependency, 1 otherwise. Missed targets are shown, not turned into a failure.
+A slow benchmark (hub_load.py, a class on a JupyterHub) runs only with its flag (--hub) or
+when --only names it.
 """
 
 from __future__ import annotations
@@ -38,6 +40,9 @@ EXPECTED_BENCHMARKS = ("pipeline.py", "sliders.py", "slider_latency.py", "gradin
 #: must run without the workbook importable).
 NOT_RUN_EXIT = 3
 DEFAULT_TIMEOUT_S = 900.0
+#: Benchmarks left out unless their flag is given (or they are named in --only): the class of
+#: 30 on a hub takes minutes and root (creates system users).
+OPTIONAL_BENCHMARKS = {"hub_load.py": "--hub"}
 FIGURE_FIELDS = ("name", "median", "minimum", "maximum", "runs", "unit")
 MISSING_MODULE = re.compile(r"No module named '([\w.]+)'")
 
@@ -202,6 +207,9 @@ def main(argv=None):
                         help=f"seconds each script may take (default {DEFAULT_TIMEOUT_S:g})")
     parser.add_argument("--only", nargs="+", default=(), metavar="NAME",
                         help="run only these benchmarks (e.g. pipeline grading)")
+    parser.add_argument("--hub", action="store_true",
+                        help="also run hub_load.py: 30 students on a JupyterHub (minutes; "
+                             "root: it creates temporary users)")
     parser.add_argument("--benchmarks-dir", type=Path, default=BENCHMARKS_DIR,
                         help=argparse.SUPPRESS)
     parser.add_argument("--json", action="store_true",
@@ -216,6 +224,9 @@ def main(argv=None):
         env["WORKSHOP_DATA"] = str(Path(args.data).resolve())
 
     scripts = benchmark_scripts(args.benchmarks_dir, args.only)
+    left_out = [path for path in scripts if path.name in OPTIONAL_BENCHMARKS and not args.only
+                and not getattr(args, OPTIONAL_BENCHMARKS[path.name][2:])]
+    scripts = [path for path in scripts if path not in left_out]
     # Only a full report of the project's own folder owes every figure the issues ask for.
     full_report = args.benchmarks_dir == BENCHMARKS_DIR and not args.only
     results = [ScriptResult(name, FAILED, 0.0, message=f"benchmarks/{name} does not exist")
@@ -226,6 +237,9 @@ def main(argv=None):
         print("each figure: median and spread (minimum to maximum) over its runs\n", flush=True)
         for result in results:
             print(format_result(result), flush=True)
+        for path in left_out:
+            print(f"{path.name}: left out (slow): {OPTIONAL_BENCHMARKS[path.name]} runs it",
+                  flush=True)
     loads = [load_average()]
     for path in scripts:
         results.append(run_script(path, args.timeout, env))

@@ -5,11 +5,11 @@ no student can read another's home), one class password, one shared environment 
 student release only (``hub/install.sh``: ``/opt/workbook-venv``, outside every home, since
 other uids cannot run a python under a mode-700 home), one read-only copy of the data.
 
-Each student's copy of the workbook is ``~/workbook``: copied from the release at their first
-spawn (``WORKBOOK_HANDOUT=copy``, the default) or cloned and later updated by nbgitpuller from
-a bare git clone of the release (``WORKBOOK_HANDOUT=git``; nbgitpuller's merge keeps the
-student's edits). The kernel imports that copy (``PYTHONPATH``), so ``check()`` reads the
-student's own ``workshop_lib/exercises.py``.
+Each student's copy of the workbook is ``~/workbook``: cloned and later updated by nbgitpuller
+from a bare git clone of the release (``WORKBOOK_HANDOUT=git``, the default: the hub's default
+URL is that link, and nbgitpuller's merge keeps the student's edits), or copied from the
+release at their first spawn (``WORKBOOK_HANDOUT=copy``: no updates). The kernel imports that
+copy (``PYTHONPATH``), so ``check()`` reads the student's own ``workshop_lib/exercises.py``.
 
 Every setting comes from an environment variable with a default for a real class; the load
 benchmark and the slow test use the same file with temporary folders and ports.
@@ -29,7 +29,7 @@ CLASS_DIR = Path(os.environ.get("WORKBOOK_CLASS_DIR", "/srv/workbook"))
 DATA = os.environ.get("WORKSHOP_DATA", str(CLASS_DIR / "data"))
 RELEASE = Path(os.environ.get("WORKBOOK_RELEASE", str(CLASS_DIR / "release")))
 REPO = Path(os.environ.get("WORKBOOK_REPO", str(CLASS_DIR / "workbook.git")))
-HANDOUT = os.environ.get("WORKBOOK_HANDOUT", "copy")
+HANDOUT = os.environ.get("WORKBOOK_HANDOUT", "git")
 PASSWORD_FILE = Path(os.environ.get("WORKBOOK_PASSWORD_FILE", str(CLASS_DIR / "password")))
 STUDENTS_FILE = Path(os.environ.get("WORKBOOK_STUDENTS_FILE", str(CLASS_DIR / "students.txt")))
 #: The student's copy inside their home (collect --copy reads the same folder).

@@ -47,8 +47,12 @@ def hub_missing_reason():
         if shutil.which(tool) is None:
             hint = " (npm install -g configurable-http-proxy)" if "proxy" in tool else ""
             return f"{tool} is not installed{hint}"
-    if not os.access(SYSTEM_PYTHON, os.X_OK):
-        return f"{SYSTEM_PYTHON} is missing (the shared environment needs a python every uid runs)"
+    usable = os.access(SYSTEM_PYTHON, os.X_OK) and subprocess.run(
+        [SYSTEM_PYTHON, "-c", "import ensurepip, venv"], capture_output=True,
+        timeout=60).returncode == 0
+    if not usable:
+        return (f"{SYSTEM_PYTHON} with venv is missing (the class's shared environment needs "
+                f"a python every user can run: apt-get install python3-venv)")
     try:
         import requests  # noqa: F401
         import websocket  # noqa: F401

@@ -92,3 +92,14 @@ def test_report_rejects_an_unknown_benchmark(benchmark_dir):
     result = run_report(benchmark_dir, "--only", "nonexistent")
     assert result.returncode != 0
     assert "no benchmark named nonexistent.py" in result.stderr
+
+
+def test_the_hub_benchmark_runs_only_with_its_flag(tmp_path):
+    shutil.copy(REPO_ROOT / "benchmarks" / "_common.py", tmp_path / "_common.py")
+    (tmp_path / "hub_load.py").write_text(textwrap.dedent(SCRIPTS["fast.py"]))
+    left_out = run_report(tmp_path)
+    assert "hub_load.py: left out (slow): --hub runs it" in left_out.stdout.splitlines()
+    assert "sleep 1 ms" not in left_out.stdout
+    for flag in ("--hub", "--only"):
+        ran = run_report(tmp_path, *([flag] if flag == "--hub" else [flag, "hub_load"]))
+        assert "left out" not in ran.stdout and "sleep 1 ms" in ran.stdout, flag
