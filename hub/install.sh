@@ -19,19 +19,17 @@ PYTHON="${WORKBOOK_PYTHON:-/usr/bin/python3}"   # a python every uid can run (no
 [ -d "$RELEASE/solutions" ] && { echo "error: $RELEASE holds solutions/: use the release" >&2; exit 2; }
 umask 022
 
-# 1. The shared environment: the release's requirements, the hub's, and the release itself,
-#    installed non-editably (nothing points back at an instructor's tree).
+# 1. The shared environment: the release's requirements and the hub's (publish.sh, below,
+#    installs the release itself, non-editably: nothing points back at an instructor's tree).
 if [ ! -x "$ENV/bin/jupyterhub" ]; then
     "$PYTHON" -m venv "$ENV"
     "$ENV/bin/python" -m pip install -q --upgrade pip
 fi
 grep -v '^-e' "$RELEASE/requirements.txt" > "$ENV/requirements-release.txt"
 "$ENV/bin/python" -m pip install -q -r "$ENV/requirements-release.txt" -r "$HUB/requirements-hub.txt"
-"$ENV/bin/python" -m pip install -q --no-deps --force-reinstall "$RELEASE"
 # JupyterLab shuts a notebook's kernel when its tab closes.
 mkdir -p "$ENV/share/jupyter/lab/settings"
 cp "$HUB/overrides.json" "$ENV/share/jupyter/lab/settings/overrides.json"
-chmod -R a+rX "$ENV"
 
 # 2. The proxy, from npm.
 command -v configurable-http-proxy >/dev/null || npm install -g configurable-http-proxy
@@ -51,5 +49,5 @@ fi
 chmod 600 "$CLASS/password"
 printf '[safe]\n\tdirectory = %s/workbook.git\n' "$CLASS" > "$CLASS/gitconfig"
 chmod 644 "$CLASS/gitconfig"
-"$HUB/publish.sh" "$RELEASE"
+WORKBOOK_ENV="$ENV" WORKBOOK_CLASS_DIR="$CLASS" "$HUB/publish.sh" "$RELEASE"
 echo "installed: $ENV and $CLASS (class password in $CLASS/password)"

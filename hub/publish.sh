@@ -1,13 +1,25 @@
 #!/usr/bin/env bash
 # Put a (new) student release in front of the class, as root:  hub/publish.sh RELEASE_DIR
-# It replaces WORKBOOK_CLASS_DIR/release (copied into new homes at their first spawn) and
-# commits it to WORKBOOK_CLASS_DIR/workbook.git (what nbgitpuller links pull: a student's
-# next click merges it into their copy and keeps their edited exercises.py).
+# It installs the release non-editably into the shared environment (WORKBOOK_ENV), replaces
+# WORKBOOK_CLASS_DIR/release (copied into new homes at their first spawn with
+# WORKBOOK_HANDOUT=copy) and commits it to WORKBOOK_CLASS_DIR/workbook.git (what nbgitpuller
+# links pull: a student's next click merges it into their copy and keeps their edits).
 set -euo pipefail
+if [ $# -ne 1 ]; then
+    echo "usage: hub/publish.sh RELEASE_DIR" >&2; exit 2
+fi
 RELEASE="$(cd "$1" && pwd)"
+ENV="${WORKBOOK_ENV:-/opt/workbook-venv}"
 CLASS="${WORKBOOK_CLASS_DIR:-/srv/workbook}"
 [ -d "$RELEASE/workshop_lib" ] || { echo "error: $RELEASE is not a student release" >&2; exit 2; }
+[ -x "$ENV/bin/python" ] || { echo "error: $ENV: no shared environment (run hub/install.sh)" >&2; exit 2; }
 umask 022
+WORK="$(mktemp -d)"
+trap 'rm -rf "$WORK"' EXIT
+# pip builds in the folder it installs from (build/, *.egg-info): a copy, never the release.
+cp -R "$RELEASE" "$WORK/build-copy"
+"$ENV/bin/python" -m pip install -q --no-deps --force-reinstall "$WORK/build-copy"
+chmod -R a+rX "$ENV"
 rm -rf "$CLASS/release.new"
 cp -R "$RELEASE" "$CLASS/release.new"
 chmod -R a+rX,go-w "$CLASS/release.new"
@@ -20,8 +32,6 @@ export GIT_CONFIG_GLOBAL="$CLASS/gitconfig" GIT_AUTHOR_NAME=instructor \
     GIT_AUTHOR_EMAIL=instructor@localhost GIT_COMMITTER_NAME=instructor \
     GIT_COMMITTER_EMAIL=instructor@localhost
 [ -d "$CLASS/workbook.git" ] || git init -q --bare -b main "$CLASS/workbook.git"
-WORK="$(mktemp -d)"
-trap 'rm -rf "$WORK"' EXIT
 git clone -q "$CLASS/workbook.git" "$WORK/workbook" 2>/dev/null
 git -C "$WORK/workbook" checkout -q -B main
 find "$WORK/workbook" -mindepth 1 -maxdepth 1 ! -name .git -exec rm -rf {} +
