@@ -124,8 +124,12 @@ def notebook_01_flow(hub, name, start_at):
     return {"ready_s": ready, "first_check_s": first_check, "fixed_check_s": fixed}
 
 
-def all_notebooks_flow(hub, name, uid):
-    """A finished student opens 00-07, runs every cell, closes each tab; their peak PSS."""
+def all_notebooks_flow(hub, name, uid, close_tabs=True):
+    """A finished student opens 00-07, runs every cell, closes each tab; their peak PSS.
+
+    ``close_tabs=False``: the tabs stay open (JupyterLab without kernelShutdown, before the
+    20-minute cull), for comparison.
+    """
     student = Student(hub, name)
     student.login(timeout=300)
     if hub.handout == "git":
@@ -143,11 +147,15 @@ def all_notebooks_flow(hub, name, uid):
                 if status != "ok":
                     problems.append(f"{Path(path).name}: {error}")
                     break
-            student.close_notebook(path)
+            if close_tabs:
+                student.close_notebook(path)
             seconds[Path(path).stem] = round(time.monotonic() - started, 1)
     finally:
         sampler.stopped.set()
         sampler.join()
+    for path in list(student.sessions):
+        student.close_notebook(path)
+    time.sleep(1)
     after = processes_pss([uid])[uid]
     return sampler.peak_students / GB, after / GB, problems, seconds
 
@@ -158,7 +166,7 @@ def run_class(args):
     watchdog = threading.Timer(args.deadline, lambda: os.kill(os.getpid(), signal.SIGINT))
     watchdog.daemon = True
     watchdog.start()
-    result = {"students": args.students, "handout": args.handout}
+    result = {"students": args.students, "handout": args.handout, "tabs_open": args.tabs_open}
     try:
         print(f"installing a class of {args.students} (+1) in {hub.root} ...", file=sys.stderr)
         hub.install()
@@ -192,7 +200,8 @@ def run_class(args):
                       largest_student_gb=round(max(sampler.peak_by_uid.values()) / GB, 3))
         if not args.no_all_notebooks:
             try:
-                peak, after, problems, seconds = all_notebooks_flow(hub, last, uids[last])
+                peak, after, problems, seconds = all_notebooks_flow(
+                    hub, last, uids[last], close_tabs=not args.tabs_open)
             except Exception as error:                 # noqa: BLE001 (said in one line)
                 raise RuntimeError(f"the all-notebooks student: "
                                    f"{str(error).splitlines()[0][:200]}") from None
@@ -241,7 +250,8 @@ def figures_of(result):
                f"peak {result['peak_gb']} GB in all"),
     ]
     if "all_notebooks_peak_gb" in result:
-        figures.append(Figure("one student, notebooks 00-07, tabs closed",
+        tabs = "tabs left open" if result.get("tabs_open") else "tabs closed"
+        figures.append(Figure(f"one student, notebooks 00-07, {tabs}",
                               result["all_notebooks_peak_gb"],
                               result["all_notebooks_after_gb"],
                               result["all_notebooks_peak_gb"], 1, "GB",
@@ -261,6 +271,8 @@ def main():
                         help="seconds for everything, clean-up included (default: 840)")
     parser.add_argument("--no-all-notebooks", action="store_true",
                         help="skip the one student who opens notebooks 00-07")
+    parser.add_argument("--tabs-open", action="store_true",
+                        help="the all-notebooks student leaves every tab open (comparison)")
     parser.add_argument("--json", nargs="?", const="-", metavar="FILE",
                         help="write the results as JSON to FILE (alone: report.py's figures)")
     args = parser.parse_args()

@@ -11,6 +11,7 @@ Skips, saying why, without root, useradd, git, configurable-http-proxy or bubble
 """
 
 import csv
+import json
 import os
 import subprocess
 import sys
@@ -91,8 +92,12 @@ def test_a_class_of_three_on_the_hub(real_data_dir, tmp_path):
 
         # Notebook 01 in each student's own kernel: the stub says not implemented, then work.
         works = [SOLUTION_FILE.read_text(encoding="utf-8"), PARTIAL, None]
+        assert not {"build", "wrist_torque_workbook.egg-info"} & {
+            p.name for p in home.joinpath("workbook").iterdir()}      # pip's leftovers
         for student, work in zip(students, works):
             kernel = student.open_notebook(NOTEBOOK_01)
+            connections = list(hub.home(student.name).glob(".kernels/kernel-*.json"))
+            assert [json.loads(c.read_text())["transport"] for c in connections] == ["ipc"]
             for code in student.cells(NOTEBOOK_01):
                 status, text, error = kernel.execute(code, timeout=120)
                 assert status == "ok", error
