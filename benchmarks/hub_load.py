@@ -13,8 +13,10 @@ Then one more student opens notebooks 00-07 one after another, runs every cell a
 each tab (JupyterLab's kernelShutdown), and the memory of their processes is followed.
 
 Printed: server-ready and first-check p50/p95 (seconds from the student's login), errors,
-peak memory (PSS of every student process, hub and proxy) and memory per student, and the
-all-notebooks student's peak. ``--json FILE`` writes them as JSON (keys ``students``,
+peak memory (PSS of every student process, hub and proxy; also the students' RSS and the
+machine's rise in used memory, which counts other users' work) and memory per student (PSS:
+pages shared by many students counted once in all), and the all-notebooks student's peak.
+``--json FILE`` writes them as JSON (keys ``students``,
 ``errors``, ``ready_p95_s``, ``first_check_p95_s``, ``peak_gb``, ``gb_per_student``, ...);
 ``--json`` alone prints benchmarks/report.py's figures. Then the users are deleted and
 everything started is stopped, within ``--deadline`` seconds in all. Needs root, useradd, git
@@ -46,6 +48,7 @@ from hub_support import (  # noqa: E402
     ClassHub,
     Student,
     hub_missing_reason,
+    processes_memory,
     processes_pss,
 )
 
@@ -64,9 +67,10 @@ class MemorySampler(threading.Thread):
     def __init__(self, uids, hub_pids, interval=1.0):
         super().__init__(daemon=True)
         self.uids, self.hub_pids, self.interval = uids, hub_pids, interval
-        self.peak_students = self.peak_total = 0
+        self.peak_students = self.peak_total = self.peak_students_rss = 0
         self.peak_by_uid = dict.fromkeys(uids, 0)
         self.stopped = threading.Event()
+        self.machine_baseline = self.machine_peak = machine_used()
 
     def hub_pss(self):
         import psutil
@@ -80,12 +84,23 @@ class MemorySampler(threading.Thread):
 
     def run(self):
         while not self.stopped.wait(self.interval):
-            by_uid = processes_pss(self.uids)
+            memory = processes_memory(self.uids)
+            by_uid = {uid: pss for uid, (pss, _) in memory.items()}
             students = sum(by_uid.values())
+            self.peak_students_rss = max(self.peak_students_rss,
+                                         sum(rss for _, rss in memory.values()))
+            self.machine_peak = max(self.machine_peak, machine_used())
             self.peak_students = max(self.peak_students, students)
             self.peak_total = max(self.peak_total, students + self.hub_pss())
             for uid, value in by_uid.items():
                 self.peak_by_uid[uid] = max(self.peak_by_uid[uid], value)
+
+
+def machine_used():
+    """Bytes in use on the machine (total - available): other users' work included."""
+    import psutil
+    memory = psutil.virtual_memory()
+    return memory.total - memory.available
 
 
 def percentile(values, fraction):
@@ -197,7 +212,11 @@ def run_class(args):
                       peak_gb=round(sampler.peak_total / GB, 2),
                       students_peak_gb=round(sampler.peak_students / GB, 2),
                       gb_per_student=round(sampler.peak_students / GB / args.students, 3),
-                      largest_student_gb=round(max(sampler.peak_by_uid.values()) / GB, 3))
+                      largest_student_gb=round(max(sampler.peak_by_uid.values()) / GB, 3),
+                      rss_gb_per_student=round(sampler.peak_students_rss / GB
+                                               / args.students, 3),
+                      machine_rise_gb=round((sampler.machine_peak - sampler.machine_baseline)
+                                            / GB, 2))
         if not args.no_all_notebooks:
             try:
                 peak, after, problems, seconds = all_notebooks_flow(
@@ -247,7 +266,8 @@ def figures_of(result):
                1, "errors", 1),
         Figure("memory per student", result["gb_per_student"], result["gb_per_student"],
                result["gb_per_student"], 1, "GB", TARGETS["gb_per_student"],
-               f"peak {result['peak_gb']} GB in all"),
+               f"PSS; peak {result['peak_gb']} GB in all, RSS {result['rss_gb_per_student']} "
+               f"GB per student, machine +{result['machine_rise_gb']} GB"),
     ]
     if "all_notebooks_peak_gb" in result:
         tabs = "tabs left open" if result.get("tabs_open") else "tabs closed"

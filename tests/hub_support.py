@@ -430,15 +430,26 @@ class Kernel:
             pass
 
 
-def processes_pss(uids):
-    """{uid: PSS bytes of its processes now} (proportional: shared pages split fairly)."""
+def processes_memory(uids):
+    """{uid: (PSS, RSS) bytes of its processes now}.
+
+    PSS splits each shared page among the processes that map it (the fair share of a
+    student); RSS counts it in full for each (what ``top`` shows; sums overcount).
+    """
     import psutil
-    totals = dict.fromkeys(uids, 0)
+    totals = {uid: [0, 0] for uid in uids}
     for process in psutil.process_iter(["uids"]):
         try:
             uid = process.info["uids"].real
             if uid in totals:
-                totals[uid] += process.memory_full_info().pss
+                info = process.memory_full_info()
+                totals[uid][0] += info.pss
+                totals[uid][1] += info.rss
         except (psutil.Error, AttributeError, TypeError):
             pass
-    return totals
+    return {uid: tuple(values) for uid, values in totals.items()}
+
+
+def processes_pss(uids):
+    """{uid: PSS bytes of its processes now}."""
+    return {uid: pss for uid, (pss, _) in processes_memory(uids).items()}
