@@ -16,6 +16,7 @@ import os
 import subprocess
 import sys
 import time
+from urllib.parse import quote
 
 import pytest
 from hub_support import (
@@ -84,6 +85,15 @@ def test_a_class_of_three_on_the_hub(real_data_dir, tmp_path):
         landing = students[0].http.get(f"{hub.url}/user/{students[0].name}/", timeout=60)
         assert landing.status_code == 200 and "/git-pull?repo=file%3A%2F%2F" in landing.url
         assert f"urlpath=lab/tree/{FIRST_NOTEBOOK}" in landing.url
+        # The README's link, for this hub: any logged-in student reaches their own pull page.
+        readme = (ROOT / "README.md").read_text(encoding="utf-8")
+        link = next(line for line in readme.splitlines()
+                    if line.startswith("http://MACHINE:8000/hub/user-redirect/git-pull?"))
+        link = link.replace("http://MACHINE:8000", hub.url).replace(
+            "%2Fsrv%2Fworkbook", quote(str(hub.class_dir), safe=""))
+        landing = students[1].http.get(link, timeout=60)
+        assert landing.status_code == 200, landing.status_code
+        assert landing.url.startswith(f"{hub.url}/user/{students[1].name}/git-pull?repo=")
         for student in students:
             student.pull(repo)
         home = hub.home(students[0].name)
