@@ -56,6 +56,10 @@ def muscle_torques(L, F_M):
 '''
 
 
+#: A line the instructor's update adds to the stubs' file.
+FIX = "\n# Update 2: muscle_torques returns one torque per muscle (N·m), not their sum.\n"
+
+
 def _skip_reason():
     reason = hub_missing_reason()
     if reason is None:
@@ -125,14 +129,18 @@ def test_a_class_of_three_on_the_hub(real_data_dir, tmp_path):
         assert all(student.api("GET", "kernels").json() == [] for student in students)
 
         # Mid-course update: published, pulled, the student's edits kept.
+        # The update also touches the stubs' file, as a fix to a docstring would.
         release_2 = hub.build_release(hub.root / "release-2", note="Update 2: notebook 07.")
+        stubs = release_2 / "workshop_lib" / "exercises.py"
+        stubs.write_text(stubs.read_text(encoding="utf-8") + FIX, encoding="utf-8")
         hub.publish(release_2)
         for student in students:
             student.pull(repo)
-        assert students[0].read_file(EXERCISES) == works[0]
-        assert students[1].read_file(EXERCISES) == PARTIAL
+        for student, work in zip(students[:2], works):
+            assert work in student.read_file(EXERCISES), f"{student.name}'s work was lost"
         assert "Update 2: notebook 07." in students[2].read_file("workbook/README.md")
-        assert "raise NotImplementedError" in students[2].read_file(EXERCISES)
+        untouched = students[2].read_file(EXERCISES)
+        assert "raise NotImplementedError" in untouched and untouched.endswith(FIX)
 
         # Collect from the homes, grade the class.
         collected, graded = tmp_path / "class", tmp_path / "graded"
