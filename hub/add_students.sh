@@ -3,6 +3,7 @@
 # NAMES.txt: one user name a line (lowercase letters, digits, _ and -). Homes are mode 700
 # (UMASK=077): no student reads another's work. The names go into the hub's allowed list.
 set -euo pipefail
+[ "$(id -u)" = 0 ] || { echo "error: run hub/add_students.sh as root (it creates system users)" >&2; exit 2; }
 CLASS="${WORKBOOK_CLASS_DIR:-/srv/workbook}"
 HOMES=()                       # WORKBOOK_HOMES: another folder for the homes than /home
 [ -n "${WORKBOOK_HOMES:-}" ] && HOMES=(-b "$WORKBOOK_HOMES")

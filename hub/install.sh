@@ -6,6 +6,7 @@
 #   WORKBOOK_ENV=/opt/workbook-venv  the shared environment (outside every home)
 #   WORKBOOK_CLASS_DIR=/srv/workbook the class: data, release, workbook.git, password, state
 set -euo pipefail
+[ "$(id -u)" = 0 ] || { echo "error: run hub/install.sh as root (it installs into /opt and /srv)" >&2; exit 2; }
 if [ $# -ne 2 ]; then
     echo "usage: hub/install.sh RELEASE_DIR DATA_DIR" >&2; exit 2
 fi

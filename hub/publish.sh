@@ -5,6 +5,7 @@
 # WORKBOOK_HANDOUT=copy) and commits it to WORKBOOK_CLASS_DIR/workbook.git (what nbgitpuller
 # links pull: a student's next click merges it into their copy and keeps their edits).
 set -euo pipefail
+[ "$(id -u)" = 0 ] || { echo "error: run hub/publish.sh as root (it installs into the shared environment)" >&2; exit 2; }
 if [ $# -ne 1 ]; then
     echo "usage: hub/publish.sh RELEASE_DIR" >&2; exit 2
 fi
@@ -12,6 +13,10 @@ RELEASE="$(cd "$1" && pwd)"
 ENV="${WORKBOOK_ENV:-/opt/workbook-venv}"
 CLASS="${WORKBOOK_CLASS_DIR:-/srv/workbook}"
 [ -d "$RELEASE/workshop_lib" ] || { echo "error: $RELEASE is not a student release" >&2; exit 2; }
+if [ -e "$RELEASE/solutions" ] || [ -e "$RELEASE/tests" ]; then
+    echo "error: $RELEASE holds solutions/ or tests/: publish a release (python -m workshop_lib release)" >&2
+    exit 2
+fi
 [ -x "$ENV/bin/python" ] || { echo "error: $ENV: no shared environment (run hub/install.sh)" >&2; exit 2; }
 umask 022
 WORK="$(mktemp -d)"
