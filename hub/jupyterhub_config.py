@@ -107,24 +107,31 @@ c.Spawner.args = [
     # A server nobody used for an hour stops (the student logs in again to restart it).
     "--ServerApp.shutdown_no_activity_timeout=3600",
 ]
+
+
+def _home(spawner):
+    return pwd.getpwnam(spawner.user.name).pw_dir
+
+
 c.Spawner.environment = {
     "PATH": f"{ENV_BIN}:/usr/local/bin:/usr/bin:/bin",
     "WORKSHOP_DATA": DATA,
     # git refuses a repository owned by another user unless it is a safe.directory.
     "GIT_CONFIG_GLOBAL": str(CLASS_DIR / "gitconfig"),
     "MPLBACKEND": "module://matplotlib_inline.backend_inline",
+    # The kernel imports the student's copy (its notebooks and library pulled together).
+    "PYTHONPATH": lambda spawner: f"{_home(spawner)}/{COPY}",
+    # A kernel's unix sockets are named after its connection file (one prefix per kernel, so
+    # two kernels starting together cannot pick the same name) and a socket's path must stay
+    # under 108 bytes: the runtime folder is a short one in the mode-700 home.
+    "JUPYTER_RUNTIME_DIR": lambda spawner: f"{_home(spawner)}/.kernels",
 }
 
 
 def pre_spawn_hook(spawner):
-    """Point the kernel at the student's copy; copy the release into it at the first spawn."""
+    """With WORKBOOK_HANDOUT=copy: copy the release into the student's home at first spawn."""
     account = pwd.getpwnam(spawner.user.name)
     copy = Path(account.pw_dir) / COPY
-    spawner.environment["PYTHONPATH"] = str(copy)
-    # A kernel's unix sockets are named after its connection file (one prefix per kernel, so
-    # two kernels starting together cannot pick the same name) and a socket's path must stay
-    # under 108 bytes: the runtime folder is a short one in the mode-700 home.
-    spawner.environment["JUPYTER_RUNTIME_DIR"] = f"{account.pw_dir}/.kernels"
     if HANDOUT != "copy" or os.path.lexists(copy):
         return
     # As the student (never root writing into their home): cp makes the copy theirs and
