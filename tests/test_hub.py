@@ -168,3 +168,44 @@ def test_a_class_of_three_on_the_hub(real_data_dir, tmp_path):
     assert hub.uids() == {} and not hub.root.exists()
     assert processes_pss(uids) == dict.fromkeys(uids, 0)       # no process of theirs is left
     assert time.monotonic() - started < 300
+
+
+def test_a_student_in_chromium_lands_on_notebook_00_and_a_closed_tab_shuts_its_kernel(
+        real_data_dir):
+    """What a student sees: the hub's login form, then notebook 00 open in JupyterLab (no
+    news pop-up); closing its tab shuts its kernel (overrides.json's kernelShutdown)."""
+    import browser_support
+
+    reason = hub_missing_reason() or browser_support.chromium_missing_reason()
+    if reason:
+        pytest.skip(reason)
+    hub = ClassHub(1, handout="git", env=os.environ.get("WORKBOOK_HUB_ENV"), data=real_data_dir)
+    try:
+        hub.install()
+        hub.start()
+        with browser_support.chromium_browser() as browser:
+            page = browser.new_page(viewport={"width": 1400, "height": 900})
+            page.goto(f"{hub.url}/")
+            page.fill("#username_input", hub.names[0])
+            page.fill("#password_input", hub.password)
+            page.click("#login_submit")
+            page.wait_for_selector(".jp-Notebook .jp-Cell", timeout=120_000)
+            assert page.url.endswith(f"/lab/tree/{FIRST_NOTEBOOK}")
+            tab = page.locator("li.lm-TabBar-tab.jp-mod-current[data-type=document-title]")
+            assert "00_introduction.ipynb" in tab.inner_text()
+            page.wait_for_selector("text=Python 3 (ipykernel) | Idle", timeout=60_000)
+            assert page.query_selector("text=official Jupyter news") is None
+            student = Student(hub, hub.names[0])
+            student.http.cookies.update({c["name"]: c["value"] for c in page.context.cookies()})
+            assert len(student.api("GET", "kernels").json()) == 1
+            tab.locator(".lm-TabBar-tabCloseIcon").click()
+            discard = page.locator(".jp-Dialog button:has-text('Discard')")
+            if discard.count():                   # the kernel's metadata marks it changed
+                discard.click()
+            deadline = time.monotonic() + 30
+            while student.api("GET", "kernels").json() and time.monotonic() < deadline:
+                time.sleep(0.5)
+            assert student.api("GET", "kernels").json() == []
+    finally:
+        problems = hub.close()
+    assert problems == []
