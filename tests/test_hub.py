@@ -13,8 +13,10 @@ Skips, saying why, without root, useradd, git, configurable-http-proxy or bubble
 import csv
 import json
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from urllib.parse import quote
 
@@ -71,13 +73,27 @@ def _skip_reason():
     return reason
 
 
-def test_a_class_of_three_on_the_hub(real_data_dir, tmp_path):
+@pytest.fixture(scope="module")
+def hub_env():
+    """$WORKBOOK_HUB_ENV, else one shared environment for this module's hubs (built by the
+    first hub/install.sh, about 40 s), outside every home and removed afterwards."""
+    if os.environ.get("WORKBOOK_HUB_ENV"):
+        yield os.environ["WORKBOOK_HUB_ENV"]
+        return
+    folder = tempfile.mkdtemp(prefix="wtb-env-", dir="/tmp")
+    os.chmod(folder, 0o755)
+    try:
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def test_a_class_of_three_on_the_hub(real_data_dir, tmp_path, hub_env):
     reason = _skip_reason()
     if reason:
         pytest.skip(reason)
     started = time.monotonic()
-    hub = ClassHub(3, handout="git", env=os.environ.get("WORKBOOK_HUB_ENV"),
-                   data=real_data_dir)
+    hub = ClassHub(3, handout="git", env=hub_env, data=real_data_dir)
     try:
         hub.install()
         hub.start()
@@ -171,7 +187,7 @@ def test_a_class_of_three_on_the_hub(real_data_dir, tmp_path):
 
 
 def test_a_student_in_chromium_lands_on_notebook_00_and_a_closed_tab_shuts_its_kernel(
-        real_data_dir):
+        real_data_dir, hub_env):
     """What a student sees: the hub's login form, then notebook 00 open in JupyterLab (no
     news pop-up); closing its tab shuts its kernel (overrides.json's kernelShutdown)."""
     import browser_support
@@ -179,7 +195,7 @@ def test_a_student_in_chromium_lands_on_notebook_00_and_a_closed_tab_shuts_its_k
     reason = hub_missing_reason() or browser_support.chromium_missing_reason()
     if reason:
         pytest.skip(reason)
-    hub = ClassHub(1, handout="git", env=os.environ.get("WORKBOOK_HUB_ENV"), data=real_data_dir)
+    hub = ClassHub(1, handout="git", env=hub_env, data=real_data_dir)
     try:
         hub.install()
         hub.start()
