@@ -57,7 +57,7 @@ def hub_missing_reason():
         import requests  # noqa: F401
         import websocket  # noqa: F401
     except ImportError as error:
-        return f"{error.name} is not installed (python -m pip install -r requirements.txt)"
+        return f"{error.name} is not installed (python -m pip install -r hub/requirements-hub.txt)"
     return None
 
 

@@ -80,6 +80,9 @@ def test_converted_dataset_loads_without_h5py_or_matio(tmp_path):
     assert done.stdout.split() == [dataset_fingerprint(dataset), "False"]
 
 
+@pytest.mark.skipif(not (PYODIDE_DIR / "pyodide-lock.json").is_file(),
+                    reason=f"{PYODIDE_DIR}: no Pyodide 0.27.7 folder (the build checks it "
+                           f"before the data)")
 def test_missing_dataset_file_is_one_line(tmp_path):
     from workshop_lib import DataError, load_dataset
 
