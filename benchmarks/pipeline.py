@@ -2,7 +2,8 @@
 
     python benchmarks/pipeline.py [--json] [--data DIR]
 
-Figures: load_dataset (imports done), the pipeline on a freshly loaded dataset ("cold":
+Figures: load_dataset (imports done; a dataset seen before, so from the dataset cache: its
+first load is timed by startup.py), the pipeline on a freshly loaded dataset ("cold":
 EMG envelopes and geometry computed too), the pipeline again on the same dataset ("warm": the
 data-only parts cached, as in sliders, checks and grading), and a straightforward per-sample
 Python loop over samples and muscles for the ratio. Targets from issue 2: pipeline < 50 ms
@@ -58,7 +59,8 @@ def main():
     except DataError as error:
         sys.exit(f"error: {error}")
     functions = get_model_functions("solution")
-    figures = [figure("load_dataset (9 files)", lambda: load_dataset(args.data), runs=10,
+    figures = [figure("load_dataset (seen before: the dataset cache)",
+                      lambda: load_dataset(args.data), runs=10,
                       target=300.0, note=f"{dataset.source}")]
 
     def cold():
