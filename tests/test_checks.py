@@ -333,3 +333,48 @@ def test_a_negative_envelope_in_an_example_is_explained(real_dataset):
                          real_dataset)
     full = next(r for r in results if r.kind == "full_dataset")
     assert "emg = -0.003772" in full.message and NEGATIVE_ENVELOPE in full.message, full.message
+
+
+def test_counting_prints_in_two_threads_at_once_restores_stdout():
+    """The grader checks two submissions at once (--jobs 2): each thread's prints are counted
+    for it, and sys.stdout is the original afterwards (contextlib.redirect_stdout left the
+    other thread's counter there, and grade's summary line vanished into it)."""
+    import io
+    import sys
+    import threading
+
+    from workshop_lib.model.student_code import PrintCounter, quiet_numerics
+
+    original = sys.stdout
+    started = threading.Barrier(2)
+    counters = [PrintCounter(), PrintCounter()]
+
+    def student(index, lines, hold):
+        started.wait()
+        with quiet_numerics(counters[index]):
+            for _ in range(lines):
+                print("x" * 9)                       # 10 characters with the newline
+            hold.wait(timeout=10)
+
+    for first_out in (0, 1):                          # either thread may leave first
+        counters[:] = [PrintCounter(), PrintCounter()]
+        holds = [threading.Event(), threading.Event()]
+        threads = [threading.Thread(target=student, args=(i, 3 + i, holds[i]))
+                   for i in (0, 1)]
+        for thread in threads:
+            thread.start()
+        holds[first_out].set()
+        threads[first_out].join(timeout=10)
+        holds[1 - first_out].set()
+        threads[1 - first_out].join(timeout=10)
+        assert sys.stdout is original
+        assert [c.characters for c in counters] == [30, 40]
+    captured = io.StringIO()
+    sys.stdout = captured
+    try:
+        with quiet_numerics(PrintCounter()):
+            pass
+        print("summary")
+    finally:
+        sys.stdout = original
+    assert captured.getvalue() == "summary\n"

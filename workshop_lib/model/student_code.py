@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import io
 import signal
+import sys
 import threading
 import traceback
 import warnings
@@ -74,6 +75,60 @@ class PrintCounter(io.TextIOBase):
         return len(text)
 
 
+class _CountingStdout(io.TextIOBase):
+    """sys.stdout while any thread counts a student function's prints: each write goes to the
+    PrintCounter of the thread that makes it, or, from a thread counting nothing, to the
+    stdout that was there before."""
+
+    def write(self, text: str) -> int:
+        counter = getattr(_counting, "counter", None)
+        return (counter or _swap.saved).write(text)
+
+    def flush(self) -> None:
+        if getattr(_counting, "counter", None) is None and _swap.saved is not None:
+            _swap.saved.flush()
+
+
+_counting = threading.local()
+_COUNTING_STDOUT = _CountingStdout()
+
+
+class _Swap:
+    """Which stdout _CountingStdout replaced, and how many threads are inside."""
+
+    lock = threading.Lock()
+    depth = 0
+    saved = None
+
+
+_swap = _Swap()
+
+
+@contextlib.contextmanager
+def _count_prints(printed: PrintCounter) -> Iterator[None]:
+    """Send this thread's prints to ``printed``.
+
+    Not contextlib.redirect_stdout: with the grader's ``--jobs 2`` two threads swapped
+    sys.stdout at once, one restored the other's counter, and every later print of the
+    process (grade's summary line) vanished into it. Here the first thread in installs one
+    shared stdout, the last one out puts the original back, and each thread counts its own.
+    """
+    with _swap.lock:
+        if _swap.depth == 0:
+            _swap.saved, sys.stdout = sys.stdout, _COUNTING_STDOUT
+        _swap.depth += 1
+    previous = getattr(_counting, "counter", None)
+    _counting.counter = printed
+    try:
+        yield
+    finally:
+        _counting.counter = previous
+        with _swap.lock:
+            _swap.depth -= 1
+            if _swap.depth == 0:
+                sys.stdout, _swap.saved = _swap.saved, None
+
+
 @contextlib.contextmanager
 def quiet_numerics(printed: PrintCounter | None = None) -> Iterator[None]:
     """No numpy warnings while student code runs (NaN and inf are checked instead).
@@ -85,7 +140,7 @@ def quiet_numerics(printed: PrintCounter | None = None) -> Iterator[None]:
         stack.enter_context(warnings.catch_warnings())
         warnings.simplefilter("ignore")
         if printed is not None:
-            stack.enter_context(contextlib.redirect_stdout(printed))
+            stack.enter_context(_count_prints(printed))
         yield
 
 
