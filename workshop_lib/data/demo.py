@@ -41,7 +41,6 @@ The result stays in the workshop's ranges: l̄ in about 0.6-1.4 and peak torques
 
 from __future__ import annotations
 
-import os
 import shutil
 import tempfile
 from pathlib import Path
@@ -49,7 +48,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import DataError, WorkshopError
-from .caches import user_cache_dir
+from .caches import user_cache_dir, write_atomically
 from .formats import (
     ALL_MUSCLES,
     EXTENSOR_CHANNELS,
@@ -358,10 +357,7 @@ def demo_data_dir(root=None):
         return folder
     try:
         write_demo_subject(folder)
-        handle = tempfile.NamedTemporaryFile("w", dir=folder, prefix=".stamp-", delete=False)
-        with handle:
-            handle.write(f"{GENERATOR_VERSION}\n")
-        os.replace(handle.name, stamp)
+        write_atomically(stamp, lambda handle: handle.write(f"{GENERATOR_VERSION}\n".encode()))
     except (OSError, DataError) as error:
         if not given:                # an unwritable user cache: the demo, just not kept
             return _uncached_demo_dir(folder)

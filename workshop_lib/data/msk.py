@@ -29,7 +29,6 @@ The OpenSim part (the model, its poses and the checked grid) is :mod:`.opensim_g
 from __future__ import annotations
 
 import json
-import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +37,7 @@ import numpy as np
 
 from ..errors import DataError, WorkshopError
 from . import kinematics
+from .caches import write_atomically
 from .opensim_geometry import (
     DEFAULT_TOLERANCE_M,
     METHODS,
@@ -240,9 +240,8 @@ def _write_provenance(path, report, model_path):
         "opensim_poses": report.geometry.poses,
         "interpolation_error_estimate_m": report.geometry.error_estimate_m,
     }
-    temporary = path.with_name(f".{path.name}.tmp")
-    temporary.write_text(json.dumps(record, indent=2) + "\n")
-    os.replace(temporary, path)
+    write_atomically(path, lambda handle: handle.write(
+        (json.dumps(record, indent=2) + "\n").encode()))
 
 
 def read_provenance(folder):

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..data.caches import write_atomically
 from ..data.kinematics import (
     ANGLE_CONVENTIONS,
     apply_convention,
@@ -220,19 +221,8 @@ def register(subparsers):
 
 def _write_csv(path, table):
     """Write the table beside ``path`` and rename it over: an error leaves nothing behind."""
-    import os
-    import tempfile
-
-    handle = tempfile.NamedTemporaryFile("w", dir=path.parent, prefix=f".{path.name}.",
-                                         suffix=".tmp", delete=False)
-    try:
-        with handle:
-            np.savetxt(handle, table, delimiter=",", header=",".join(COLUMNS), comments="",
-                       fmt="%.12g")
-        os.replace(handle.name, path)
-    except BaseException:
-        os.unlink(handle.name)
-        raise
+    write_atomically(path, lambda handle: np.savetxt(
+        handle, table, delimiter=",", header=",".join(COLUMNS), comments="", fmt="%.12g"))
 
 
 def command_compare_opensim(args):
