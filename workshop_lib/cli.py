@@ -8,14 +8,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from .data.caches import CACHE_SWITCH, write_atomically
+from .data.caches import turn_caches_off, write_atomically
 from .errors import WorkshopError
 from .model.memory import keep_freed_memory
 
@@ -208,7 +207,7 @@ def command_run(args):
 
     out = _output_path(args.out)
     if args.no_cache:         # for this process: the dataset and the EMG envelopes' caches
-        os.environ[CACHE_SWITCH] = "0"
+        turn_caches_off()
     started = time.perf_counter()
     dataset = load_dataset(args.data)
     functions = get_model_functions(args.model)

@@ -36,6 +36,11 @@ def caches_enabled() -> bool:
     return os.environ.get(CACHE_SWITCH, "1").strip().lower() not in {"0", "no", "off", "false"}
 
 
+def turn_caches_off() -> None:
+    """Every cache off for this process and the processes it starts (``--no-cache``, grade)."""
+    os.environ[CACHE_SWITCH] = "0"
+
+
 def content_key(paths=(), *extra) -> str:
     """A hex digest (24 characters) of the files' names and bytes, in order, and of ``extra``
     (strings or bytes: versions, options)."""

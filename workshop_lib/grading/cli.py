@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
 
-from ..data.caches import CACHE_SWITCH
+from ..data.caches import turn_caches_off
 from .grader import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT_S
 from .hidden import GradingError
 from .statuses import STATUSES
@@ -133,7 +132,7 @@ def command_grade(args: argparse.Namespace) -> int:
     # Grades come from the files themselves, never from a cache entry (the dataset's or the
     # EMG envelopes') that another process of the same user could have written: parsing
     # and filtering again cost about a second, once per class.
-    os.environ[CACHE_SWITCH] = "0"
+    turn_caches_off()
     dataset = load_dataset(args.data)
     project = Path(__file__).resolve().parents[2]
     grader = ClassGrader(dataset, solution, args.timeout, args.memory,
