@@ -34,12 +34,10 @@ from .caches import (
     user_cache_dir,
 )
 from .dataset import Dataset
-from .formats import REQUIRED_FILES
+from .formats import PROVENANCE_FILE, REQUIRED_FILES
 
 #: Bumped when an entry's layout changes (the code's own edits change the key anyway).
 CACHE_VERSION = "dataset-1"
-#: The file beside the data that ``msk`` writes; it sets the dataset's angle convention.
-PROVENANCE_FILE = "msk_provenance.json"
 #: The numeric fields of a Dataset, stored as they are.
 ARRAY_FIELDS = ("F0M", "l0M", "lsT", "time", "lMT", "L_flex", "L_dev", "emg_raw",
                 "mvc_flexion_raw", "mvc_extension_raw")

@@ -70,3 +70,6 @@ EMG_FILES = {
 }
 #: Every file a data folder must hold.
 REQUIRED_FILES = tuple(MSK_FILES) + tuple(EMG_FILES)
+#: Written by ``msk`` beside the nine files: where they came from, how the EMG is normalised
+#: and the angle convention (which the loader reads).
+PROVENANCE_FILE = "msk_provenance.json"

@@ -38,6 +38,7 @@ import numpy as np
 from ..errors import DataError, WorkshopError
 from . import kinematics
 from .caches import write_atomically
+from .formats import PROVENANCE_FILE
 from .opensim_geometry import (
     DEFAULT_TOLERANCE_M,
     METHODS,
@@ -52,8 +53,6 @@ from .writing import write_input_data
 EMG_RATE_HZ = 1000.0
 #: What a recording may be: its task read from the cues ("auto"), or named.
 TASKS = ("auto", "flexion", "deviation")
-#: Written beside the nine files: where they came from and how the EMG is normalised.
-PROVENANCE_FILE = "msk_provenance.json"
 
 
 # ---------------------------------------------------------------------------------------------

@@ -30,6 +30,7 @@ from .formats import (
     MSK_FILES,
     N_EMG_CHANNELS,
     N_MUSCLES,
+    PROVENANCE_FILE,
     REQUIRED_FILES,
 )
 from .places import project_dir
@@ -153,7 +154,7 @@ def _angle_convention(folder):
 
     from .kinematics import ANGLE_CONVENTIONS
 
-    path = folder / "msk_provenance.json"
+    path = folder / PROVENANCE_FILE
     try:
         convention = json.loads(path.read_text()).get("angle_convention", "cue")
     except (OSError, ValueError, AttributeError):
