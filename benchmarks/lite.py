@@ -47,7 +47,7 @@ def main():
         sys.exit(NOT_RUN_EXIT)
     from playwright.sync_api import sync_playwright
 
-    from workshop_lib.grading.lite import build_site
+    from workshop_lib.delivery.lite import build_site
 
     with tempfile.TemporaryDirectory() as scratch:
         site = Path(scratch) / "site"

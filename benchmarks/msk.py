@@ -79,7 +79,7 @@ def command_figures():
 
 
 def main(argv):
-    from workshop_lib.data import msk
+    from workshop_lib.osim import msk
 
     if not MODEL.is_file() or not RECORDING.is_file():
         print(f"benchmarks/msk.py: needs {MODEL} and {RECORDING}", file=sys.stderr)

@@ -17,8 +17,10 @@ ALLOWED = {
     "data": {"data", "errors"},
     "model": {"data", "model", "errors", "exercises"},
     "checks": {"data", "model", "checks", "errors"},
-    "teaching": {"data", "model", "checks", "teaching", "errors"},
-    "grading": {"data", "model", "checks", "teaching", "grading", "errors"},
+    "teaching": {"data", "model", "osim", "checks", "teaching", "errors"},
+    "osim": {"data", "model", "osim", "errors"},
+    "grading": {"data", "model", "osim", "checks", "teaching", "grading", "errors"},
+    "delivery": {"data", "model", "osim", "checks", "teaching", "grading", "delivery", "errors"},
 }
 
 

@@ -10,8 +10,8 @@ import sys
 import pytest
 from lite_support import PYODIDE_DIR, ROOT
 
-from workshop_lib.grading.lite import LiteError, _convert_dataset, build_site
-from workshop_lib.grading.lite_pyodide import validate_pyodide
+from workshop_lib.delivery.lite import LiteError, _convert_dataset, build_site
+from workshop_lib.delivery.pyodide import validate_pyodide
 
 
 def test_without_pyodide_says_where_to_get_it(tmp_path):

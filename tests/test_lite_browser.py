@@ -33,7 +33,7 @@ def site(tmp_path_factory):
     reason = lite_missing_reason()
     if reason:
         pytest.skip(reason)
-    from workshop_lib.grading.lite import build_site
+    from workshop_lib.delivery.lite import build_site
 
     out = tmp_path_factory.mktemp("lite") / "site"
     started = time.perf_counter()

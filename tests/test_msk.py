@@ -57,14 +57,14 @@ def cli(*args, cwd=None, env=None):
 
 @pytest.fixture(scope="module")
 def wrist_model():
-    from workshop_lib.data import msk
+    from workshop_lib.osim import msk
 
     return msk.WristModel(MODEL)
 
 
 @pytest.fixture(scope="module")
 def workshop_geometry(wrist_model):
-    from workshop_lib.data import msk
+    from workshop_lib.osim import msk
 
     recording = msk.read_recording(INPUT_DATA / "Raw_EMG.mat")
     flexion, deviation = msk.wrist_angles(recording)
@@ -75,7 +75,7 @@ def workshop_geometry(wrist_model):
 
 @needs_workshop_data
 def test_angles_from_raw_emg_match_wrist_motion_csv():
-    from workshop_lib.data import msk
+    from workshop_lib.osim import msk
 
     recording = msk.read_recording(INPUT_DATA / "Raw_EMG.mat")
     assert recording.task == "flexion"
@@ -90,7 +90,8 @@ def test_angles_from_raw_emg_match_wrist_motion_csv():
 @pytest.mark.skipif(not DEVIATION_RECORDING.is_file(),
                     reason=f"no Day-2 deviation recording at {DEVIATION_RECORDING}")
 def test_deviation_trial_angles_follow_column_1_scaled_to_0_17_rad():
-    from workshop_lib.data import kinematics, msk
+    from workshop_lib.data import kinematics
+    from workshop_lib.osim import msk
 
     recording = msk.read_recording(DEVIATION_RECORDING)
     assert recording.task == "deviation"
@@ -183,7 +184,7 @@ def test_team_recording_through_msk_then_run(tmp_path):
 @needs_workshop_data
 def test_mvc_folder_is_used_and_named(tmp_path, wrist_model):
     from workshop_lib import load_dataset
-    from workshop_lib.data import msk
+    from workshop_lib.osim import msk
 
     # The geometry is not under test here: a loose tolerance keeps to the (cached) grid nodes.
     report = msk.build_input_data(INPUT_DATA / "Raw_EMG.mat", MODEL, tmp_path / "out",
@@ -236,7 +237,7 @@ def test_bad_input_gives_one_line_and_no_output(tmp_path, case):
 def test_without_opensim_the_library_imports_and_msk_says_what_to_install(tmp_path):
     # A real interpreter in which 'import opensim' fails, as on a machine without it.
     code = ("import sys; sys.modules['opensim'] = None\n"
-            "import workshop_lib, workshop_lib.data.msk\n"
+            "import workshop_lib, workshop_lib.osim.msk\n"
             "from workshop_lib.cli import main\n"
             f"sys.exit(main(['msk', {str(TEAM_RECORDING)!r}, '--model', {str(MODEL)!r}, "
             f"'--out', {str(tmp_path / 'out')!r}]))")

@@ -30,7 +30,7 @@ pytestmark = [
 
 @pytest.fixture(scope="module")
 def wrist_model():
-    from workshop_lib.data.opensim_geometry import WristModel
+    from workshop_lib.osim.geometry import WristModel
 
     return WristModel(MODEL)
 
@@ -40,7 +40,7 @@ def cache_home(monkeypatch, tmp_path):
     """A private cache folder (XDG_CACHE_HOME), with the caches switched on."""
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     monkeypatch.delenv("WORKSHOP_CACHE", raising=False)
-    from workshop_lib.data.opensim_grid import cache_root
+    from workshop_lib.osim.grid import cache_root
 
     return cache_root()
 
@@ -56,7 +56,7 @@ COARSE = dict(grid_step_rad=0.02, tolerance_m=1e-6)
 
 
 def geometry(model, flexion, deviation, **options):
-    from workshop_lib.data.opensim_geometry import trajectory_geometry
+    from workshop_lib.osim.geometry import trajectory_geometry
 
     return trajectory_geometry(model, flexion, deviation, **options)
 
@@ -101,7 +101,7 @@ def test_length_derivative_is_not_the_moment_arm_of_fpl_or_of_wrapping_muscles(w
 
 
 def test_a_muscle_whose_shared_solve_differs_keeps_compute_moment_arm():
-    from workshop_lib.data.opensim_geometry import WristModel
+    from workshop_lib.osim.geometry import WristModel
 
     model = WristModel(MODEL)
     # Without the couplers, the shared solve cannot know that wrist_hand_r3 follows flexion
@@ -136,7 +136,7 @@ def test_grid_in_two_processes_equals_the_grid_in_one(wrist_model):
 # --- the grid cache -------------------------------------------------------------------------------
 
 def test_grid_cache_is_reused_by_another_recording_of_the_same_model(cache_home, wrist_model):
-    from workshop_lib.data.opensim_geometry import WristModel
+    from workshop_lib.osim.geometry import WristModel
 
     first = geometry(WristModel(MODEL), *sweep(-0.2, 0.3), **COARSE)
     assert first.grid_nodes.endswith("computed") and "cache" not in first.grid_nodes
@@ -161,7 +161,7 @@ def test_grid_cache_is_reused_by_another_recording_of_the_same_model(cache_home,
 
 
 def test_one_changed_byte_of_the_model_is_another_grid(cache_home, tmp_path):
-    from workshop_lib.data.opensim_geometry import WristModel
+    from workshop_lib.osim.geometry import WristModel
 
     copy = tmp_path / "Wrist_Model.osim"
     shutil.copy(MODEL, copy)
@@ -182,7 +182,7 @@ def test_one_changed_byte_of_the_model_is_another_grid(cache_home, tmp_path):
 
 
 def test_workshop_cache_0_neither_reads_nor_writes_the_grid(cache_home, monkeypatch):
-    from workshop_lib.data.opensim_geometry import WristModel
+    from workshop_lib.osim.geometry import WristModel
 
     trajectory = sweep(-0.1, 0.2, 200)
     monkeypatch.setenv("WORKSHOP_CACHE", "0")

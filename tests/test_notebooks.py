@@ -241,7 +241,7 @@ def test_jupyterlab_starts_at_the_root_so_the_students_file_is_reachable():
     """JupyterLab serves only the folder it starts in: started in notebooks/, it cannot open
     ../workshop_lib/exercises.py. Both READMEs start it at the root, on the first notebook."""
     for readme in (REPO_ROOT / "README.md",
-                   REPO_ROOT / "workshop_lib" / "grading" / "README_students.md"):
+                   REPO_ROOT / "workshop_lib" / "delivery" / "README_students.md"):
         text = readme.read_text()
         # Given a notebook alone, JupyterLab serves only its folder: --notebook-dir=. is needed.
         assert "jupyter lab --notebook-dir=. notebooks/00_introduction.ipynb" in text, readme

@@ -53,7 +53,7 @@ def test_the_posed_model_is_the_datasets_geometry(comparison):
 
 
 def test_millard_responds_to_activation_and_zero_leaves_the_passive_part(real_dataset):
-    from workshop_lib.data.opensim_muscles import MillardWrist
+    from workshop_lib.osim.muscles import MillardWrist
 
     model = MillardWrist(MODEL, real_dataset.muscles)
     n = len(real_dataset.muscles)

@@ -65,7 +65,7 @@ def test_the_optional_exercise_is_not_graded():
 
 def test_check_all_and_the_release_stub_check_still_work(tmp_path):
     from workshop_lib.checks import check_all
-    from workshop_lib.grading.release import _check_stubs
+    from workshop_lib.delivery.release import _check_stubs
 
     report = check_all(functions="solution")
     assert report.passed and "excitation_from_emg" not in str(report)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from workshop_lib.grading.release import find_leaks, solution_body_lines
+from workshop_lib.delivery.release import find_leaks, solution_body_lines
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = sorted((REPO_ROOT / "notebooks").glob("*.ipynb"))
@@ -69,7 +69,7 @@ def test_student_requirements_pin_what_the_workbook_pins():
 
     pinned = set(tomllib.loads((REPO_ROOT / "pyproject.toml").read_text())["project"][
         "dependencies"])
-    template = REPO_ROOT / "workshop_lib" / "grading" / "requirements_students.txt"
+    template = REPO_ROOT / "workshop_lib" / "delivery" / "requirements_students.txt"
     lines = {line.strip() for line in template.read_text().splitlines()
              if line.strip() and not line.startswith(("#", "-e"))}
     assert lines <= pinned

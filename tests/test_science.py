@@ -41,7 +41,7 @@ needs_model = pytest.mark.skipif(
 @needs_model
 def test_plus_deviation_is_ulnar_deviation_in_the_model():
     """+0.1 rad of `deviation` shortens the ulnar-side muscles and lengthens the radial ones."""
-    from workshop_lib.data.opensim_geometry import WristModel
+    from workshop_lib.osim.geometry import WristModel
 
     model = WristModel(MODEL)
     rest, deviated = model.geometry(0.0, 0.0)[0], model.geometry(0.0, 0.1)[0]
@@ -156,7 +156,7 @@ def _opensim_stiffness(model, results, functions, dataset, samples, h):
 
 @pytest.fixture(scope="module")
 def opensim_reference(real_dataset, solution_functions, real_results):
-    from workshop_lib.data.opensim_geometry import WristModel
+    from workshop_lib.osim.geometry import WristModel
 
     model = WristModel(MODEL)
     samples = np.arange(0, real_dataset.n_samples, EVERY)

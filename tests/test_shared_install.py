@@ -305,7 +305,7 @@ def test_no_data_and_an_unwritable_cache_still_check(shared):
 
 
 def test_the_instructor_is_warned_when_students_could_read_the_answers(capsys):
-    from workshop_lib.grading.cli import warn_if_private_folders_are_readable
+    from workshop_lib.grading.private_files import warn_if_private_folders_are_readable
 
     # Not pytest's tmp_path: that lies in a mode-700 folder, which already hides everything.
     tmp_path = Path(tempfile.mkdtemp(prefix="wrist-instructor-", dir="/tmp"))

@@ -18,10 +18,18 @@ from .data.caches import turn_caches_off, write_atomically
 from .errors import WorkshopError
 from .model.memory import keep_freed_memory
 
-#: Modules that add further sub-commands: each defines ``register(subparsers)``.
-COMMAND_MODULES = ["workshop_lib.data.demo", "workshop_lib.data.msk", "workshop_lib.grading.cli",
-                   "workshop_lib.teaching.opensim_comparison", "workshop_lib.grading.lite",
-                   "workshop_lib.grading.collect"]
+#: Every command but ``run``, and the module where its code lives (its subject): each module
+#: defines ``register(subparsers)``, which adds its commands. This list is the one place a
+#: command is registered (CONTRIBUTING, "Adding a command").
+COMMANDS = {
+    "demo-data": "workshop_lib.data.demo",
+    "msk": "workshop_lib.osim.msk",
+    "grade": "workshop_lib.grading.cli",
+    "collect": "workshop_lib.grading.collect",
+    "compare-opensim": "workshop_lib.teaching.opensim_comparison",
+    "release": "workshop_lib.delivery.release",
+    "lite": "workshop_lib.delivery.lite",
+}
 
 #: npz array name -> (Results attribute, description with units), in the order written.
 RUN_ARRAYS = {
@@ -63,7 +71,7 @@ CSV_COLUMNS = (
 
 def build_parser(with_command_modules: bool = True):
     """The command line's parser; ``with_command_modules=False`` leaves out the commands of
-    :data:`COMMAND_MODULES` (``run`` alone, without importing the grader, msk and lite)."""
+    :data:`COMMANDS` (``run`` alone, without importing the grader, msk and lite)."""
     parser = argparse.ArgumentParser(
         prog="python -m workshop_lib",
         description="wrist-torque workbook: an EMG-driven model of 43 forearm and hand "
@@ -106,31 +114,18 @@ def build_parser(with_command_modules: bool = True):
 
     if not with_command_modules:
         return parser
-    for module_name in COMMAND_MODULES:
-        importlib.import_module(module_name).register(subparsers)
-    # msk lives in data/, which cannot use the model's EMG envelopes: the check of the cue's
-    # direction against the EMG is added here, where both layers meet.
-    subparsers.choices["msk"].set_defaults(handler=command_msk_with_cue_check)
+    for module_name in dict.fromkeys(COMMANDS.values()):
+        if is_shipped(module_name):
+            importlib.import_module(module_name).register(subparsers)
     return parser
 
 
-def command_msk_with_cue_check(args):
-    """``msk``, then a warning when the cue's direction disagrees with the EMG groups."""
-    from .data import load_dataset
-    from .data.kinematics import flexion_angle_from_cue
-    from .data.msk import command_msk
-    from .model.cue_check import cue_emg_agreement
-    from .model.emg import representative_emg
-
-    status = command_msk(args)
-    dataset = load_dataset(args.out)
-    theta = flexion_angle_from_cue(dataset.labels, dataset.n_samples)
-    if theta is None:         # a deviation trial: two EMG groups cannot tell radial from ulnar
-        return status
-    agreement = cue_emg_agreement(theta, representative_emg(dataset))
-    if agreement.disagrees:
-        print(f"warning:   {agreement.warning()}", file=sys.stderr)
-    return status
+def is_shipped(module_name: str) -> bool:
+    """True when ``module_name`` (``workshop_lib.x.y``) is in this copy of the package: the
+    student release and the JupyterLite site leave out ``grading/`` and ``delivery/``, whose
+    commands then do not exist (rather than fail on import)."""
+    relative = Path(*module_name.split(".")[1:])
+    return (Path(__file__).resolve().parent / relative).with_suffix(".py").is_file()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -187,8 +182,8 @@ def results_table(results):
 
 def _exact_slopes(dataset, model_path):
     """OpenSim's dL/dθ at the dataset's angles, attached to the dataset for the chain."""
-    from .data.opensim_slopes import moment_arm_slopes
     from .model.chain import use_moment_arm_slopes, wrist_pose
+    from .osim.slopes import moment_arm_slopes
 
     pose = wrist_pose(dataset)
     if pose is None:

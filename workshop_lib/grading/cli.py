@@ -1,4 +1,4 @@
-"""``python -m workshop_lib grade`` and ``python -m workshop_lib release`` (instructor side)."""
+"""``python -m workshop_lib grade`` (instructor side)."""
 
 from __future__ import annotations
 
@@ -10,36 +10,8 @@ from pathlib import Path
 from ..data.caches import turn_caches_off
 from .grader import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT_S
 from .hidden import GradingError
+from .private_files import warn_if_private_folders_are_readable
 from .statuses import STATUSES
-
-#: The instructor's secrets, relative to the project: the answers and the hidden checks.
-PRIVATE_FOLDERS = ("solutions", "tests/hidden")
-
-
-def readable_by_others(path: Path) -> bool:
-    """True when a user other than the owner (and not in its group) can read a file in
-    ``path``: every folder above it lets others through and ``path`` lets them list or enter
-    it (a file inside that others may read is then open to them by name)."""
-    path = Path(path).resolve()
-    try:
-        if not all(parent.stat().st_mode & 0o001 for parent in path.parents):
-            return False
-        return bool(path.stat().st_mode & 0o005)
-    except OSError:
-        return False
-
-
-def warn_if_private_folders_are_readable(project: Path) -> list[str]:
-    """One line on stderr when solutions/ or the hidden checks are open to other users of
-    this machine (students on a shared server); returns the folders named."""
-    open_folders = [str(Path(project) / name) for name in PRIVATE_FOLDERS
-                    if (Path(project) / name).is_dir()
-                    and readable_by_others(Path(project) / name)]
-    if open_folders:
-        print(f"warning: {' and '.join(open_folders)} can be read by other users of this "
-              f"machine (on a shared server, by students): run  chmod -R go-rwx "
-              f"{' '.join(open_folders)}", file=sys.stderr)
-    return open_folders
 
 
 def _positive(kind):
@@ -88,18 +60,6 @@ def register(subparsers):
                             "inside each submission's process (much weaker: README, 'For "
                             "instructors'); every gradebook row says 'not sandboxed'")
     grade.set_defaults(handler=command_grade)
-
-    release = subparsers.add_parser(
-        "release", help="build the student release (instructor)",
-        description="Build the student bundle: notebooks without outputs, workshop_lib with "
-                    "the exercise stubs and the baked check reference, README, requirements; "
-                    "without solutions/, the hidden checks or the grader.")
-    release.add_argument("--out", required=True, metavar="DIR",
-                         help="folder to create (replaced if it holds a previous release)")
-    release.add_argument("--data", metavar="DIR",
-                         help="dataset whose full-dataset reference is baked in (default: "
-                              "$WORKSHOP_DATA, else ./Input_data)")
-    release.set_defaults(handler=command_release)
 
 
 def command_grade(args: argparse.Namespace) -> int:
@@ -157,15 +117,4 @@ def command_grade(args: argparse.Namespace) -> int:
           f"({summary}; {grader.sandbox_description})")
     print(f"wrote:  {path} and {out / 'feedback'}/")
     warn_if_private_folders_are_readable(project)      # after the work: errors stay one line
-    return 0
-
-
-def command_release(args: argparse.Namespace) -> int:
-    from .release import build_release
-
-    started = time.perf_counter()
-    out, contents = build_release(args.out, data_dir=args.data)
-    print(f"wrote:  student release in {out} ({len(contents)} files) in "
-          f"{time.perf_counter() - started:.1f} s")
-    warn_if_private_folders_are_readable(Path(__file__).resolve().parents[2])
     return 0

@@ -217,7 +217,7 @@ def use_moment_arm_slopes(dataset: Dataset, dL_flex_dflexion: np.ndarray,
     dataset : Dataset
     dL_flex_dflexion, dL_dev_ddeviation : ndarray, shape (N, 43)
         ∂L_flex/∂flexion and ∂L_dev/∂deviation (m/rad) at every sample's angles, e.g. from
-        ``workshop_lib.data.opensim_slopes.moment_arm_slopes``; NaN is allowed for muscles
+        ``workshop_lib.osim.slopes.moment_arm_slopes``; NaN is allowed for muscles
         no EMG group drives (their F^M is 0).
     source : str
         Where they came from, for the run's notes (e.g. the .osim file).

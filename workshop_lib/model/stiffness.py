@@ -18,7 +18,7 @@ where k_m = ∂F^M/∂l^M (N/m) is the muscle's own stiffness at fixed activatio
     l̄ is normalised, so the result is in N·m² per unit normalised length, not N·m/rad.
 (b) ``analytic``: k_m = F0M·a·(∂F_FL/∂l̄)/l0M from the model's own force-length function at
     fixed activation, plus the geometric term -Σ F^M dL/dθ. dL/dθ is exact when taken from
-    OpenSim (``run --osim``, ``workshop_lib.data.opensim_slopes``); otherwise about flexion it
+    OpenSim (``run --osim``, ``workshop_lib.osim.slopes``); otherwise about flexion it
     comes from :func:`moment_arm_slope`'s fit (up to 23 % of max |K| off the model's own
     -dT/dθ on the workshop's data) and about deviation it is missing (the active part
     only: the deviation angle is 0 throughout, so the data hold nothing to fit). The
@@ -82,7 +82,7 @@ def moment_arm_slope(L, angle, degree=MOMENT_ARM_FIT_DEGREE):
     per muscle over the angles visited gives a derivative free of the sample-to-sample noise
     that dL/dt ÷ dθ/dt would have where the wrist is still. A degree-8 polynomial is worst at
     the ends of the range (±1.2 rad), where the wrist sits 26 % of the time: OpenSim's exact
-    derivative (``workshop_lib.data.opensim_slopes``) is the remedy.
+    derivative (``workshop_lib.osim.slopes``) is the remedy.
     """
     low, high = float(angle.min()), float(angle.max())
     if high - low < 1e-6:

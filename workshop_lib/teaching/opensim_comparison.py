@@ -2,7 +2,7 @@
 
 At every N-th sample the wrist model's 43 Millard muscles get the workbook's per-muscle
 activation (``simulate(..., until="torque")``'s ``muscle_activation``), the model is posed at
-the sample's angles and equilibrated (:mod:`workshop_lib.data.opensim_muscles`); their tendon
+the sample's angles and equilibrated (:mod:`workshop_lib.osim.muscles`); their tendon
 forces times **the workbook's own moment arms** (the dataset's, after the 1e-15 m floor) give
 the torques, so every difference is the muscle model's, not the geometry's. The columns, all
 in N·m with the workbook's signs (+ flexion; + ulnar deviation):
@@ -110,7 +110,7 @@ def compare_opensim(dataset, functions, model_path, every=DEFAULT_EVERY, angle=N
     -------
     Comparison
     """
-    from ..data.opensim_muscles import millard_forces
+    from ..osim.muscles import millard_forces
 
     started = _time.perf_counter()
     if int(every) < 1:

@@ -1,6 +1,6 @@
-"""The checked grid behind :func:`.opensim_geometry.checked_trajectory`: a model posed at grid
+"""The checked grid behind :func:`.geometry.checked_trajectory`: a model posed at grid
 nodes along the one angle that varies, cubic splines between them, checked at every midpoint
-and refined where the check misses (:mod:`.opensim_geometry` says how).
+and refined where the check misses (:mod:`.geometry` says how).
 
 Where the time goes, and what is done about it (issue 16):
 
@@ -29,8 +29,8 @@ from concurrent.futures.process import BrokenProcessPool
 
 import numpy as np
 
+from ..data.caches import caches_enabled, content_key, keep_in_cache, user_cache_dir
 from ..errors import WorkshopError
-from .caches import caches_enabled, content_key, keep_in_cache, user_cache_dir
 
 #: Grid steps (rad) to choose from: the largest that gives at least
 #: :data:`MIN_GRID_INTERVALS` intervals over the largest angle (0.01 rad for 1.2 rad flexion,
@@ -285,7 +285,7 @@ def grid_geometry(model, flexion, deviation, step, tolerance_m, progress, worker
     """Every quantity of ``model`` at every sample, from the checked grid along the angle that
     varies (the other is constant). ``workers``: processes (default :func:`worker_count`);
     ``cache``: read and keep the nodes in the cache folder. Returns (values (N, K, M), info)
-    as :func:`.opensim_geometry.checked_trajectory`."""
+    as :func:`.geometry.checked_trajectory`."""
     from scipy.interpolate import CubicSpline
 
     along_flexion = bool(np.ptp(flexion) > 0)

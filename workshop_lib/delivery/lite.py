@@ -38,7 +38,7 @@ import numpy as np
 
 from ..errors import WorkshopError
 from ..teaching.notebook_files import strip_notebook
-from .lite_pyodide import (
+from .pyodide import (
     PYODIDE_VERSION,
     copy_pyodide,
     missing_pyodide_message,
@@ -50,7 +50,6 @@ from .release import (
     PROJECT_ROOT,
     _check_stubs,
     _copy_package,
-    _drop_instructor_commands,
     find_leaks,
     solution_body_lines,
 )
@@ -155,7 +154,6 @@ def _write_contents(contents, root, dataset):
     from ..data.reading import load_dataset
 
     _copy_package(root / PACKAGE, contents / PACKAGE)
-    _drop_instructor_commands(contents / PACKAGE / "cli.py")
     _check_stubs(contents / PACKAGE / "exercises.py")
     _convert_dataset(dataset, contents / "Input_data")
     converted = load_dataset(contents / "Input_data")

@@ -23,31 +23,32 @@ ExtensionMVC.mat, so the loader's usual normalisation (divide by the peak of the
 envelope, :func:`workshop_lib.emg.representative_emg`) divides by the recording's own peak
 envelope: 1 is the strongest contraction of the trial, not a maximal voluntary one.
 
-The OpenSim part (the model, its poses and the checked grid) is :mod:`.opensim_geometry`.
+The OpenSim part (the model, its poses and the checked grid) is :mod:`.geometry`.
 """
 
 from __future__ import annotations
 
 import json
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from ..data import kinematics
+from ..data.caches import write_atomically
+from ..data.formats import PROVENANCE_FILE
+from ..data.reading import read_emg_recording
+from ..data.writing import write_input_data
 from ..errors import DataError, WorkshopError
-from . import kinematics
-from .caches import write_atomically
-from .formats import PROVENANCE_FILE
-from .opensim_geometry import (
+from .geometry import (
     DEFAULT_TOLERANCE_M,
     METHODS,
     Geometry,
     WristModel,
     trajectory_geometry,
 )
-from .reading import read_emg_recording
-from .writing import write_input_data
 
 #: The armband's sampling rate (Hz): the time base written to time.mat.
 EMG_RATE_HZ = 1000.0
@@ -319,7 +320,25 @@ def command_msk(args):
     print(f"opensim:   {geometry.method}: {geometry.poses} poses{detail}")
     print(f"wrote:     {len(report.files)} files in {report.out} in {report.seconds:.1f} s")
     print(f"next:      python -m workshop_lib run --data {report.out} --out results.npz")
+    warn_if_cue_disagrees_with_emg(report.out)
     return 0
+
+
+def warn_if_cue_disagrees_with_emg(data_dir):
+    """One warning line on stderr when the written dataset's angle disagrees in direction
+    with its EMG groups (a deviation trial is not checked: two EMG groups cannot tell radial
+    from ulnar)."""
+    from ..data import load_dataset
+    from ..model.cue_check import cue_emg_agreement
+    from ..model.emg import representative_emg
+
+    dataset = load_dataset(data_dir)
+    theta = kinematics.flexion_angle_from_cue(dataset.labels, dataset.n_samples)
+    if theta is None:
+        return
+    agreement = cue_emg_agreement(theta, representative_emg(dataset))
+    if agreement.disagrees:
+        print(f"warning:   {agreement.warning()}", file=sys.stderr)
 
 
 # ---------------------------------------------------------------------------------------------

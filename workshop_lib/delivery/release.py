@@ -24,16 +24,19 @@ Atomic: built in a temporary folder beside ``--out``, then renamed into place.
 
 from __future__ import annotations
 
+import argparse
 import ast
 import os
 import re
 import shutil
 import tempfile
+import time
 from pathlib import Path
 
+from ..grading.hidden import GradingError
+from ..grading.private_files import warn_if_private_folders_are_readable
 from ..model.functions import EXERCISE_NAMES
 from ..teaching.notebook_files import strip_notebook
-from .hidden import GradingError
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = "workshop_lib"
@@ -49,7 +52,8 @@ STUDENT_REQUIREMENTS = Path(__file__).resolve().parent / "requirements_students.
 #: Modes of the released files and folders: readable by every user of a shared install.
 FILE_MODE, FOLDER_MODE = 0o644, 0o755
 #: Parts of workshop_lib that stay with the instructor.
-EXCLUDED_FROM_PACKAGE = {"grading", "__pycache__", "_reference.npz", ".ipynb_checkpoints"}
+EXCLUDED_FROM_PACKAGE = {"grading", "delivery", "__pycache__", "_reference.npz",
+                         ".ipynb_checkpoints"}
 #: Solution lines shorter than this (e.g. ``rising = emg > a``) are too generic to prove a
 #: leak, unless they are the function's ``return`` expression.
 MIN_LEAK_CHARACTERS = 20
@@ -116,23 +120,6 @@ def _copy_package(source, target):
     shutil.copytree(source, target, ignore=ignore)
 
 
-def _drop_instructor_commands(cli_path):
-    """Remove, from the bundled cli.py, sub-command modules the release does not ship."""
-    text = cli_path.read_text(encoding="utf-8")
-    package = cli_path.parent
-    match = re.search(r"^COMMAND_MODULES\s*=\s*\[(.*?)\]", text, re.S | re.M)
-    if match is None:
-        return
-    kept = []
-    for name in re.findall(r"[\"']([\w.]+)[\"']", match.group(1)):
-        relative = Path(*name.split(".")[1:])
-        if (package / relative).with_suffix(".py").is_file() or (package / relative).is_dir():
-            kept.append(name)
-    replacement = "COMMAND_MODULES = [" + ", ".join(f'"{n}"' for n in kept) + "]"
-    cli_path.write_text(text[:match.start()] + replacement + text[match.end():],
-                        encoding="utf-8")
-
-
 def _narrow_packages(pyproject_path):
     """The release's pyproject.toml packages workshop_lib alone (never solutions/)."""
     text = pyproject_path.read_text(encoding="utf-8")
@@ -196,7 +183,6 @@ def build_release(out, data_dir=None, project_root=None):
         bundle = staging / out.name
         bundle.mkdir()
         _copy_package(root / PACKAGE, bundle / PACKAGE)
-        _drop_instructor_commands(bundle / PACKAGE / "cli.py")
         _check_stubs(bundle / PACKAGE / "exercises.py")
         build_reference_bundle(bundle / PACKAGE / "_reference.npz", datasets=[dataset])
         (bundle / "notebooks").mkdir()
@@ -229,3 +215,30 @@ def build_release(out, data_dir=None, project_root=None):
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return out, sorted(contents)
+
+
+# ---------------------------------------------------------------------------------------------
+# Command line
+
+def register(subparsers):
+    """Add ``release``: ``python -m workshop_lib release --out DIR [--data DIR]``."""
+    release = subparsers.add_parser(
+        "release", help="build the student release (instructor)",
+        description="Build the student bundle: notebooks without outputs, workshop_lib with "
+                    "the exercise stubs and the baked check reference, README, requirements; "
+                    "without solutions/, the hidden checks or the grader.")
+    release.add_argument("--out", required=True, metavar="DIR",
+                         help="folder to create (replaced if it holds a previous release)")
+    release.add_argument("--data", metavar="DIR",
+                         help="dataset whose full-dataset reference is baked in (default: "
+                              "$WORKSHOP_DATA, else ./Input_data)")
+    release.set_defaults(handler=command_release)
+
+
+def command_release(args: argparse.Namespace) -> int:
+    started = time.perf_counter()
+    out, contents = build_release(args.out, data_dir=args.data)
+    print(f"wrote:  student release in {out} ({len(contents)} files) in "
+          f"{time.perf_counter() - started:.1f} s")
+    warn_if_private_folders_are_readable(Path(__file__).resolve().parents[2])
+    return 0

@@ -38,7 +38,7 @@ CHECK_TOLERANCE_M = 1e-12
 class PoseMomentArms:
     """Moment arms about the wrist's coordinates at the pose of a :class:`WristModel`.
 
-    ``wrist`` is the :class:`.opensim_geometry.WristModel`; call :meth:`new_pose` whenever its
+    ``wrist`` is the :class:`.geometry.WristModel`; call :meth:`new_pose` whenever its
     pose changes (its ``set_pose`` does). ``coordinates`` are the OpenSim coordinates whose
     moment arms are asked for, in the order of the rows :meth:`of_muscles` returns.
     """

@@ -2,7 +2,7 @@
 
 Speed: one OpenSim pose costs about 1.5 ms for the 43 lengths and 0.33 ms per
 ``computeMomentArm`` (86 per pose), or about 2 ms for all 86 moment arms with the shared solve
-of :mod:`.opensim_moment_arms` (checked against ``computeMomentArm``). Rather than every
+of :mod:`.moment_arms` (checked against ``computeMomentArm``). Rather than every
 sample, :func:`trajectory_geometry` evaluates a grid of angles (step ``grid_step_rad``) and its
 midpoints, interpolates each quantity with cubic splines, and checks the interpolation at every
 midpoint. Where the check misses ``tolerance_m``, that interval is refined for the quantities
@@ -10,7 +10,7 @@ that missed: local grids of 8, then 16 sub-intervals, checked the same way; wher
 finest check misses (the model's wrapping surfaces make some lengths and moment arms jump at a
 few angles), that muscle's quantity is computed with OpenSim at every sample angle of the
 interval instead. The grid's nodes and refined intervals are shared among worker processes and
-its nodes are cached on disk (:mod:`.opensim_grid`). ``opensim`` is imported only here, when a
+its nodes are cached on disk (:mod:`.grid`). ``opensim`` is imported only here, when a
 model is loaded.
 """
 
@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..data.formats import ALL_MUSCLES
 from ..errors import DataError, WorkshopError
-from .formats import ALL_MUSCLES
-from .opensim_grid import (  # noqa: F401 - the grid's constants, also read from here
+from .grid import (  # noqa: F401 - the grid's constants, also read from here
     DEFAULT_TOLERANCE_M,
     GRID_STEPS_RAD,
     MIN_GRID_INTERVALS,
@@ -157,11 +157,11 @@ class WristModel:
             self._arms.new_pose()
 
     def moment_arms(self):
-        """The :class:`.opensim_moment_arms.PoseMomentArms` of this model (flexion, deviation),
+        """The :class:`.moment_arms.PoseMomentArms` of this model (flexion, deviation),
         checked against ``computeMomentArm`` the first time (at a few poses; the model is
         posed back where it was)."""
         if self._arms is None:
-            from .opensim_moment_arms import PoseMomentArms
+            from .moment_arms import PoseMomentArms
 
             arms = PoseMomentArms(self, (self._flexion, self._deviation))
             pose = self._pose
@@ -259,7 +259,7 @@ def trajectory_geometry(model, flexion, deviation, method="grid",
         Processes that share the grid (default: one per core; 1 computes in this one).
     cache : bool
         Read the grid's nodes from the cache folder and keep them there
-        (:mod:`.opensim_grid`; ``WORKSHOP_CACHE=0`` turns it off too).
+        (:mod:`.grid`; ``WORKSHOP_CACHE=0`` turns it off too).
 
     Returns
     -------
@@ -278,7 +278,7 @@ def checked_trajectory(model, flexion, deviation, method="grid", grid_step_rad=N
     ``model`` is a :class:`WristModel` or anything with its interface: ``muscles``,
     ``quantity_names`` (K of them), ``geometry(flexion, deviation, cache)`` -> (K, 43),
     ``set_pose(flexion, deviation)`` and ``quantity(kind, index)`` at that pose (the moment
-    arms' derivatives of :mod:`.opensim_slopes` use the same grid). ``method`` and the rest
+    arms' derivatives of :mod:`.slopes` use the same grid). ``method`` and the rest
     as in :func:`trajectory_geometry`; ``tolerance`` is in the quantities' unit. The grid's
     disk cache is used by a model that has ``cache_identity()`` -> (files, extra strings), its
     memory of computed poses by one with a ``geometry_cache`` dict. Returns

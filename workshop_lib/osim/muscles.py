@@ -2,7 +2,7 @@
 
 The wrist model carries a full muscle model for each of its 43 muscles (Millard et al. 2013):
 a compliant tendon, a passive fibre force, a force-velocity relation and pennation. Here each
-muscle is given an activation, the model is posed (:class:`.opensim_geometry.WristModel`:
+muscle is given an activation, the model is posed (:class:`.geometry.WristModel`:
 ``flexion``, ``deviation`` and their coupled coordinates) and ``Model.equilibrateMuscles``
 finds the fibre length at which fibre and tendon forces balance, with every speed zero (a
 static pose: the force-velocity factor is 1). What is read back is the tendon force (N, what
@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import DataError, WorkshopError
-from .opensim_geometry import DEVIATION_COORDINATE, FLEXION_COORDINATE, WristModel
+from .geometry import DEVIATION_COORDINATE, FLEXION_COORDINATE, WristModel
 
 #: What a user without OpenSim is told.
 OPENSIM_MISSING = ("compare-opensim needs OpenSim's Python package 'opensim', which is not "

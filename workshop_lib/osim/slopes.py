@@ -9,7 +9,7 @@ derivative about deviation at all (the deviation angle is 0 throughout a flexion
 
 Here each derivative is a central difference of OpenSim's own moment arm,
 (L(q + h) - L(q - h)) / 2h with h = 1e-4 rad (1e-3 rad gives the same stiffness), taken on the
-checked grid of :func:`.opensim_geometry.checked_trajectory` (nodes every 0.01 rad of flexion
+checked grid of :func:`.geometry.checked_trajectory` (nodes every 0.01 rad of flexion
 and their midpoints, cubic splines, checked at every midpoint to 1e-7 m/rad, refined or
 computed directly where the check misses). The result is cached on disk, keyed by the model
 file's bytes and the angles, so a second run costs a file read.
@@ -24,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .caches import caches_enabled, keep_in_cache, user_cache_dir
-from .formats import ALL_MUSCLES, EXTENSOR_MUSCLES, FLEXOR_MUSCLES
-from .opensim_geometry import WristModel, checked_trajectory
+from ..data.caches import caches_enabled, keep_in_cache, user_cache_dir
+from ..data.formats import ALL_MUSCLES, EXTENSOR_MUSCLES, FLEXOR_MUSCLES
+from .geometry import WristModel, checked_trajectory
 
 #: Half-step (rad) of the central difference of OpenSim's moment arms.
 SLOPE_STEP_RAD = 1e-4
@@ -45,7 +45,7 @@ CACHE_VERSION = 1
 
 class SlopeModel:
     """The wrist model seen through its moment arms' derivatives, in the interface of
-    :class:`.opensim_geometry.WristModel` that :func:`checked_trajectory` uses: two
+    :class:`.geometry.WristModel` that :func:`checked_trajectory` uses: two
     quantities per muscle, ∂L_flex/∂flexion and ∂L_dev/∂deviation (m/rad)."""
 
     quantity_names = ("dL_flex_dflexion", "dL_dev_ddeviation")
@@ -62,7 +62,7 @@ class SlopeModel:
         self._cache = {}
 
     def prepare(self):
-        """The wrist model's :meth:`~.opensim_geometry.WristModel.prepare`, before workers fork."""
+        """The wrist model's :meth:`~.geometry.WristModel.prepare`, before workers fork."""
         self.model.prepare()
 
     def set_pose(self, flexion, deviation):
@@ -147,7 +147,7 @@ def moment_arm_slopes(model_path, flexion, deviation, *, model: WristModel | Non
     model : WristModel, optional
         An already loaded model of ``model_path``.
     method : {'grid', 'distinct', 'per-sample'}
-        As in :func:`.opensim_geometry.trajectory_geometry`.
+        As in :func:`.geometry.trajectory_geometry`.
     tolerance : float
         Largest grid interpolation error (m/rad) before refining.
     step_rad : float
