@@ -52,3 +52,50 @@ def student_exercises_path() -> Path:
         return Path(explicit).expanduser()
     folder = project_dir()
     return (folder or PACKAGE_PARENT) / EXERCISES_RELATIVE
+
+
+# ---------------------------------------------------------------------------------------------
+# The optional files: the OpenSim wrist model and the teams' Day-2 recordings.
+# The workbook finds them where a user puts them, never in a folder of the developers'
+# (../shared): an environment variable, else a documented folder of the project.
+
+#: Environment variable naming the OpenSim wrist model file (.osim).
+OSIM_MODEL_ENV_VAR = "WORKSHOP_OSIM_MODEL"
+#: The wrist model, relative to a project folder (the workshop repository's MSK_modelling/).
+OSIM_MODEL_RELATIVE = Path("MSK_modelling") / "Wrist_Model.osim"
+#: Environment variable naming the folder of the teams' recordings (<team>/*.mat).
+RECORDINGS_ENV_VAR = "WORKSHOP_RECORDINGS"
+#: The teams' recordings, relative to a project folder (the workshop repository's Day-2 data).
+RECORDINGS_RELATIVE = Path("Day2_recordings")
+
+
+def _optional_place(env_var: str, relative: Path, want_dir: bool) -> tuple[Path | None, str]:
+    explicit = os.environ.get(env_var)
+    if explicit:
+        path = Path(explicit).expanduser()
+        exists = path.is_dir() if want_dir else path.is_file()
+        if exists:
+            return path, f"{path} (from ${env_var})"
+        kind = "a folder" if want_dir else "a file"
+        return None, f"${env_var} is {path}, which is not {kind}"
+    folder = project_dir() or PACKAGE_PARENT
+    path = folder / relative
+    exists = path.is_dir() if want_dir else path.is_file()
+    if exists:
+        return path, str(path)
+    return None, (f"not found: put it at {path}, or set ${env_var} to where it is (README, "
+                  f"'Optional: OpenSim and the teams' recordings')")
+
+
+def opensim_model_file() -> tuple[Path | None, str]:
+    """The OpenSim wrist model: ``$WORKSHOP_OSIM_MODEL``, else
+    ``<project>/MSK_modelling/Wrist_Model.osim``. Returns (path or None, one line saying where
+    it was found or where to put it)."""
+    return _optional_place(OSIM_MODEL_ENV_VAR, OSIM_MODEL_RELATIVE, want_dir=False)
+
+
+def recordings_dir() -> tuple[Path | None, str]:
+    """The teams' Day-2 recordings (``<team>/*.mat``): ``$WORKSHOP_RECORDINGS``, else
+    ``<project>/Day2_recordings/``. Returns (folder or None, one line as
+    :func:`opensim_model_file`)."""
+    return _optional_place(RECORDINGS_ENV_VAR, RECORDINGS_RELATIVE, want_dir=True)
