@@ -2,8 +2,8 @@
 
 Signs: the model's + deviation is ulnar deviation (adduction), and every label says so.
 The wrist angle is the cue, and it runs opposite to the EMG. The analytic stiffness with
-OpenSim's exact dL/dθ matches the model's own -dT/dθ (OpenSim posed at θ ± h, fixed
-activation) within 2 % of max |K| about flexion and deviation; with the fit it does not.
+the fit of dL/dθ is as far from the model's own -dT/dθ (OpenSim posed at θ ± h, fixed
+activation) as the notes say; with OpenSim's slopes see tests/test_osim_stiffness.py.
 
 Tests that need OpenSim or the workshop's data say why they skip.
 """
@@ -163,27 +163,6 @@ def opensim_reference(real_dataset, solution_functions, real_results):
     flexion, deviation = _opensim_stiffness(model, real_results, solution_functions,
                                             real_dataset, samples, REFERENCE_STEP_RAD)
     return samples, flexion, deviation
-
-
-@pytest.mark.slow
-@needs_opensim
-@needs_model
-def test_run_osim_stiffness_matches_opensim_within_2_percent(real_data_dir, opensim_reference,
-                                                             tmp_path):
-    samples, flexion_K, deviation_K = opensim_reference
-    out = tmp_path / "exact.npz"
-    completed = subprocess.run(
-        [sys.executable, "-m", "workshop_lib", "run", "--data", str(real_data_dir),
-         "--osim", str(MODEL), "--out", str(out)], capture_output=True, text=True,
-        timeout=900)
-    assert completed.returncode == 0, completed.stderr
-    assert "exact dL/dtheta" in completed.stdout
-    with np.load(out) as saved:
-        exact = {axis: saved[f"stiffness_{axis}_analytic"][samples]
-                 for axis in ("flexion", "deviation")}
-    for axis, reference in (("flexion", flexion_K), ("deviation", deviation_K)):
-        error = np.max(np.abs(exact[axis] - reference)) / np.max(np.abs(reference))
-        assert error < STIFFNESS_TOLERANCE, f"{axis}: {100 * error:.2f} % of max |K|"
 
 
 @pytest.mark.slow

@@ -50,10 +50,11 @@ RUN_ARRAYS = {
                              "original finite-difference estimate, N·m² per unit l̄, (N-1,)"),
     "stiffness_deviation_fd": ("stiffness_deviation_fd", "same, about deviation, (N-1,)"),
     "stiffness_flexion_analytic": ("stiffness_flexion_analytic",
-                                   "Σ L²·∂F/∂l − Σ F·dL/dθ, N·m/rad, (N,)"),
+                                   "Σ L²·∂F/∂l − Σ F·dL/dθ (with --osim Σ (−dlMT/dθ)·L·∂F/∂l "
+                                   "− Σ F·dL/dθ), N·m/rad, (N,)"),
     "stiffness_deviation_analytic": ("stiffness_deviation_analytic",
-                                     "Σ L²·∂F/∂l, the active part only; with --osim "
-                                     "also − Σ F·∂L/∂θ, N·m/rad, (N,)"),
+                                     "Σ L²·∂F/∂l, the active part only; with --osim as "
+                                     "flexion's, about deviation, N·m/rad, (N,)"),
     "stiffness_flexion_short_range": ("stiffness_flexion_short_range",
                                       "Σ L²·23·F/l0M, N·m/rad, (N,)"),
     "stiffness_deviation_short_range": ("stiffness_deviation_short_range",
@@ -88,6 +89,8 @@ def build_parser(with_command_modules: bool = True):
             f"  {name:34s} {description}" for name, (_, description) in RUN_ARRAYS.items())
         + "\n  muscles                            the 43 muscle names, column order"
         + "\n  wrist_angle                        rad, + flexion, (N,) (absent without a cue)"
+        + "\n  stiffness_*_flagged                with --osim: True where a muscle path is not "
+          "smooth, (N,)"
         + "\n\ncolumns of the .csv file: " + ", ".join(CSV_COLUMNS))
     run.add_argument("--data", metavar="DIR",
                      help="folder with the nine input files (default: $WORKSHOP_DATA, "
@@ -99,11 +102,13 @@ def build_parser(with_command_modules: bool = True):
                      help="reproduce the original MATLAB activation quirk (activation branch "
                           "only when both groups rise) to match last year's figures")
     run.add_argument("--osim", metavar="MODEL.osim",
-                     help="take dL/dθ about flexion and deviation from this OpenSim model at "
-                          "the samples' angles (needs requirements-msk.txt; about a minute "
-                          "the first time, then cached): exact analytic stiffness, geometric "
-                          "terms included. Without it dL/dθ about flexion comes from a fit "
-                          "and the deviation estimate is the active part only")
+                     help="take dlMT/dθ and dL/dθ about flexion and deviation from this "
+                          "OpenSim model at the samples' angles (needs requirements-msk.txt; "
+                          "minutes the first time, then cached): the analytic stiffness in "
+                          "its chain-rule form, geometric terms included, the samples where "
+                          "a muscle path is not smooth flagged. Without it dL/dθ about "
+                          "flexion comes from a fit and the deviation estimate is the active "
+                          "part only")
     run.add_argument("--no-cache", action="store_true",
                      help="read the nine files and filter the EMG again instead of using the "
                           "cache of a dataset seen before (same as WORKSHOP_CACHE=0)")
@@ -167,6 +172,10 @@ def results_arrays(results):
     arrays["muscles"] = np.array(results.muscles)
     if results.wrist_angle is not None:
         arrays["wrist_angle"] = results.wrist_angle
+    for axis in ("flexion", "deviation"):
+        flagged = getattr(results, f"stiffness_{axis}_flagged")
+        if flagged is not None:
+            arrays[f"stiffness_{axis}_flagged"] = flagged
     return arrays
 
 
@@ -180,6 +189,34 @@ def results_table(results):
     return table
 
 
+def stiffness_summary(results) -> list[str]:
+    """The run's stiffness lines: robust peaks (the 99th percentile of |K|: one sample across
+    a jump of a muscle path is not the wrist's peak), and with OpenSim's slopes how many
+    samples were flagged and left out of them."""
+    from .model.stiffness import (
+        ROBUST_PEAK_PERCENTILE,
+        SMOOTHNESS_TOLERANCE_NM_PER_RAD,
+        robust_peak,
+    )
+
+    lines = []
+    flagged_counts = []
+    for axis in ("flexion", "deviation"):
+        flagged = getattr(results, f"stiffness_{axis}_flagged")
+        analytic = robust_peak(getattr(results, f"stiffness_{axis}_analytic"), flagged)
+        short = robust_peak(getattr(results, f"stiffness_{axis}_short_range"))
+        lines.append(f"stiffness ({axis}, N·m/rad, {ROBUST_PEAK_PERCENTILE}th percentile of "
+                     f"|K|): analytic {analytic:.3f}, short-range {short:.3f}")
+        if flagged is not None:
+            flagged_counts.append(f"{int(np.count_nonzero(flagged))} {axis}")
+    if flagged_counts:
+        lines.append(f"flagged: {' and '.join(flagged_counts)} samples where a muscle path is "
+                     f"not smooth (K from the steps h and 2h differs by more than "
+                     f"{SMOOTHNESS_TOLERANCE_NM_PER_RAD:g} N·m/rad), left out of the peaks "
+                     f"(stiffness_*_flagged in the .npz)")
+    return lines
+
+
 def _exact_slopes(dataset, model_path):
     """OpenSim's dL/dθ at the dataset's angles, attached to the dataset for the chain."""
     from .model.chain import use_moment_arm_slopes, wrist_pose
@@ -191,8 +228,7 @@ def _exact_slopes(dataset, model_path):
                             f"flexion cue, so --osim has no wrist angles to pose the model at "
                             f"(expected column 2 with a positive maximum)")
     slopes = moment_arm_slopes(model_path, *pose)
-    use_moment_arm_slopes(dataset, slopes.dL_flex_dflexion, slopes.dL_dev_ddeviation,
-                          source=model_path)
+    use_moment_arm_slopes(dataset, slopes.slopes, source=model_path)
     return slopes
 
 
@@ -229,12 +265,12 @@ def command_run(args):
     print(f"torque:  flexion peak {flex.max():+.3f} N·m at {results.time[flex.argmax()]:.3f} s, "
           f"extension peak {flex.min():+.3f} N·m at {results.time[flex.argmin()]:.3f} s")
     print(f"         deviation range {dev.min():+.3f} to {dev.max():+.3f} N·m")
-    print(f"stiffness (flexion, N·m/rad): analytic peak "
-          f"{np.max(results.stiffness_flexion_analytic):.3f}, short-range peak "
-          f"{np.max(results.stiffness_flexion_short_range):.3f}")
+    for line in stiffness_summary(results):
+        print(line)
     if slopes is not None:
-        print(f"opensim: dL/dtheta {slopes.method} ({slopes.poses} poses, grid error estimate "
-              f"{slopes.error_estimate:.1e} m/rad), "
+        print(f"opensim: slopes of lMT and L, h = {slopes.step_rad:g} and "
+              f"{2 * slopes.step_rad:g} rad, {slopes.method} ({slopes.poses} poses, grid "
+              f"error estimate {slopes.error_estimate:.1e} m/rad), "
               f"{'from the cache' if slopes.from_cache else 'computed'} in "
               f"{slopes.seconds:.1f} s")
     for note in results.notes:

@@ -48,7 +48,8 @@ class Results:
     original's N·m² per unit normalised length (see stiffness.py). ``stiffness_geometry``
     says where the analytic estimates' dL/dθ came from: "fit" (a polynomial fit of L along
     the flexion angle; the deviation estimate is then the active part Σ L²·k only) or
-    "opensim" (the model's exact derivatives, :func:`use_moment_arm_slopes`).
+    "opensim" (the model's slopes, :func:`use_moment_arm_slopes`; the analytic estimates then
+    use the chain-rule form and flag the samples where the paths are not smooth).
     """
 
     time: np.ndarray
@@ -74,6 +75,10 @@ class Results:
     stiffness_deviation_analytic: np.ndarray | None = None
     stiffness_flexion_short_range: np.ndarray | None = None
     stiffness_deviation_short_range: np.ndarray | None = None
+    #: (N,) bool with OpenSim's slopes: True where the muscle paths are not smooth at the
+    #: sample (the analytic K from two steps disagree); None without them.
+    stiffness_flexion_flagged: np.ndarray | None = None
+    stiffness_deviation_flagged: np.ndarray | None = None
     matlab_compatible: bool = False
     notes: list = field(default_factory=list)
     elapsed_s: float = 0.0
@@ -208,16 +213,16 @@ def wrist_pose(dataset: Dataset):
     return None if angle is None else (angle, np.zeros_like(angle))
 
 
-def use_moment_arm_slopes(dataset: Dataset, dL_flex_dflexion: np.ndarray,
-                          dL_dev_ddeviation: np.ndarray, source: str) -> None:
-    """Make every later :func:`simulate` on ``dataset`` use these exact dL/dθ (m/rad).
+def use_moment_arm_slopes(dataset: Dataset, slopes: dict, source: str) -> None:
+    """Make every later :func:`simulate` on ``dataset`` use OpenSim's slopes (m/rad).
 
     Parameters
     ----------
     dataset : Dataset
-    dL_flex_dflexion, dL_dev_ddeviation : ndarray, shape (N, 43)
-        ∂L_flex/∂flexion and ∂L_dev/∂deviation (m/rad) at every sample's angles, e.g. from
-        ``workshop_lib.osim.slopes.moment_arm_slopes``; NaN is allowed for muscles
+    slopes : dict
+        Name -> (N, 43) array, the names of ``workshop_lib.osim.slopes.SLOPES`` with the
+        step h and the same with ``_2h`` (e.g. ``moment_arm_slopes(...).slopes``): every
+        sample's dl^MT/dθ and dL/dθ about flexion and deviation. NaN is allowed for muscles
         no EMG group drives (their F^M is 0).
     source : str
         Where they came from, for the run's notes (e.g. the .osim file).
@@ -227,19 +232,18 @@ def use_moment_arm_slopes(dataset: Dataset, dL_flex_dflexion: np.ndarray,
     """
     geometry = dataset_geometry(dataset)
     driven = geometry["driven"]
-    slopes = {}
-    for name, value in (("dL_flex_dflexion", dL_flex_dflexion),
-                        ("dL_dev_ddeviation", dL_dev_ddeviation)):
+    kept = {}
+    expected = (dataset.n_samples, len(dataset.muscles))
+    for name, value in slopes.items():
         value = np.asarray(value, dtype=np.float64)
-        expected = (dataset.n_samples, len(dataset.muscles))
         if value.shape != expected:
             raise WorkshopError(f"{name}: shape {value.shape}, expected {expected} "
                                 f"(samples x muscles of {dataset.source or 'the dataset'})")
         if not np.all(np.isfinite(value[:, driven])):
             raise WorkshopError(f"{name}: non-finite values for muscles an EMG group drives, "
                                 f"expected finite m/rad")
-        slopes[name] = value[:, driven]
-    geometry["exact_slopes"] = dict(slopes, source=str(source))
+        kept[name] = value[:, driven]
+    geometry["exact_slopes"] = dict(kept, source=str(source))
 
 
 def muscle_forces(F0M: np.ndarray, muscle_activation: np.ndarray,
@@ -345,8 +349,12 @@ def stiffness_notes(geometry: dict) -> list:
     """What the analytic stiffness estimates include, and how far off they are, in words."""
     exact = geometry.get("exact_slopes")
     if exact is not None:
-        return [f"analytic stiffness with the exact dL/dtheta of {exact['source']} about "
-                f"flexion and deviation (geometric terms included)"]
+        return [f"analytic stiffness from the slopes of lMT and L of {exact['source']} "
+                f"about flexion and deviation, chain-rule form sum(-dlMT/dtheta)*L*k - "
+                f"sum F*dL/dtheta: equal to OpenSim's own -dT/dtheta within "
+                f"{stiff.OPENSIM_AGREEMENT_PERCENT:g} % of the {stiff.ROBUST_PEAK_PERCENTILE}th-"
+                f"percentile |K| where the muscle paths are smooth; the samples where they "
+                f"are not are flagged"]
     low, high = FIT_DEVIATION_GEOMETRIC_RANGE
     notes = []
     if geometry["wrist_angle"] is None:
@@ -390,19 +398,26 @@ def joint_stiffness_estimates(dataset: Dataset, geometry: dict, functions: Model
     L_flex = geometry["L_flex_driven"]
     L_dev = geometry["L_dev_driven"]
     exact = geometry.get("exact_slopes")
-    dL_flex = geometry["dL_flex_dtheta_driven"] if exact is None else exact["dL_flex_dflexion"]
-    # Without the model's derivative about deviation the deviation estimate stays the active
-    # part (the data hold no deviation angle to fit L_dev against).
-    dL_dev = None if exact is None else exact["dL_dev_ddeviation"]
 
     fd_muscle = stiff.finite_difference_muscle_stiffness(F, l_bar)
     k_muscle = driven_muscle_stiffness(dataset, functions, results)
     k_short_range = stiff.short_range_muscle_stiffness(F, l0M)
-    return dict(
+    estimates = dict(
         stiffness_flexion_fd=stiff.finite_difference_joint_stiffness(L_flex, fd_muscle),
         stiffness_deviation_fd=stiff.finite_difference_joint_stiffness(L_dev, fd_muscle),
-        stiffness_flexion_analytic=stiff.joint_stiffness(L_flex, k_muscle, F, dL_flex),
-        stiffness_deviation_analytic=stiff.joint_stiffness(L_dev, k_muscle, F, dL_dev),
         stiffness_flexion_short_range=stiff.joint_stiffness(L_flex, k_short_range),
         stiffness_deviation_short_range=stiff.joint_stiffness(L_dev, k_short_range),
     )
+    if exact is None:
+        # Without the model's derivative about deviation the deviation estimate stays the
+        # active part (the data hold no deviation angle to fit L_dev against).
+        estimates.update(
+            stiffness_flexion_analytic=stiff.joint_stiffness(
+                L_flex, k_muscle, F, geometry["dL_flex_dtheta_driven"]),
+            stiffness_deviation_analytic=stiff.joint_stiffness(L_dev, k_muscle))
+        return estimates
+    for axis, L in (("flexion", L_flex), ("deviation", L_dev)):
+        K, flagged = stiff.opensim_joint_stiffness(L, k_muscle, F, exact, axis)
+        estimates[f"stiffness_{axis}_analytic"] = K
+        estimates[f"stiffness_{axis}_flagged"] = flagged
+    return estimates

@@ -17,11 +17,16 @@ where k_m = ∂F^M/∂l^M (N/m) is the muscle's own stiffness at fixed activatio
     by activation with the one caused by length, dividing by a tiny Δl̄ blows that up, and
     l̄ is normalised, so the result is in N·m² per unit normalised length, not N·m/rad.
 (b) ``analytic``: k_m = F0M·a·(∂F_FL/∂l̄)/l0M from the model's own force-length function at
-    fixed activation, plus the geometric term -Σ F^M dL/dθ. dL/dθ is exact when taken from
-    OpenSim (``run --osim``, ``workshop_lib.osim.slopes``); otherwise about flexion it
-    comes from :func:`moment_arm_slope`'s fit (up to 23 % of max |K| off the model's own
-    -dT/dθ on the workshop's data) and about deviation it is missing (the active part
-    only: the deviation angle is 0 throughout, so the data hold nothing to fit). The
+    fixed activation, plus the geometric term -Σ F^M dL/dθ. With OpenSim's slopes
+    (``run --osim``, ``workshop_lib.osim.slopes``) the chain-rule form
+    Σ (-dl^MT/dθ)·L·k − Σ F^M·dL/dθ (:func:`chain_rule_joint_stiffness`) equals OpenSim's own
+    -dT/dθ to :data:`OPENSIM_AGREEMENT_PERCENT` % of the 99th-percentile |K| wherever the
+    muscle paths are smooth; where they are not (a wrapping surface's jump within the
+    step), the sample is flagged (:func:`opensim_joint_stiffness`) and summaries leave it
+    out (:func:`robust_peak`). Without OpenSim, dL/dθ about flexion comes from
+    :func:`moment_arm_slope`'s fit (up to 23 % of max |K| off the model's own -dT/dθ on the
+    workshop's data) and about deviation it is missing (the active part only: the deviation
+    angle is 0 throughout, so the data hold nothing to fit). The
     geometric term, not the descending limb, is what makes the flexion estimate negative on
     this data. A Gaussian F_FL gives negative k_m on its descending limb.
 (c) ``short_range``: the short-range stiffness of the literature, k_m = γ·F^M/l0M with
@@ -97,6 +102,59 @@ def moment_arm_slope(L, angle, degree=MOMENT_ARM_FIT_DEGREE):
     slope_coefficients = cheb.chebder(coefficients) * (2 / (high - low))
     # Vandermonde @ coefficients evaluates all 43 fits in one matrix product.
     return cheb.chebvander(x, degree - 1) @ slope_coefficients
+
+
+#: Two stiffness values of one sample, from the OpenSim slopes with the steps h and 2h, that
+#: differ by more than this (N·m/rad) mean the muscle paths are not smooth there: the sample
+#: is flagged. On the workshop's data the two differ by a median 2e-6 and a 99th percentile
+#: 0.05 N·m/rad, and by up to 64 N·m/rad across a path's jump; 0.1 N·m/rad is 1-2 % of the
+#: 99th-percentile |K| and flags under 1 % of the samples (tests/test_osim_stiffness.py).
+SMOOTHNESS_TOLERANCE_NM_PER_RAD = 0.1
+#: How close the chain-rule K from OpenSim's slopes is to OpenSim's own -dT/dθ at the same
+#: step, on the samples not flagged, in % of the 99th-percentile |K| (measured 0.02 % about
+#: flexion and 0.06 % about deviation on the workshop's data; tests/test_osim_stiffness.py).
+OPENSIM_AGREEMENT_PERCENT = 0.1
+#: The percentile of |K| that summaries call the peak: one sample across a path's jump is
+#: not a peak of the wrist's stiffness.
+ROBUST_PEAK_PERCENTILE = 99
+
+
+def chain_rule_joint_stiffness(L, dlMT_dtheta, muscle_stiffness, F_M, dL_dtheta):
+    """K = -dT/dθ = Σ (-dl^MT/dθ)·L·k − Σ F^M·dL/dθ (N·m/rad), shape (N,).
+
+    T = Σ L·F^M(l^M) at fixed activation with a rigid tendon (dl^M = dl^MT): the active term
+    is the force's change along the fibre's own length change, which equals Σ L²·k only
+    where the moment arm is -dl^MT/dθ (not for FPL in this model; stiffness module notes).
+    """
+    active = np.sum(-dlMT_dtheta * L * muscle_stiffness, axis=1)
+    return active - np.sum(F_M * dL_dtheta, axis=1)
+
+
+def opensim_joint_stiffness(L, muscle_stiffness, F_M, slopes, axis):
+    """K about ``axis`` ('flexion' or 'deviation') from OpenSim's slopes, and where to
+    distrust it.
+
+    ``slopes`` maps ``dlMT_d<axis>`` and ``dL_<flex|dev>_d<axis>`` (m/rad, shape like L) and
+    the same names + ``_2h`` (taken with twice the step) for the driven muscles.
+    Returns (K (N,) N·m/rad from the step h, flagged (N,) bool: True where K from the step
+    2h differs by more than :data:`SMOOTHNESS_TOLERANCE_NM_PER_RAD`).
+    """
+    arm = "dL_flex_dflexion" if axis == "flexion" else "dL_dev_ddeviation"
+    length = f"dlMT_d{axis}"
+    K = chain_rule_joint_stiffness(L, slopes[length], muscle_stiffness, F_M, slopes[arm])
+    K_check = chain_rule_joint_stiffness(L, slopes[length + "_2h"], muscle_stiffness, F_M,
+                                         slopes[arm + "_2h"])
+    return K, np.abs(K - K_check) > SMOOTHNESS_TOLERANCE_NM_PER_RAD
+
+
+def robust_peak(K, flagged=None, percentile=ROBUST_PEAK_PERCENTILE):
+    """The ``percentile``-th percentile of |K| over the samples not ``flagged`` (N·m/rad);
+    NaN when none is left."""
+    values = np.abs(np.asarray(K, dtype=np.float64))
+    if flagged is not None:
+        values = values[~np.asarray(flagged, dtype=bool)]
+    values = values[np.isfinite(values)]
+    return float(np.percentile(values, percentile)) if values.size else float("nan")
 
 
 def joint_stiffness(L, muscle_stiffness, F_M=None, dL_dtheta=None):

@@ -1,18 +1,26 @@
-"""The moment arms' derivatives dL/dθ from the OpenSim wrist model, for the exact stiffness.
+"""The geometry's slopes from the OpenSim wrist model, for the stiffness of ``run --osim``.
 
-The joint stiffness K = -dT/dθ = Σ L²·k - Σ F^M·dL/dθ (``workshop_lib.model.stiffness``)
-needs how each moment arm changes with the angle about the same axis: ∂L_flex/∂flexion for
-the flexion stiffness and ∂L_dev/∂deviation for the deviation stiffness. Without a model the
-chain fits L(θ) along the task's flexion angle (a degree-8 Chebyshev polynomial), which is
-worst at the ±1.2 rad ends where the wrist sits a quarter of the time, and cannot give the
-derivative about deviation at all (the deviation angle is 0 throughout a flexion task).
+The joint stiffness K = -dT/dθ of the model's torque T = Σ L·F^M(l^M), at fixed activation and
+with a rigid tendon (dl^M = dl^MT), is, by the chain rule (``workshop_lib.model.stiffness``):
 
-Here each derivative is a central difference of OpenSim's own moment arm,
-(L(q + h) - L(q - h)) / 2h with h = 1e-4 rad (1e-3 rad gives the same stiffness), taken on the
-checked grid of :func:`.geometry.checked_trajectory` (nodes every 0.01 rad of flexion
-and their midpoints, cubic splines, checked at every midpoint to 1e-7 m/rad, refined or
-computed directly where the check misses). The result is cached on disk, keyed by the model
-file's bytes and the angles, so a second run costs a file read.
+    K = Σ (-dl^MT/dθ)·L·k  -  Σ F^M·dL/dθ
+
+so it needs, about each axis, the slope of every muscle-tendon length and of every moment
+arm. (-dl^MT/dθ is not OpenSim's moment arm L for every muscle: for FPL, whose path moves with
+a coupled coordinate, 0.6 mm against 19.9 mm at θ = 0.96 rad; writing the active term as
+Σ L²·k is off by that much.)
+
+Each slope is a central difference of OpenSim's own length or moment arm, (q(θ + h) -
+q(θ - h)) / 2h, with h = 1e-3 rad: below about 1e-3 rad the model's paths are not smooth
+(wrapping surfaces: FDPM's moment arm jumps from -0.66 to -7.2 mm within ±1e-4 rad, EDM's
+length by 0.08 mm at θ = 0.60304 rad), so a smaller step measures those jumps, not a slope.
+Every slope is also taken with the step 2h: where the stiffness from the two steps differs
+by more than the chain's stated tolerance the path is not smooth at that sample, and the
+sample is flagged rather than trusted (``model.chain``). The slopes are computed on the
+checked grid of :func:`.geometry.checked_trajectory` (nodes every 0.01 rad of the angle that
+varies and their midpoints, cubic splines, checked at every midpoint, refined or computed
+directly where the check misses) and cached on disk, keyed by the model file's bytes, the
+angles and the steps, so a second run costs a file read.
 """
 
 from __future__ import annotations
@@ -28,27 +36,32 @@ from ..data.caches import caches_enabled, keep_in_cache, user_cache_dir
 from ..data.formats import ALL_MUSCLES, EXTENSOR_MUSCLES, FLEXOR_MUSCLES
 from .geometry import WristModel, checked_trajectory
 
-#: Half-step (rad) of the central difference of OpenSim's moment arms.
-SLOPE_STEP_RAD = 1e-4
+#: Half-step (rad) of the central differences: the smallest the paths bear (module docstring).
+SLOPE_STEP_RAD = 1e-3
 #: Largest interpolation error accepted on the grid (m/rad). The geometric term's error is
-#: about Σ F^M times this: with Σ F^M < 3000 N, under 3e-3 N·m/rad (2 % of the workshop's
-#: largest |K| is 0.1 N·m/rad); 1e-7 costs 20 % more time for no visible change.
+#: about Σ F^M times this: with Σ F^M < 3000 N, under 3e-3 N·m/rad.
 SLOPE_TOLERANCE_M_PER_RAD = 1e-6
-#: The muscles whose derivatives are computed: the ones an EMG group drives. The intrinsic
-#: hand muscles get no activation, so F^M = 0 and their term is 0 whatever dL/dθ is; leaving
-#: them out saves 44 % of the OpenSim calls. Their columns are NaN.
+#: The muscles whose slopes are computed: the ones an EMG group drives. The intrinsic hand
+#: muscles get no activation, so F^M = k = 0 and their terms are 0 whatever the slopes are;
+#: leaving them out saves 44 % of the OpenSim calls. Their columns are NaN.
 SLOPE_MUSCLES = tuple(name for name in ALL_MUSCLES
                       if name in FLEXOR_MUSCLES or name in EXTENSOR_MUSCLES)
+#: The slopes, in the order of :attr:`SlopeModel.quantity_names` for one step: (name, the
+#: WristModel quantity differentiated (0 lMT, 1 L_flex, 2 L_dev), the axis (0 flexion,
+#: 1 deviation)).
+SLOPES = (("dlMT_dflexion", 0, 0), ("dL_flex_dflexion", 1, 0),
+          ("dlMT_ddeviation", 0, 1), ("dL_dev_ddeviation", 2, 1))
+#: Suffix of the same slopes taken with twice the step (the smoothness check).
+CHECK_SUFFIX = "_2h"
 #: Bump when the computation changes: older cache files are then ignored.
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 
 
 class SlopeModel:
-    """The wrist model seen through its moment arms' derivatives, in the interface of
-    :class:`.geometry.WristModel` that :func:`checked_trajectory` uses: two
-    quantities per muscle, ∂L_flex/∂flexion and ∂L_dev/∂deviation (m/rad)."""
+    """The wrist model seen through its slopes, in the interface of
+    :class:`.geometry.WristModel` that :func:`checked_trajectory` uses: the quantities of
+    :data:`SLOPES` per muscle (m/rad), with the step h, then again with the step 2h."""
 
-    quantity_names = ("dL_flex_dflexion", "dL_dev_ddeviation")
     unit = "m/rad"
 
     def __init__(self, model: WristModel, step_rad: float = SLOPE_STEP_RAD,
@@ -58,64 +71,91 @@ class SlopeModel:
         #: Column in the wrist model of each of :attr:`muscles`.
         self._columns = [model.muscles.index(name) for name in self.muscles]
         self.step = step_rad
+        self.quantity_names = tuple([name for name, _, _ in SLOPES]
+                                    + [name + CHECK_SUFFIX for name, _, _ in SLOPES])
         self._pose = (0.0, 0.0)
-        self._cache = {}
+        self._cache: dict = {}
 
     def prepare(self):
         """The wrist model's :meth:`~.geometry.WristModel.prepare`, before workers fork."""
         self.model.prepare()
 
     def set_pose(self, flexion, deviation):
-        """Remember the pose: each derivative poses the model on both sides of it."""
+        """Remember the pose: each slope poses the model on both sides of it."""
         self._pose = (float(flexion), float(deviation))
 
-    def _arms(self, kind, flexion, deviation, indices):
-        self.model.set_pose(flexion, deviation)
-        return np.array([self.model.quantity(kind, self._columns[i]) for i in indices])
-
-    def _slopes(self, kind, indices):
-        """Central differences about flexion (kind 0) or deviation (kind 1) at the pose."""
+    def _offset(self, axis, offset):
         f, d = self._pose
-        h = self.step
-        if kind == 0:
-            upper, lower = self._arms(1, f + h, d, indices), self._arms(1, f - h, d, indices)
-        else:
-            upper, lower = self._arms(2, f, d + h, indices), self._arms(2, f, d - h, indices)
-        return (upper - lower) / (2 * h)
+        return (f + offset, d) if axis == 0 else (f, d + offset)
+
+    def _slope(self, kind, step, indices):
+        """One slope of :data:`SLOPES` (``kind`` 0-3) with half-step ``step``, at the pose."""
+        _, quantity, axis = SLOPES[kind]
+        ends = []
+        for sign in (1, -1):
+            self.model.set_pose(*self._offset(axis, sign * step))
+            ends.append(np.array([self.model.quantity(quantity, self._columns[i])
+                                  for i in indices]))
+        return (ends[0] - ends[1]) / (2 * step)
 
     def quantity(self, kind, index):
-        """One derivative (m/rad) of muscle ``index`` at the pose of :meth:`set_pose`."""
-        return float(self._slopes(kind, [index])[0])
+        """One slope (m/rad) of muscle ``index`` at the pose of :meth:`set_pose`; ``kind`` 0-3
+        with the step h, 4-7 the same with 2h."""
+        step = self.step * (2 if kind >= len(SLOPES) else 1)
+        return float(self._slope(kind % len(SLOPES), step, [index])[0])
 
     def geometry(self, flexion, deviation, cache=True):
-        """Both derivatives of the 43 muscles at one pose, shape (2, 43), m/rad."""
+        """Every slope of the driven muscles at one pose, shape (8, len(muscles)), m/rad:
+        eight poses (θ ± h, θ ± 2h about each axis), each giving all lengths and arms."""
         key = (float(flexion), float(deviation))
         if cache and key in self._cache:
             return self._cache[key].copy()
         self.set_pose(flexion, deviation)
-        everyone = range(len(self.muscles))
-        values = np.array([self._slopes(0, everyone), self._slopes(1, everyone)])
+        values = np.empty((len(self.quantity_names), len(self.muscles)))
+        for multiple in (1, 2):
+            step = multiple * self.step
+            for axis in (0, 1):
+                upper = self.model.geometry(*self._offset(axis, step), cache=False)
+                lower = self.model.geometry(*self._offset(axis, -step), cache=False)
+                slope = (upper - lower)[:, self._columns] / (2 * step)
+                for kind, (_, quantity, slope_axis) in enumerate(SLOPES):
+                    if slope_axis == axis:
+                        row = kind + (len(SLOPES) if multiple == 2 else 0)
+                        values[row] = slope[quantity]
         self._cache[key] = values
         return values.copy()
 
 
 @dataclass
 class MomentArmSlopes:
-    """dL/dθ of the 43 muscles at every sample of a trajectory, and where it came from.
+    """The geometry's slopes (m/rad) of the 43 muscles at every sample of a trajectory, and
+    where they came from.
 
-    Columns of muscles outside :data:`SLOPE_MUSCLES` (the intrinsic hand muscles) are NaN.
+    ``slopes`` maps each name of :data:`SLOPES` (step h) and the same name plus
+    :data:`CHECK_SUFFIX` (step 2h) to an (N, 43) array; columns of muscles outside
+    :data:`SLOPE_MUSCLES` (the intrinsic hand muscles) are NaN.
     """
 
     flexion: np.ndarray                  # (N,) rad, the poses' flexion angles
     deviation: np.ndarray                # (N,) rad, the poses' deviation angles
-    dL_flex_dflexion: np.ndarray         # (N, 43) m/rad
-    dL_dev_ddeviation: np.ndarray        # (N, 43) m/rad
+    slopes: dict                         # name -> (N, 43) m/rad
+    step_rad: float                      # h of the central differences
     model_path: str
     method: str
     poses: int
     error_estimate: float                # m/rad, largest grid check kept
     seconds: float
     from_cache: bool
+
+    @property
+    def dL_flex_dflexion(self) -> np.ndarray:
+        """∂L_flex/∂flexion (m/rad), (N, 43)."""
+        return self.slopes["dL_flex_dflexion"]
+
+    @property
+    def dL_dev_ddeviation(self) -> np.ndarray:
+        """∂L_dev/∂deviation (m/rad), (N, 43)."""
+        return self.slopes["dL_dev_ddeviation"]
 
 
 def cache_root():
@@ -136,7 +176,7 @@ def moment_arm_slopes(model_path, flexion, deviation, *, model: WristModel | Non
                       method="grid", tolerance=SLOPE_TOLERANCE_M_PER_RAD,
                       step_rad=SLOPE_STEP_RAD, cache_dir=None, progress=False
                       ) -> MomentArmSlopes:
-    """∂L_flex/∂flexion and ∂L_dev/∂deviation (m/rad) from OpenSim at every sample's angles.
+    """The slopes of :data:`SLOPES` (m/rad), with steps h and 2h, from OpenSim at every sample.
 
     Parameters
     ----------
@@ -172,21 +212,23 @@ def moment_arm_slopes(model_path, flexion, deviation, *, model: WristModel | Non
         path = folder / f"{key}.npz"
         if path.is_file():
             with np.load(path) as stored:
+                names = [str(name) for name in stored["names"]]
                 return MomentArmSlopes(
-                    flexion, deviation, stored["dL_flex_dflexion"], stored["dL_dev_ddeviation"],
+                    flexion, deviation, {name: stored[name] for name in names}, step_rad,
                     str(model_path), str(stored["method"]), int(stored["poses"]),
                     float(stored["error_estimate"]), time.perf_counter() - started, True)
     slope_model = SlopeModel(model, step_rad)
     computed, info = checked_trajectory(slope_model, flexion, deviation, method, None,
                                         tolerance, progress)
-    values = np.full((flexion.shape[0], 2, len(model.muscles)), np.nan)
+    values = np.full((flexion.shape[0], len(slope_model.quantity_names), len(model.muscles)),
+                     np.nan)
     values[:, :, slope_model._columns] = computed
-    result = MomentArmSlopes(flexion, deviation, values[:, 0], values[:, 1], str(model_path),
+    slopes = {name: values[:, row] for row, name in enumerate(slope_model.quantity_names)}
+    result = MomentArmSlopes(flexion, deviation, slopes, step_rad, str(model_path),
                              info["method"], info["poses"], info.get("error_estimate_m", 0.0),
                              time.perf_counter() - started, False)
     if path is not None:             # an unwritable cache folder: the result, just not kept
         keep_in_cache(path, lambda handle: np.savez(
-            handle, dL_flex_dflexion=result.dL_flex_dflexion,
-            dL_dev_ddeviation=result.dL_dev_ddeviation, method=result.method,
-            poses=result.poses, error_estimate=result.error_estimate))
+            handle, names=np.array(list(slopes)), method=result.method, poses=result.poses,
+            error_estimate=result.error_estimate, **slopes))
     return result
