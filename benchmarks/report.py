@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 BENCHMARKS_DIR = Path(__file__).resolve().parent
-NOT_BENCHMARKS = {"_common.py", Path(__file__).name}
+NOT_BENCHMARKS = {"_common.py", "equivalence.py", Path(__file__).name}
 #: The benchmarks the issues ask for (loading and pipeline, slider callback, slider latency in
 #: the browser, grading per submission, msk per recording): a full report says so when one of
 #: them is absent.
