@@ -22,7 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+#: The tree whose workbook is snapshotted: this one, or $EQUIVALENCE_ROOT (e.g. an export of
+#: main: ``git archive main | tar -x -C /tmp/main``, then run this file with it set).
+ROOT = Path(os.environ.get("EQUIVALENCE_ROOT") or Path(__file__).resolve().parents[1])
 
 
 def _result(result):
@@ -72,7 +74,7 @@ def snapshot(folder: Path) -> None:
         results = run_checks(name, function, dataset)
         out["results"][f"mistake/{name}/{mistake}"] = [_result(r) for r in results]
     for mistake, function, _ in OPTIONAL_MISTAKES:
-        report = check(function, solution)
+        report = check("excitation_from_emg", {"excitation_from_emg": function})
         out["results"][f"optional/{mistake}"] = [_result(r) for r in report.results]
         out["reports"][f"optional/{mistake}"] = str(report)
     optional = check("excitation_from_emg", solution)

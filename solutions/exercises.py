@@ -5,17 +5,21 @@ Each works elementwise on scalars, vectors and matrices with broadcasting.
 
 import numpy as np
 
-#: Activation and deactivation time constants (s).
-TAU_ACTIVATION_S = 0.010
-TAU_DEACTIVATION_S = 0.040
-#: Width of the Gaussian force-length curve and the shift of its optimum with activation.
-FL_WIDTH = 0.45
-FL_OPTIMUM_SHIFT = 0.15
+# The handout's constants, defined once (the hints, the explorers and the stubs' docstrings
+# use the same).
+from workshop_lib.model.handout import (
+    FL_OPTIMUM_SHIFT,
+    FL_WIDTH,
+    TAU_ACTIVATION_S,
+    TAU_DEACTIVATION_S,
+    TAU_SHAPE_OFFSET,
+    TAU_SHAPE_SLOPE,
+)
 
 
 def activation_increment(emg, a, dt):
     """Euler increment of the active state: da = (e - a) / tau(e, a) * dt (dimensionless)."""
-    shape = 0.5 + 1.5 * a
+    shape = TAU_SHAPE_OFFSET + TAU_SHAPE_SLOPE * a
     # Blend the two branches with the boolean instead of np.where: identical on arrays, and
     # on the plain floats that the pipeline's Euler loop passes it is several times faster.
     rising = emg > a

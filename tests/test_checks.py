@@ -40,7 +40,7 @@ def test_solution_passes_every_check_on_the_dataset(dataset, solution_functions)
     assert [r.check_id for r in report.results] == [c[0] for c in visible_checks()]
     failed = [(r.check_id, r.message) for r in report.results if not r.passed]
     assert not failed
-    assert report.passed and report.earned == report.points == 20
+    assert report.passed and report.points_earned == report.points == 20
     text = str(report)
     assert text.count("✓") == 4 and "✗" not in text
     n, m = dataset.lMT.shape
@@ -86,7 +86,7 @@ def test_planted_mistake_is_named(dataset, function_name, mistake, implementatio
     results = run_checks(function_name, implementation, dataset)
     assert [r.check_id for r in results] == [f"{function_name}.{k}" for k in CHECK_KINDS]
     assert not all(r.passed for r in results)
-    assert sum(r.earned for r in results) < sum(r.points for r in results)
+    assert sum(r.points_earned for r in results) < sum(r.points for r in results)
     named = [r.message for r in results if not r.passed and words in r.message]
     assert named, f"{mistake}: no message says {words!r}:\n{_report_text(results)}"
     text = _report_text(results)
@@ -327,7 +327,7 @@ def test_python_habits_from_matlab_get_their_own_hint(dataset, implementation, h
 
 def test_a_negative_envelope_in_an_example_is_explained(real_dataset):
     """The first sample of the workshop's flexor envelope is -0.003772: say why it can be."""
-    from workshop_lib.checks.exercise_checks import NEGATIVE_ENVELOPE
+    from workshop_lib.checks.full_dataset import NEGATIVE_ENVELOPE
 
     results = run_checks("activation_increment", mistakes.activation_returns_new_state,
                          real_dataset)

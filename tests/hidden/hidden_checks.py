@@ -13,6 +13,8 @@ l̄ 0.5-1.6 (and far from 1); moment arms +/- 3 cm; forces 0-1500 N.
 
 import numpy as np
 
+from workshop_lib.model.exercise_spec import SPECS
+
 #: Seed of every random hidden input (fixed: the same inputs for every student and run).
 HIDDEN_SEED = 5_2023
 #: Muscles per row, as in the workshop's N x 43 arrays.
@@ -39,7 +41,9 @@ def build_hidden_checks(dataset, reference):
     Returns
     -------
     list of dict
-        As made by :func:`check`; ``cases`` are tuples of positional arguments.
+        As made by :func:`check`; ``cases`` are tuples of positional arguments. Each graded
+        exercise's builder is the function its spec names (``hidden_checks``), called in the
+        spec's order with one random generator (so each draws the inputs it always drew).
     """
     rng = np.random.default_rng(HIDDEN_SEED)
 
@@ -47,9 +51,16 @@ def build_hidden_checks(dataset, reference):
         return rng.uniform(low, high, shape)
 
     checks = []
+    for spec in SPECS:
+        if not spec.optional:
+            checks += globals()[spec.hidden_checks](uniform, dataset, reference)
+    return checks
 
-    # --- activation_increment(emg, a, dt) ---------------------------------------------------
+
+def activation_increment_checks(uniform, dataset, reference):
+    """activation_increment(emg, a, dt)."""
     name = "activation_increment"
+    checks = []
     dt = np.diff(dataset.time)
     checks.append(check(f"hidden.{name}.full_dataset", name, 2, "values",
                         [(reference["emg"][:-1], reference["activation"][:-1], dt[:, None])]))
@@ -79,9 +90,13 @@ def build_hidden_checks(dataset, reference):
     checks.append(check(f"hidden.{name}.no_mutation", name, 1, "no-mutation", [
         (uniform(0, 1, (40, 2)), uniform(0, 1, (40, 2)), uniform(0.0005, 0.002, (40, 1))),
     ]))
+    return checks
 
-    # --- normalized_fibre_length(lMT, lsT, l0M) ----------------------------------------------
+
+def normalized_fibre_length_checks(uniform, dataset, reference):
+    """normalized_fibre_length(lMT, lsT, l0M)."""
     name = "normalized_fibre_length"
+    checks = []
 
     def muscle_geometry(rows):
         lsT = uniform(0.02, 0.25, N_MUSCLES)
@@ -104,9 +119,13 @@ def build_hidden_checks(dataset, reference):
     ]))
     checks.append(check(f"hidden.{name}.no_mutation", name, 1, "no-mutation",
                         [muscle_geometry(30)]))
+    return checks
 
-    # --- force_length_factor(l_norm, a) ------------------------------------------------------
+
+def force_length_factor_checks(uniform, dataset, reference):
+    """force_length_factor(l_norm, a)."""
     name = "force_length_factor"
+    checks = []
     checks.append(check(f"hidden.{name}.full_dataset", name, 4, "values",
                         [(reference["l_norm"], reference["muscle_activation"])]))
     checks.append(check(f"hidden.{name}.random", name, 2, "values", [
@@ -129,9 +148,13 @@ def build_hidden_checks(dataset, reference):
     checks.append(check(f"hidden.{name}.no_mutation", name, 1, "no-mutation", [
         (uniform(0.5, 1.6, (30, N_MUSCLES)), uniform(0, 1, (30, N_MUSCLES))),
     ]))
+    return checks
 
-    # --- muscle_torques(L, F_M) --------------------------------------------------------------
+
+def muscle_torques_checks(uniform, dataset, reference):
+    """muscle_torques(L, F_M)."""
     name = "muscle_torques"
+    checks = []
     checks.append(check(f"hidden.{name}.full_dataset", name, 4, "values", [
         (reference["L_flex"], reference["muscle_force"]),
         (reference["L_dev"], reference["muscle_force"]),
@@ -153,14 +176,23 @@ def build_hidden_checks(dataset, reference):
     return checks
 
 
-def build_optional_hidden_checks():
-    """Hidden checks of the optional exercise ``excitation_from_emg`` (notebook 08).
+def build_optional_hidden_checks(dataset=None, reference=None):
+    """Hidden checks of the optional exercises (``excitation_from_emg``, notebook 08).
 
-    Not part of :func:`build_hidden_checks`: the optional exercise is not graded and has no
+    Not part of :func:`build_hidden_checks`: an optional exercise is not graded and has no
     gradebook column. Same format; the expected outputs come from solutions/.
     """
     rng = np.random.default_rng(HIDDEN_SEED + 8)
+    checks = []
+    for spec in SPECS:
+        if spec.optional:
+            checks += globals()[spec.hidden_checks](rng.uniform, dataset, reference)
+    return checks
+
+
+def excitation_from_emg_checks(uniform, dataset, reference):
+    """excitation_from_emg(emg, A): its own inputs only (no dataset)."""
     name = "excitation_from_emg"
-    cases = [(rng.uniform(0, 1, (200, 2)), float(A)) for A in (-0.25, -1.3, -2.7, -3.0)]
-    cases += [(rng.uniform(0, 1, 50), 0.0), (np.array([0.0, 1.0]), -1.9)]
+    cases = [(uniform(0, 1, (200, 2)), float(A)) for A in (-0.25, -1.3, -2.7, -3.0)]
+    cases += [(uniform(0, 1, 50), 0.0), (np.array([0.0, 1.0]), -1.9)]
     return [check(f"hidden.{name}.random", name, 0, "values", cases)]

@@ -1,36 +1,39 @@
-"""The three visible checks of an exercise function (hand-made cases, full dataset, inputs
-unchanged) and :func:`run_checks`, which the notebook's report and the grader both use."""
+"""The visible checks of an exercise function (hand-made cases, full dataset, inputs
+unchanged) and :func:`run_checks`, which the notebook's report and the grader both use.
+
+What runs for an exercise follows from its spec (:data:`workshop_lib.model.exercise_spec.SPEC`):
+its hand-made cases, its diagnosis (a function of :mod:`.diagnoses`), its full-dataset check
+(:mod:`.full_dataset`), its points; an optional exercise gets its hand-made cases only."""
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
-from ..data.formats import GROUP_NAMES
 from ..data.reading import Dataset, load_dataset, resolve_data_dir
 from ..errors import WorkshopError
-from ..model.chain import integrate_activation, map_activations_to_muscles, muscle_forces
-from ..model.functions import EXERCISE_NAMES
+from ..model.exercise_spec import SPEC, ExerciseSpec, HandCase
+from ..model.functions import EXERCISE_NAMES, OPTIONAL_EXERCISES
 from ..model.student_code import (
     CALL_TIME_LIMIT_S,
     STUDENT_FILE,
     CallTimeout,
-    PrintCounter,
     describe_exception,
     quiet_numerics,
 )
-from .calling import call_student
+from . import diagnoses
+from .calling import Call, call_student
 from .cases import GENERAL_HINT, HAND_CASES
-from .compare import close_mask, compare_values, describe_inputs, fmt
-from .diagnoses import DIAGNOSE, HandOutputs, returns_an_input
+from .compare import compare_values, describe_inputs
+from .diagnoses import HandOutputs, returns_an_input
+from .full_dataset import full_dataset_check
 from .outcome import (
-    CHECK_KINDS,
-    POINTS,
     CheckResult,
     CheckStatus,
+    Finding,
     not_implemented_results,
     result_for,
     same_for_all_checks,
@@ -39,6 +42,12 @@ from .reference import DatasetCase, Reference, ReferenceUnavailable, hand_case_k
 
 #: Wall-clock limit (s) of check() for one function: an endless loop becomes a message.
 CHECK_TIME_LIMIT_S = CALL_TIME_LIMIT_S
+
+
+def diagnosis_of(name: str) -> Callable[..., list]:
+    """The diagnosis the spec of ``name`` names: a function of :mod:`.diagnoses`."""
+    return getattr(diagnoses, SPEC[name].diagnosis)
+
 
 # ---------------------------------------------------------------------------------------------
 # The three checks
@@ -55,26 +64,32 @@ _EXCEPTION_PREFIXES = ("your function uses `if`", "broadcasting failed", "uses a
                        "divides by zero", "raised ", "returned ", "calls ")
 
 
-def _check_hand_cases(name, calls, reference):
-    cases = HAND_CASES[name]
-    expected = {case.case_id: reference.hand[name][case.case_id] for case in cases}
+def _case_problems(name: str, cases: tuple[HandCase, ...], calls: dict[str, Call],
+                   expected: dict[str, Any]) -> list[Finding]:
+    """What is wrong on each hand-made case that is wrong (a failed call or a value)."""
     problems = []
-    right = 0
     for case in cases:
         call = calls[case.case_id]
         if not call.ok:
-            problems.append((f"{call.problem} (for {describe_inputs(name, case.args, (), ())})",
-                             call.hint))
+            problems.append(Finding(f"{call.problem} (for "
+                                    f"{describe_inputs(name, case.args, (), ())})", call.hint))
             continue
         message, hint, _ = compare_values(name, case.args, call.value, expected[case.case_id])
         if not message:
-            right += 1
             continue
         returned = returns_an_input(name, case.args, call.value, expected[case.case_id])
         if returned:
             message = f"returns its input `{returned}` unchanged ({message})"
             hint = GENERAL_HINT[name]
-        problems.append((message, hint))
+        problems.append(Finding(message, hint))
+    return problems
+
+
+def _check_hand_cases(name: str, calls: dict[str, Call], reference: Reference) -> CheckResult:
+    cases = HAND_CASES[name]
+    expected = {case.case_id: reference.hand[name][case.case_id] for case in cases}
+    problems = _case_problems(name, cases, calls, expected)
+    right = len(cases) - len(problems)
     if right == len(cases):
         return result_for(name, "hand_cases", True, 1.0,
                        f"matches the reference on {len(cases)} hand-made cases",
@@ -82,7 +97,7 @@ def _check_hand_cases(name, calls, reference):
     # Exceptions name the problem better than the values they prevented.
     problems.sort(key=lambda problem: not problem[0].startswith(_EXCEPTION_PREFIXES))
     with np.errstate(all="ignore"):
-        findings = DIAGNOSE[name](HandOutputs(name, calls, expected)) + problems
+        findings = diagnosis_of(name)(HandOutputs(name, calls, expected)) + problems
     # The most specific finding first, then one more of another kind if there is.
     message, hint = findings[0]
     others = [m for m, _ in findings[1:] if m.split(":")[0] != message.split(":")[0]
@@ -94,169 +109,7 @@ def _check_hand_cases(name, calls, reference):
                    hint, n_cases=len(cases))
 
 
-def _sample_where(case, group_names=None):
-    """Describe element (i, j) of a full-dataset array: sample, time and muscle or group."""
-    time = case.inputs["time"]
-    columns = group_names or case.inputs["muscles"]
-
-    def where(index):
-        i, j = index
-        column = f"{columns[j]} group" if group_names else f"muscle {columns[j]}"
-        return f"sample {i} (t = {fmt(time[i])} s), {column}"
-    return where
-
-
-def _compare_on_dataset(name, call, args, expected, where):
-    """(message, hint, fraction right) for one full-dataset call."""
-    if not call.ok:
-        return call.problem, call.hint, 0.0
-    message, hint, fraction = compare_values(name, args, call.value, expected, where)
-    if message and call.value.shape == expected.shape and call.value.ndim == 2:
-        # The inputs of that element are named by the sample/muscle; add them for context.
-        index = np.unravel_index(int(np.argmin(close_mask(call.value, expected))),
-                                 expected.shape)
-        message = f"{message} (inputs {describe_inputs(name, args, index, expected.shape)})"
-        if name == "activation_increment" and np.asarray(args[0])[index] < 0:
-            message += f"; {NEGATIVE_ENVELOPE}"
-    return message, hint, fraction
-
-
-#: Why a full-dataset example may quote a negative EMG: students rightly find it odd.
-NEGATIVE_ENVELOPE = ("an EMG envelope can dip slightly below 0: the 6 Hz low-pass that "
-                     "smooths the rectified EMG undershoots after a burst ends")
-
-
-class _FullDatasetParts:
-    """What one exercise's full-dataset check found: weighted parts, notes, the figure."""
-
-    def __init__(self):
-        self.parts = []      # (weight, message, hint, fraction right)
-        self.notes = []
-        self.shape_text = ""
-        self.figure = ""
-
-    def add(self, weight, message, hint, fraction):
-        self.parts.append((weight, message, hint, fraction))
-
-
-def _activation_on_dataset(name, function, case, record, found):
-    """Half the increment on every sample, half the Euler trajectory it integrates to."""
-    expected, inputs = case.expected, case.inputs
-    emg, activation = expected["emg"], expected["activation"]
-    dt = np.diff(inputs["time"])[:, None]
-    args = (emg[:-1], activation[:-1], dt)
-    call = record(call_student(name, function, args))
-    found.add(0.5, *_compare_on_dataset(name, call, args, expected["increment"],
-                                        _sample_where(case, GROUP_NAMES)))
-    if not call.ok:
-        found.add(0.5, "", "", 0.0)
-    else:
-        printed = PrintCounter()
-        try:
-            with quiet_numerics(printed):
-                trajectory = integrate_activation(function, emg, inputs["time"])
-        except (KeyboardInterrupt, CallTimeout):
-            raise
-        except WorkshopError as error:
-            found.add(0.5, f"the Euler integration failed: {error}", GENERAL_HINT[name], 0.0)
-        except BaseException as error:  # noqa: BLE001  (student code may raise anything)
-            problem, hint = describe_exception(function, error)
-            found.add(0.5, f"the Euler integration failed: {problem}", hint, 0.0)
-        else:
-            message, hint, fraction = compare_values(
-                name, (), trajectory, activation, _sample_where(case, GROUP_NAMES))
-            if message:
-                message = ("the activation a(t) integrated with your increment differs: "
-                           + message.replace("expected da", "expected a")
-                           .replace("got", "got a =", 1).replace("a = a =", "a ="))
-            found.add(0.5, message, hint, fraction)
-        if printed.characters:
-            found.notes.append(f"your function printed {printed.characters} characters during "
-                               f"the Euler loop of {activation.shape[0]} samples; they were "
-                               f"not shown")
-    found.shape_text = f"{activation.shape[0]}×2 samples"
-    found.figure = ", ".join(
-        f"peak {group} activation {fmt(activation[:, g].max())} at t = "
-        f"{fmt(inputs['time'][int(np.argmax(activation[:, g]))])} s"
-        for g, group in enumerate(GROUP_NAMES))
-
-
-def _fibre_length_on_dataset(name, function, case, record, found):
-    inputs = case.inputs
-    args = (inputs["lMT"], inputs["lsT"], inputs["l0M"])
-    call = record(call_student(name, function, args))
-    found.add(1.0, *_compare_on_dataset(name, call, args, case.expected["l_norm"],
-                                        _sample_where(case)))
-    found.figure = _muscle_range(case, case.expected["l_norm"], "l̄")
-
-
-def _force_length_on_dataset(name, function, case, record, found):
-    expected, inputs = case.expected, case.inputs
-    muscle_activation = map_activations_to_muscles(expected["activation"], inputs["muscles"])
-    args = (expected["l_norm"], muscle_activation)
-    call = record(call_student(name, function, args))
-    found.add(1.0, *_compare_on_dataset(name, call, args, expected["force_length"],
-                                        _sample_where(case)))
-    found.figure = _muscle_range(case, expected["force_length"], "F_FL")
-
-
-def _torques_on_dataset(name, function, case, record, found):
-    """Half the torques about flexion, half about deviation, from the reference's F^M."""
-    expected, inputs = case.expected, case.inputs
-    muscle_activation = map_activations_to_muscles(expected["activation"], inputs["muscles"])
-    muscle_force = muscle_forces(inputs["F0M"], muscle_activation, expected["force_length"])
-    figures = []
-    for axis, arm in (("flexion", "L_flex"), ("deviation", "L_dev")):
-        args = (inputs[arm], muscle_force)
-        call = record(call_student(name, function, args))
-        message, hint, fraction = _compare_on_dataset(
-            name, call, args, expected[f"torque_{axis}"], _sample_where(case))
-        found.add(0.5, f"{axis}: {message}" if message else "", hint, fraction)
-        total = expected[f"torque_{axis}"].sum(axis=1)
-        peak = int(np.argmax(np.abs(total)))
-        figures.append(f"peak {axis} torque {fmt(total[peak])} N·m at t = "
-                       f"{fmt(inputs['time'][peak])} s")
-    found.shape_text += " (flexion and deviation)"
-    found.figure = ", ".join(figures)
-
-
-#: The full-dataset check of each exercise: one entry per function, in the workshop's order.
-FULL_DATASET_CHECKS = {
-    "activation_increment": _activation_on_dataset,
-    "normalized_fibre_length": _fibre_length_on_dataset,
-    "force_length_factor": _force_length_on_dataset,
-    "muscle_torques": _torques_on_dataset,
-}
-
-
-def _full_dataset(name, function, case, record):
-    """Run the full-dataset check on a DatasetCase; ``record(call)`` collects the calls."""
-    n, m = case.inputs["lMT"].shape
-    found = _FullDatasetParts()
-    found.shape_text = f"{n}×{m} samples"
-    FULL_DATASET_CHECKS[name](name, function, case, record, found)
-    score = sum(weight * fraction for weight, _, _, fraction in found.parts)
-    failed = [(message, hint) for _, message, hint, fraction in found.parts if message]
-    source = f" ({Path(case.label).name})" if case.label else ""
-    note = "".join(f" ({text})" for text in found.notes)
-    if not failed:
-        return result_for(name, "full_dataset", True, 1.0,
-                          f"matches the reference on {found.shape_text} of the full dataset"
-                          f"{source}: {found.figure}{note}", shape=found.shape_text,
-                          figure=found.figure + note)
-    return result_for(name, "full_dataset", False, score,
-                      f"differs on the full dataset{source}: {failed[0][0]}{note}",
-                      failed[0][1], shape=found.shape_text)
-
-
-def _muscle_range(case, values, symbol):
-    muscles = case.inputs["muscles"]
-    muscle = "EDCL" if "EDCL" in muscles else muscles[0]
-    column = values[:, muscles.index(muscle)]
-    return f"{symbol} of {muscle} from {fmt(column.min())} to {fmt(column.max())}"
-
-
-def _check_inputs_unchanged(name, calls):
+def _check_inputs_unchanged(name: str, calls: list[Call]) -> CheckResult:
     modified = sorted({parameter for call in calls for parameter in call.modified})
     if modified:
         names = ", ".join(f"`{parameter}`" for parameter in modified)
@@ -274,7 +127,7 @@ def _check_inputs_unchanged(name, calls):
 # Entry points
 
 
-def _resolve_reference(reference):
+def _resolve_reference(reference: Reference | str | os.PathLike | None) -> Reference:
     if reference is None:
         return load_reference()
     if isinstance(reference, (str, Path)):
@@ -282,7 +135,7 @@ def _resolve_reference(reference):
     return reference
 
 
-def _stale_hand_cases(name, reference):
+def _stale_hand_cases(name: str, reference: Reference) -> str | None:
     stored_keys = reference.hand_keys.get(name, {})
     for case in HAND_CASES[name]:
         if case.case_id not in reference.hand.get(name, {}) or \
@@ -298,7 +151,9 @@ def run_checks(function_name: str, function: Callable | None,
     Parameters
     ----------
     function_name : str
-        One of :data:`workshop_lib.model.EXERCISE_NAMES`.
+        An exercise of :data:`workshop_lib.model.exercise_spec.SPECS`: a graded one gets
+        the three checks below, an optional one its hand-made cases only
+        (:func:`_optional_checks`).
     function : callable
         The implementation to check (the student's, a submission's, or the solution's).
     dataset : Dataset or DatasetCase, optional
@@ -323,63 +178,67 @@ def run_checks(function_name: str, function: Callable | None,
         problem, hint = describe_exception(None, timeout)
         return same_for_all_checks(function_name, problem, hint, CheckStatus.FAILED)
     except BaseException as error:  # noqa: BLE001  (a check must never show a traceback)
-        name = function_name if function_name in EXERCISE_NAMES else str(function_name)
-        message = (f"internal error in the checks (not in your code): "
-                   f"{type(error).__name__}: {error}")
-        return [CheckResult(f"{name}.{kind}", name, False, 0.0, POINTS[kind], message,
-                            "tell your instructor", CheckStatus.UNAVAILABLE)
-                for kind in CHECK_KINDS]
+        return same_for_all_checks(str(function_name),
+                                   f"internal error in the checks (not in your code): "
+                                   f"{type(error).__name__}: {error}",
+                                   "tell your instructor", CheckStatus.UNAVAILABLE)
 
 
-def _run_checks(name, function, dataset, reference):
-    if name not in EXERCISE_NAMES:
-        return [CheckResult(f"{name}.hand_cases", str(name), False, 0.0, 0.0,
-                            f"unknown exercise {name!r}: expected one of "
-                            f"{', '.join(EXERCISE_NAMES)}", "check the spelling",
-                            CheckStatus.UNAVAILABLE)]
+def unknown_exercise(name: Any) -> list[CheckResult]:
+    """The one result for a name that is no exercise."""
+    return [CheckResult(f"{name}.hand_cases", str(name), False, 0.0, 0.0,
+                        f"unknown exercise {name!r}: expected one of "
+                        f"{', '.join(EXERCISE_NAMES)}", "check the spelling",
+                        CheckStatus.UNAVAILABLE)]
+
+
+def _run_checks(name: str, function: Callable | None, dataset: Dataset | DatasetCase | None,
+                reference: Reference | str | os.PathLike | None) -> list[CheckResult]:
+    if name not in SPEC:
+        return unknown_exercise(name)
+    if SPEC[name].optional:
+        return _optional_checks(SPEC[name], function)
     if not callable(function):
         return same_for_all_checks(name, f"no function named {name} in {STUDENT_FILE}",
-                        f"restore the function {name}(...) with its original signature",
-                        CheckStatus.FAILED)
+                                   f"restore the function {name}(...) with its original "
+                                   f"signature", CheckStatus.FAILED)
     try:
-        reference = _resolve_reference(reference)
+        resolved = _resolve_reference(reference)
     except ReferenceUnavailable as error:
         return same_for_all_checks(name, str(error), "tell your instructor",
                                    CheckStatus.UNAVAILABLE)
-    stale = _stale_hand_cases(name, reference)
+    stale = _stale_hand_cases(name, resolved)
     if stale:
-        return same_for_all_checks(name, f"the reference ({reference.source}) has no value for the "
-                              f"hand-made case {name}/{stale}: it was baked for other cases",
-                        "rebuild it with workshop_lib.reference.build_reference_bundle",
-                        CheckStatus.UNAVAILABLE)
-
+        return same_for_all_checks(
+            name, f"the reference ({resolved.source}) has no value for the hand-made case "
+                  f"{name}/{stale}: it was baked for other cases",
+            "rebuild it with workshop_lib.reference.build_reference_bundle",
+            CheckStatus.UNAVAILABLE)
     calls = {case.case_id: call_student(name, function, case.args)
              for case in HAND_CASES[name]}
     if any(call.kind == "not_implemented" for call in calls.values()):
         return not_implemented_results(name)
     all_calls = list(calls.values())
-    hand = _check_hand_cases(name, calls, reference)
-
-    case, reason = _dataset_case(dataset, reference)
+    hand = _check_hand_cases(name, calls, resolved)
+    case, reason = _dataset_case(dataset, resolved)
     if case is None:
         full = result_for(name, "full_dataset", False, 0.0,
-                       f"not checked: {reason}; the hand-made cases were checked",
-                       "", CheckStatus.SKIPPED)
-        full.hint = ""
+                          f"not checked: {reason}; the hand-made cases were checked",
+                          "", CheckStatus.SKIPPED)
     else:
-        def record(call):
+        def record(call: Call) -> Call:
             all_calls.append(call)
             return call
-        full = _full_dataset(name, function, case, record)
+        full = full_dataset_check(name, function, case, record)
         if any(call.kind == "not_implemented" for call in all_calls):
             return not_implemented_results(name)
     return [hand, full, _check_inputs_unchanged(name, all_calls)]
 
 
-_DATASETS = {}
+_DATASETS: dict[str, tuple[Dataset | None, str]] = {}
 
 
-def _default_dataset():
+def _default_dataset() -> tuple[Dataset | None, str]:
     """load_dataset() once per data folder and session: (Dataset or None, reason)."""
     key = str(resolve_data_dir())
     if key not in _DATASETS:
@@ -390,7 +249,8 @@ def _default_dataset():
     return _DATASETS[key]
 
 
-def _dataset_case(dataset, reference):
+def _dataset_case(dataset: Dataset | DatasetCase | None, reference: Reference
+                  ) -> tuple[DatasetCase | None, str]:
     """(DatasetCase or None, reason it is None)."""
     if isinstance(dataset, DatasetCase):
         return dataset, ""
@@ -408,57 +268,70 @@ def _dataset_case(dataset, reference):
     return case, ""
 
 
-
 # ---------------------------------------------------------------------------------------------
-# The optional exercise (notebook 08): hand-made cases only, 0 points, not in the gradebook
+# An optional exercise (notebook 08): hand-made cases only, 0 points, not in the gradebook
 
 
-def run_optional_check(name, function):
+def _optional_result(spec: ExerciseSpec, passed: bool, score: float, message: str,
+                     hint: str = "", status: CheckStatus | None = None,
+                     **details: Any) -> CheckResult:
+    return CheckResult(f"{spec.name}.hand_cases", spec.name, passed, score,
+                       spec.points["hand_cases"], message, hint, status, details)
+
+
+def _optional_checks(spec: ExerciseSpec, function: Callable | None) -> list[CheckResult]:
     """The instant check of an optional exercise: its hand-made cases, with named mistakes.
 
-    Returns two :class:`CheckResult` (``hand_cases``, and ``full_dataset`` skipped), worth 0
-    points: the optional exercises are not graded and have no gradebook column.
+    Returns the ``hand_cases`` result and a ``full_dataset`` one, skipped, worth 0 points
+    (:data:`~workshop_lib.model.exercise_spec.OPTIONAL_POINTS`): the optional exercises are
+    not graded and have no gradebook column.
     """
-    from .cases import OPTIONAL_HAND_CASES
-    from .diagnoses import DIAGNOSE_OPTIONAL
-
-    skipped = CheckResult(f"{name}.full_dataset", name, True, 1.0, 0.0,
+    name = spec.name
+    skipped = CheckResult(f"{name}.full_dataset", name, False, 0.0,
+                          spec.points["full_dataset"],
                           "skipped: an optional exercise is checked on hand-made cases only",
                           "", CheckStatus.SKIPPED)
     if function is None:
-        message = (f"{STUDENT_FILE} has no function {name}: copy its stub from the notebook's "
-                   f"instructions (an optional exercise)")
-        return [CheckResult(f"{name}.hand_cases", name, False, 0.0, 0.0, message,
-                            "add the function and save the file", CheckStatus.FAILED)]
-    cases = OPTIONAL_HAND_CASES[name]
-    args = {case.case_id: case.args for case, _ in cases}
-    expected = {case.case_id: value for case, value in cases}
-    got, problems = {}, []
+        return [_optional_result(spec, False, 0.0, f"{STUDENT_FILE} has no function {name}: "
+                                 f"copy its stub from the notebook's instructions (an "
+                                 f"optional exercise)", "add the function and save the file")]
+    cases = spec.hand_cases
+    got: dict[str, Any] = {}
+    problems: list[Finding] = []
     with quiet_numerics():
-        for case, value in cases:
+        for case in cases:
             call = call_student(name, function, case.args)
             if call.kind == "not_implemented":
-                message = f"not implemented yet: edit {STUDENT_FILE}, function {name}"
-                return [CheckResult(f"{name}.hand_cases", name, False, 0.0, 0.0, message,
-                                    f"replace the `raise NotImplementedError(...)` line of "
-                                    f"{name} with your code", CheckStatus.NOT_IMPLEMENTED)]
+                return [_optional_result(
+                    spec, False, 0.0, f"not implemented yet: edit {STUDENT_FILE}, function "
+                                      f"{name}", f"replace the `raise NotImplementedError(...)` "
+                                                 f"line of {name} with your code",
+                    CheckStatus.NOT_IMPLEMENTED)]
             got[case.case_id] = call.value if call.ok else None
             if not call.ok:
-                problems.append((f"{call.problem} (for "
-                                 f"{describe_inputs(name, case.args, (), ())})", call.hint))
+                problems.append(Finding(f"{call.problem} (for "
+                                        f"{describe_inputs(name, case.args, (), ())})",
+                                        call.hint))
                 continue
-            message, hint, _ = compare_values(name, case.args, call.value, value)
+            message, hint, _ = compare_values(name, case.args, call.value, case.expected)
             if message:
-                problems.append((message, hint))
+                problems.append(Finding(message, hint))
     right = len(cases) - len(problems)
     if not problems:
-        return [CheckResult(f"{name}.hand_cases", name, True, 1.0, 0.0,
-                            f"matches the reference on {len(cases)} hand-made cases", "",
-                            details={"n_cases": len(cases)}), skipped]
-    named = DIAGNOSE_OPTIONAL[name](args, got, expected)
+        return [_optional_result(spec, True, 1.0, f"matches the reference on {len(cases)} "
+                                 f"hand-made cases", n_cases=len(cases)), skipped]
+    named = diagnosis_of(name)({case.case_id: case.args for case in cases}, got,
+                               {case.case_id: case.expected for case in cases})
     message, hint = named or problems[0]
     if named:
         message = f"{message} ({problems[0][0]})"
-    return [CheckResult(f"{name}.hand_cases", name, False, right / len(cases), 0.0,
-                        f"{message}; {right} of {len(cases)} hand-made cases right", hint,
-                        details={"n_cases": len(cases)}), skipped]
+    return [_optional_result(spec, False, right / len(cases), f"{message}; {right} of "
+                             f"{len(cases)} hand-made cases right", hint,
+                             n_cases=len(cases)), skipped]
+
+
+def run_optional_check(name: str, function: Callable | None) -> list[CheckResult]:
+    """:func:`run_checks` of an optional exercise (its hand-made cases only)."""
+    if name not in OPTIONAL_EXERCISES:
+        return unknown_exercise(name)
+    return _optional_checks(SPEC[name], function)

@@ -5,20 +5,15 @@ from __future__ import annotations
 
 import html
 import os
-from typing import Any, Callable
+from typing import Any, Callable, Iterable
 
 from ..data.reading import Dataset
 from ..errors import WorkshopError
-from ..model.functions import (
-    EXERCISE_NAMES,
-    MODEL_ENV_VAR,
-    OPTIONAL_EXERCISES,
-    StudentModel,
-    get_model_functions,
-)
+from ..model.exercise_spec import SPEC
+from ..model.functions import EXERCISE_NAMES, MODEL_ENV_VAR, StudentModel, get_model_functions
 from ..model.student_code import CallTimeout, describe_exception, time_limit
 from .compare import fmt
-from .exercise_checks import CHECK_TIME_LIMIT_S, run_checks, run_optional_check
+from .exercise_checks import CHECK_TIME_LIMIT_S, run_checks, unknown_exercise
 from .outcome import CHECK_LABELS, CheckResult, CheckStatus, same_for_all_checks
 from .reference import DatasetCase, Reference
 
@@ -33,62 +28,35 @@ class CheckReport:
     holds the :class:`CheckResult` objects, ``passed`` is True when every check passed.
     """
 
-    def __init__(self, results, notes=()):
+    def __init__(self, results: Iterable[CheckResult], notes: Iterable[str] = ()) -> None:
         self.results = list(results)
         self.notes = list(notes)
 
     @property
-    def passed(self):
-        return bool(self.results) and all(result.passed for result in self.results)
+    def passed(self) -> bool:
+        """Every check passed (an ungraded check skipped by design does not count)."""
+        return bool(self.results) and all(result.passed for result in self.results
+                                          if _counts(result))
 
     @property
-    def earned(self):
-        return sum(result.earned for result in self.results)
+    def points_earned(self) -> float:
+        return sum(result.points_earned for result in self.results)
 
     @property
-    def points(self):
+    def points(self) -> float:
         return sum(result.points for result in self.results)
 
-    def functions(self):
+    def functions(self) -> list[str]:
         seen = []
         for result in self.results:
             if result.function not in seen:
                 seen.append(result.function)
         return seen
 
-    def lines(self):
+    def lines(self) -> list[tuple[bool, str, list[tuple[str, str]]]]:
         """[(ok, headline, [(detail, hint), ...])] per function: the report's content."""
-        out = []
-        for function in self.functions():
-            results = [r for r in self.results if r.function == function]
-            by_kind = {r.kind: r for r in results}
-            statuses = {r.status for r in results}
-            if statuses == {CheckStatus.NOT_IMPLEMENTED} or len({r.message for r in results}) == 1 \
-                    and not results[0].passed:
-                out.append((False, f"{function}: {results[0].message}",
-                            [("", results[0].hint)]))
-                continue
-            hand, full = by_kind.get("hand_cases"), by_kind.get("full_dataset")
-            failed = [r for r in results if not r.passed and r.status != CheckStatus.SKIPPED]
-            if not failed and hand is not None:
-                n_cases = hand.details.get("n_cases", 0)
-                if full is not None and full.passed:
-                    headline = (f"{function} matches the reference on "
-                                f"{full.details.get('shape', '')} of the full dataset and "
-                                f"{n_cases} hand-made cases: {full.details.get('figure', '')}")
-                else:
-                    reason = full.message if full is not None else "not run"
-                    headline = (f"{function} matches the reference on {n_cases} hand-made "
-                                f"cases (full dataset {reason})")
-                out.append((True, headline, []))
-                continue
-            details = [(f"{CHECK_LABELS.get(r.kind, r.kind)}: {r.message}", r.hint)
-                       for r in results if not r.passed]
-            points = sum(r.points for r in results)
-            score = (f"{fmt(sum(r.earned for r in results))} of {fmt(points)} points"
-                     if points else "optional, not graded")
-            out.append((False, f"{function} ({score})", details))
-        return out
+        return [_verdict(function, [r for r in self.results if r.function == function])
+                for function in self.functions()]
 
     def __str__(self):
         text = []
@@ -119,6 +87,40 @@ class CheckReport:
         rows.extend(f"<div style='color:#57606a'>note: {html.escape(note)}</div>"
                     for note in self.notes)
         return "<div style='font-family:monospace;line-height:1.5'>" + "".join(rows) + "</div>"
+
+
+def _counts(result: CheckResult) -> bool:
+    """False for a check skipped by design and worth nothing (an optional exercise's full
+    dataset): the report neither lists it nor lets it fail the verdict."""
+    return bool(result.points) or result.status is not CheckStatus.SKIPPED
+
+
+def _verdict(function: str, results: list[CheckResult]) -> tuple[bool, str,
+                                                                 list[tuple[str, str]]]:
+    """(ok, headline, [(detail, hint), ...]) of one function's results."""
+    if {r.status for r in results} == {CheckStatus.NOT_IMPLEMENTED} or \
+            len({r.message for r in results}) == 1 and not results[0].passed:
+        return False, f"{function}: {results[0].message}", [("", results[0].hint)]
+    failed = [r for r in results if not r.passed and r.status is not CheckStatus.SKIPPED]
+    by_kind = {r.kind: r for r in results}
+    hand = by_kind.get("hand_cases")
+    if not failed and hand is not None:
+        return True, _passed_headline(function, hand, by_kind.get("full_dataset")), []
+    details = [(f"{CHECK_LABELS.get(r.kind, r.kind)}: {r.message}", r.hint)
+               for r in results if not r.passed and _counts(r)]
+    points = sum(r.points for r in results)
+    score = (f"{fmt(sum(r.points_earned for r in results))} of {fmt(points)} points"
+             if points else "optional, not graded")
+    return False, f"{function} ({score})", details
+
+
+def _passed_headline(function: str, hand: CheckResult, full: CheckResult | None) -> str:
+    n_cases = hand.details.get("n_cases", 0)
+    if full is not None and full.passed:
+        return (f"{function} matches the reference on {full.details.get('shape', '')} of the "
+                f"full dataset and {n_cases} hand-made cases: {full.details.get('figure', '')}")
+    reason = full.message if full is not None else "not run"
+    return f"{function} matches the reference on {n_cases} hand-made cases (full dataset {reason})"
 
 
 def _snapshot(model):
@@ -183,14 +185,9 @@ def check(function_name: str | Callable | list[str], functions: Any = None,
         names = [getattr(function_name, "__name__", str(function_name))]
     else:
         names = [function_name]
-    unknown = [name for name in names
-               if name not in EXERCISE_NAMES and name not in OPTIONAL_EXERCISES]
+    unknown = [name for name in names if name not in SPEC]
     if unknown:
-        results = [CheckResult(f"{name}.hand_cases", str(name), False, 0.0, 0.0,
-                               f"unknown exercise {name!r}: expected one of "
-                               f"{', '.join(EXERCISE_NAMES)}", "check the spelling",
-                               CheckStatus.UNAVAILABLE) for name in unknown]
-        return CheckReport(results)
+        return CheckReport([result for name in unknown for result in unknown_exercise(name)])
     loaded, problem = _functions_for(functions)
     if loaded is None:
         return CheckReport([result for name in names for result in
@@ -205,9 +202,6 @@ def check(function_name: str | Callable | list[str], functions: Any = None,
             else function_name
         try:
             with time_limit(CHECK_TIME_LIMIT_S):
-                if name in OPTIONAL_EXERCISES:     # hand-made cases only, not graded
-                    results.extend(run_optional_check(name, function))
-                    continue
                 results.extend(run_checks(name, function, dataset, reference))
         except CallTimeout as timeout:  # fired between two calls of the function: same verdict
             problem, hint = describe_exception(None, timeout)

@@ -35,7 +35,7 @@ from pathlib import Path
 
 from ..grading.hidden import GradingError
 from ..grading.private_files import warn_if_private_folders_are_readable
-from ..model.functions import EXERCISE_NAMES
+from ..model.exercise_spec import SPEC
 from ..teaching.notebook_files import strip_notebook
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
@@ -73,7 +73,7 @@ def solution_body_lines(path=None):
     lines = source.splitlines()
     found = []
     for node in tree.body:
-        if isinstance(node, ast.FunctionDef) and node.name in EXERCISE_NAMES:
+        if isinstance(node, ast.FunctionDef) and node.name in SPEC:
             body = node.body
             if body and isinstance(body[0], ast.Expr) and isinstance(
                     getattr(body[0], "value", None), ast.Constant):
@@ -132,10 +132,11 @@ def _narrow_packages(pyproject_path):
 
 
 def _check_stubs(exercises_path):
-    """Each exercise function of the bundled exercises.py must still raise NotImplementedError."""
+    """Each exercise function of the bundled exercises.py (graded and optional) must still
+    raise NotImplementedError."""
     tree = ast.parse(exercises_path.read_text(encoding="utf-8"))
     functions = {node.name: node for node in tree.body if isinstance(node, ast.FunctionDef)}
-    for name in EXERCISE_NAMES:
+    for name in SPEC:
         node = functions.get(name)
         raises = node is not None and any(
             isinstance(statement, ast.Raise) and "NotImplementedError" in ast.dump(statement)

@@ -19,12 +19,11 @@ so one code path serves whichever implementation is plugged in.
 
 from __future__ import annotations
 
-import dataclasses
 import importlib
 import importlib.util
 import os
 import sys
-from dataclasses import dataclass
+import types
 from pathlib import Path
 from typing import Any, Callable
 
@@ -32,42 +31,58 @@ import numpy as np
 
 from ..data.places import student_exercises_path
 from ..errors import ExerciseError
+from .exercise_spec import GRADED_SPECS, SPEC, SPECS
 from .student_code import STUDENT_FILE, CallTimeout, describe_exception, not_implemented_message
 
-#: The four functions students write, in the order of the workshop's sections.
-EXERCISE_NAMES = (
-    "activation_increment",
-    "normalized_fibre_length",
-    "force_length_factor",
-    "muscle_torques",
-)
-#: Section of the handout for each exercise function.
-EXERCISE_SECTIONS = {
-    "activation_increment": "1.2",
-    "normalized_fibre_length": "2",
-    "force_length_factor": "3",
-    "muscle_torques": "5",
-    "excitation_from_emg": "8 (optional)",
-}
+#: The graded exercise functions, in the order of the workshop's sections.
+EXERCISE_NAMES: tuple[str, ...] = tuple(spec.name for spec in GRADED_SPECS)
+#: Section of the handout for each exercise function (graded and optional).
+EXERCISE_SECTIONS: dict[str, str] = {spec.name: spec.section for spec in SPECS}
 #: Optional exercises (notebook 08): not graded, not in :data:`EXERCISE_NAMES` (so no
 #: gradebook column, visible check or release stub check iterates them); a module may lack
 #: them, and then :class:`ModelFunctions` holds None.
-OPTIONAL_EXERCISES = ("excitation_from_emg",)
+OPTIONAL_EXERCISES: tuple[str, ...] = tuple(spec.name for spec in SPECS if spec.optional)
 #: Environment variable that picks the model in notebooks: 'student' (default) or 'solution'.
 MODEL_ENV_VAR = "WORKSHOP_MODEL"
 
 
-@dataclass(frozen=True)
 class ModelFunctions:
-    """The four exercise functions of one implementation, and where they came from."""
+    """The exercise functions of one implementation, and where they came from.
 
-    activation_increment: Callable
-    normalized_fibre_length: Callable
-    force_length_factor: Callable
-    muscle_torques: Callable
-    origin: str = ""
-    #: The optional exercise, or None when the module has none (:data:`OPTIONAL_EXERCISES`).
-    excitation_from_emg: Callable | None = None
+    One attribute per exercise of :data:`~workshop_lib.model.exercise_spec.SPECS`
+    (``functions.activation_increment``); an optional exercise the module lacks is None.
+    Immutable: :meth:`replaced` makes a copy with some functions swapped.
+    """
+
+    __slots__ = ("_functions", "origin")
+    _functions: dict[str, Callable | None]
+    origin: str
+
+    def __init__(self, origin: str = "", **functions: Callable | None) -> None:
+        unknown = sorted(set(functions) - set(SPEC))
+        missing = [name for name in EXERCISE_NAMES if not callable(functions.get(name))]
+        if unknown or missing:
+            raise TypeError(f"ModelFunctions: unknown {unknown}, missing {missing}")
+        object.__setattr__(self, "_functions", {name: functions.get(name) for name in SPEC})
+        object.__setattr__(self, "origin", origin)
+
+    def __getattr__(self, name: str) -> Any:
+        if name in SPEC:
+            return self._functions[name]
+        raise AttributeError(f"ModelFunctions has no exercise {name!r}")
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError("ModelFunctions is immutable: use replaced()")
+
+    def __eq__(self, other: object) -> bool:
+        return (isinstance(other, ModelFunctions) and self.origin == other.origin
+                and self._functions == other._functions)
+
+    def __hash__(self) -> int:
+        return hash((self.origin, tuple(self._functions.values())))
+
+    def __repr__(self) -> str:
+        return f"ModelFunctions(origin={self.origin!r})"
 
     def get(self, name: str) -> Callable:
         """The function called ``name`` (one of :data:`EXERCISE_NAMES`)."""
@@ -75,21 +90,20 @@ class ModelFunctions:
 
     def replaced(self, **functions: Callable) -> ModelFunctions:
         """A copy with some functions swapped (an explorer's reshaped force-length curve)."""
-        return dataclasses.replace(self, **functions)
+        return ModelFunctions(origin=self.origin, **(self._functions | functions))
 
 
-def functions_from_module(module, origin=None):
-    """Collect the four functions of an imported module; a missing one is an ExerciseError."""
-    found = {}
-    for name in EXERCISE_NAMES:
-        function = getattr(module, name, None)
-        if not callable(function):
-            raise ExerciseError(f"{origin or module.__name__}: no function named {name} "
-                                f"(section {EXERCISE_SECTIONS[name]})")
-        found[name] = function
-    for name in OPTIONAL_EXERCISES:
-        function = getattr(module, name, None)
-        found[name] = function if callable(function) else None
+def functions_from_module(module: types.ModuleType, origin: str | None = None
+                          ) -> ModelFunctions:
+    """Collect the exercise functions of an imported module; a missing one is an
+    ExerciseError (a missing optional one is None)."""
+    found: dict[str, Callable | None] = {}
+    for spec in SPECS:
+        function = getattr(module, spec.name, None)
+        if not callable(function) and not spec.optional:
+            raise ExerciseError(f"{origin or module.__name__}: no function named {spec.name} "
+                                f"(section {spec.section})")
+        found[spec.name] = function if callable(function) else None
     return ModelFunctions(origin=origin or module.__name__, **found)
 
 
@@ -131,8 +145,6 @@ class StudentModel:
         return self._functions
 
     def _execute(self, source: bytes, path: Path) -> ModelFunctions:
-        import types
-
         try:
             code = compile(source, str(path), "exec")
         except SyntaxError as error:
@@ -160,11 +172,11 @@ class StudentModel:
         """The current functions with some swapped (an explorer's reshaped curve)."""
         return self.snapshot().replaced(**functions)
 
-    activation_increment = property(lambda self: self.snapshot().activation_increment)
-    normalized_fibre_length = property(lambda self: self.snapshot().normalized_fibre_length)
-    force_length_factor = property(lambda self: self.snapshot().force_length_factor)
-    muscle_torques = property(lambda self: self.snapshot().muscle_torques)
-    excitation_from_emg = property(lambda self: self.snapshot().excitation_from_emg)
+    def __getattr__(self, name: str) -> Any:
+        """``model.activation_increment``: the exercise function of the file as saved now."""
+        if name in SPEC:
+            return self.snapshot().get(name)
+        raise AttributeError(f"StudentModel has no exercise {name!r}")
 
     def __repr__(self) -> str:
         return f"StudentModel({self.path}, read at every use)"

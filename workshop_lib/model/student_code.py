@@ -144,7 +144,7 @@ def quiet_numerics(printed: PrintCounter | None = None) -> Iterator[None]:
         yield
 
 
-def _where_in_student_code(function: Callable, error: BaseException) -> str:
+def _where_in_student_code(function: Callable | None, error: BaseException) -> str:
     """' (line 42 of exercises.py: `return x`)' for the last frame in the function's file."""
     filename = getattr(getattr(function, "__code__", None), "co_filename", None)
     if filename is None:
@@ -162,7 +162,7 @@ def _seconds(value: float) -> str:
     return f"{value:.4g}"
 
 
-def describe_exception(function: Callable, error: BaseException) -> tuple[str, str]:
+def describe_exception(function: Callable | None, error: BaseException) -> tuple[str, str]:
     """(message, hint) for an exception raised by an exercise function, one line each."""
     text = str(error).splitlines()[0] if str(error) else ""
     where = _where_in_student_code(function, error)

@@ -46,16 +46,19 @@ from ..data.formats import EXTENSOR_GROUP, FLEXOR_GROUP, muscle_group
 from ..errors import WorkshopError
 from ..model.chain import dataset_geometry, simulate
 from ..model.functions import call_exercise
+from ..model.handout import (
+    FL_OPTIMUM_SHIFT,
+    FL_WIDTH,
+    TAU_ACTIVATION_S,
+    TAU_DEACTIVATION_S,
+    TAU_SHAPE_OFFSET,
+)
+from ..model.handout import TAU_SHAPE_SLOPE as TAU_SHAPE_GAIN  # c in 0.5 + c·a
 from .notebook import ExerciseNotReady, guard
 from .plots import GROUP_COLOURS, new_figure
 
-#: The handout's values (section 1.2 and 3), which the reset buttons restore.
-TAU_ACTIVATION_S = 0.01
-TAU_DEACTIVATION_S = 0.04
-TAU_SHAPE_GAIN = 1.5            # c in 0.5 + c·a
-TAU_SHAPE_OFFSET = 0.5
-FL_WIDTH = 0.45
-FL_OPTIMUM_SHIFT = 0.15
+# The handout's values (section 1.2 and 3), which the reset buttons restore, are
+# workshop_lib.model.handout's.
 #: Resolution of the rendered PNG (dots per inch): sharp enough, cheap to draw and encode.
 RENDER_DPI = 80
 #: zlib level of the PNG: 1 encodes several times faster than the default for ~10 % more bytes.
