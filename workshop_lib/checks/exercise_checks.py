@@ -8,7 +8,6 @@ its hand-made cases, its diagnosis (a function of :mod:`.diagnoses`), its full-d
 from __future__ import annotations
 
 import os
-from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
@@ -130,9 +129,9 @@ def _check_inputs_unchanged(name: str, calls: list[Call]) -> CheckResult:
 def _resolve_reference(reference: Reference | str | os.PathLike | None) -> Reference:
     if reference is None:
         return load_reference()
-    if isinstance(reference, (str, Path)):
-        return Reference.load(reference)
-    return reference
+    if isinstance(reference, Reference):
+        return reference
+    return Reference.load(reference)
 
 
 def _stale_hand_cases(name: str, reference: Reference) -> str | None:

@@ -34,6 +34,7 @@ import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -171,7 +172,7 @@ def compute_dataset_case(dataset, solution):
     results = simulate(dataset, solution, "torque",
                        after_exercise=lambda name, value: _rounded(value) if name in rounded
                        else value)
-    emg, activation = results.emg, results.activation
+    emg, activation = results.emg, results.computed("activation")
     dt = np.diff(dataset.time)[:, None]
     increment = np.asarray(solution.activation_increment(emg[:-1], activation[:-1], dt),
                            dtype=np.float64)
@@ -213,7 +214,8 @@ class Reference:
         """
         if solution is None:
             solution = _import_solution()
-        hand, hand_keys = {}, {}
+        hand: dict[str, dict[str, np.ndarray]] = {}
+        hand_keys: dict[str, dict[str, str]] = {}
         for name in EXERCISE_NAMES:
             function = solution.get(name)
             hand[name], hand_keys[name] = {}, {}
@@ -277,7 +279,8 @@ class Reference:
         handle, temp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
         try:
             with os.fdopen(handle, "wb") as stream:
-                (np.savez_compressed if compress else np.savez)(stream, **arrays)
+                save: Any = np.savez_compressed if compress else np.savez
+                save(stream, **arrays)
             os.replace(temp, path)
         except BaseException:
             Path(temp).unlink(missing_ok=True)
@@ -300,7 +303,9 @@ class Reference:
         if version != BUNDLE_VERSION:
             raise ReferenceUnavailable(f"{path}: reference bundle version {version}, expected "
                                        f"{BUNDLE_VERSION}: rebuild it")
-        hand, hand_keys, grouped = {}, {}, {}
+        hand: dict[str, dict[str, np.ndarray]] = {}
+        hand_keys: dict[str, dict[str, str]] = {}
+        grouped: dict[str, dict[str, np.ndarray]] = {}
         for key, value in arrays.items():
             parts = key.split("/")
             if parts[0] == "hand":
@@ -315,7 +320,7 @@ class Reference:
             for names, dtype in ((EXACT_ARRAYS, "<f8"), (ROUNDED_ARRAYS, "<f4")):
                 for name in names:
                     expected[name] = _unpack(stored[name], stored[name + "__shape"], dtype)
-            inputs = None
+            inputs: dict[str, Any] | None = None
             if "input/time" in stored:
                 inputs = {name: stored["input/" + name].astype(np.float64)
                           for name in INPUT_ARRAYS}
@@ -339,7 +344,7 @@ def solutions_available():
         return False
 
 
-_DEFAULT = {}
+_DEFAULT: dict[str, Reference] = {}
 
 
 def load_reference(refresh=False):

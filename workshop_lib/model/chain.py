@@ -82,6 +82,15 @@ class Results:
         """Column index of a muscle, by name."""
         return self.muscles.index(name)
 
+    def computed(self, name: str) -> np.ndarray:
+        """The array ``name`` of a stage the chain ran (a later stage's is None: asking for
+        it is the caller's bug, said in one line)."""
+        value = getattr(self, name)
+        if value is None:
+            raise ValueError(f"Results.{name} was not computed (simulate(..., until="
+                             f"{self.until!r}))")
+        return value
+
 
 def integrate_activation(increment, emg, time, initial=INITIAL_ACTIVATION,
                          matlab_compatible=False):
@@ -321,8 +330,9 @@ def simulate(dataset: Dataset, functions: ModelFunctions, until: str = "stiffnes
             "force_length_factor", functions.force_length_factor, results.l_norm,
             results.muscle_activation, expected_shape=(n, m)))
     if _needs(until, "force"):
-        results.muscle_force = muscle_forces(dataset.F0M, results.muscle_activation,
-                                             results.force_length)
+        results.muscle_force = muscle_forces(dataset.F0M,
+                                             results.computed("muscle_activation"),
+                                             results.computed("force_length"))
     if _needs(until, "torque"):
         for axis, arms in (("flexion", results.L_flex), ("deviation", results.L_dev)):
             per_muscle = keep("muscle_torques", call_exercise(
@@ -370,9 +380,9 @@ def driven_muscle_stiffness(dataset: Dataset, functions: ModelFunctions,
     from the model's own force-length function (columns: ``dataset_geometry``'s ``driven``).
     The analytic stiffness estimates and notebook 06's decomposition both start here."""
     driven = dataset_geometry(dataset)["driven"]
-    a = results.muscle_activation[:, driven]
+    a = results.computed("muscle_activation")[:, driven]
     slope = stiff.force_length_slope(functions.force_length_factor,
-                                     results.l_norm[:, driven], a)
+                                     results.computed("l_norm")[:, driven], a)
     return stiff.analytic_muscle_stiffness(dataset.F0M[driven], dataset.l0M[driven], a, slope)
 
 
@@ -384,8 +394,8 @@ def joint_stiffness_estimates(dataset: Dataset, geometry: dict, functions: Model
     their F^M and k are 0 in all three estimates and leaving them out changes no sum.
     """
     driven = geometry["driven"]
-    F = results.muscle_force[:, driven]
-    l_bar = results.l_norm[:, driven]
+    F = results.computed("muscle_force")[:, driven]
+    l_bar = results.computed("l_norm")[:, driven]
     l0M = dataset.l0M[driven]
     L_flex = geometry["L_flex_driven"]
     L_dev = geometry["L_dev_driven"]

@@ -214,6 +214,9 @@ def functions_from_file(path, module_name=None):
                             f"exercise functions)")
     module_name = module_name or f"_submission_{abs(hash(str(path.resolve())))}"
     spec = importlib.util.spec_from_file_location(module_name, path)
+    if spec is None or spec.loader is None:
+        raise ExerciseError(f"{path}: not a Python module (expected a .py file with the "
+                            f"exercise functions)")
     module = importlib.util.module_from_spec(spec)
     sys.modules[module_name] = module
     spec.loader.exec_module(module)

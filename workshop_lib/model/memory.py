@@ -28,7 +28,7 @@ _applied = None
 
 def _running_on_glibc():
     try:
-        return os.confstr("CS_GNU_LIBC_VERSION").startswith("glibc")
+        return (os.confstr("CS_GNU_LIBC_VERSION") or "").startswith("glibc")
     except (AttributeError, ValueError, OSError):   # not a glibc system (or no confstr)
         return False
 

@@ -17,7 +17,7 @@ import threading
 import traceback
 import warnings
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -98,7 +98,7 @@ class _Swap:
 
     lock = threading.Lock()
     depth = 0
-    saved = None
+    saved: Any = None          # the replaced sys.stdout while depth > 0
 
 
 _swap = _Swap()
