@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 import scipy.io
 
+from workshop_lib import cli
 from workshop_lib.data import caches, dataset_cache
 from workshop_lib.data.formats import REQUIRED_FILES
 from workshop_lib.data.reading import load_dataset
@@ -133,18 +134,16 @@ def test_a_truncated_entry_is_a_miss_and_is_made_again(cache_home, data_copy):
     assert entry.stat().st_size > 1000
 
 
-def test_switches_turn_the_caches_off(cache_home, data_copy, monkeypatch, tmp_path):
+def test_switches_turn_the_caches_off(cache_home, data_copy, monkeypatch, tmp_path, capsys):
     monkeypatch.setenv(caches.CACHE_SWITCH, "0")
     dataset_geometry(load_dataset(data_copy))
     assert entries(cache_home, "datasets") == [] and entries(cache_home, "signals") == []
     monkeypatch.delenv(caches.CACHE_SWITCH)
     out = tmp_path / "run.npz"
-    environment = {**os.environ, "XDG_CACHE_HOME": str(cache_home)}
-    completed = subprocess.run(
-        [sys.executable, "-m", "workshop_lib", "run", "--data", str(data_copy), "--no-cache",
-         "--out", str(out)], cwd=PROJECT_ROOT, env=environment, capture_output=True,
-        text=True, timeout=120)
-    assert completed.returncode == 0, completed.stderr
+    # The command line's own code, in this process (cache_home's monkeypatch puts the switch
+    # that --no-cache sets back afterwards).
+    code = cli.main(["run", "--data", str(data_copy), "--no-cache", "--out", str(out)])
+    assert code == 0, capsys.readouterr().err
     assert out.is_file()
     assert entries(cache_home, "datasets") == [] and entries(cache_home, "signals") == []
 
@@ -157,6 +156,7 @@ def test_an_unwritable_cache_folder_still_loads(tmp_path, monkeypatch, data_copy
     assert dataset_geometry(dataset)["emg"].shape == (dataset.n_samples, 2)
 
 
+@pytest.mark.slow
 def test_two_processes_writing_the_same_entry_at_once(cache_home, data_copy):
     """Four processes load the same new data at the same time (all miss, all write): each
     gets the right dataset, one valid entry is left and no temporary file."""
@@ -208,6 +208,7 @@ def test_cached_signals_equal_the_computed_ones(cache_home, data_copy, monkeypat
         assert np.array_equal(computed[name], served[name]), name
 
 
+@pytest.mark.slow
 def test_a_hit_imports_no_reader_and_no_filter(cache_home, data_copy):
     """What makes `run` fast: with both entries there, neither scipy.io, scipy.signal, h5py
     nor mat-io is imported."""

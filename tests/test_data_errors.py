@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import scipy.io
 
-from workshop_lib import DataError, load_dataset
+from workshop_lib import DataError, cli, load_dataset
 from workshop_lib.data import REQUIRED_FILES
 from workshop_lib.data.formats import ALL_MUSCLES
 
@@ -188,21 +188,37 @@ def test_load_dataset_reports_one_line(data_copy, case_id, break_it, file_name, 
     assert raised.value.__suppress_context__ or raised.value.__context__ is None
 
 
+def _assert_one_line_and_nothing_written(code, stderr, out, file_name, variable):
+    assert code == 2, stderr
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), stderr
+    assert file_name in lines[0] and variable in lines[0]
+    assert "Traceback" not in stderr
+    assert not out.exists()
+    assert not list(out.parent.glob(f".{out.name}.*"))
+
+
 @each_case
-def test_cli_exits_2_with_the_line_and_writes_nothing(data_copy, tmp_path, case_id, break_it,
-                                                      file_name, variable, phrase):
+def test_cli_exits_2_with_the_line_and_writes_nothing(data_copy, tmp_path, capsys, case_id,
+                                                      break_it, file_name, variable, phrase):
+    """The command line's own code path (cli.main), in this process."""
     break_it(data_copy)
+    out = tmp_path / "results.npz"
+    code = cli.main(["run", "--data", str(data_copy), "--model", "solution", "--out",
+                     str(out)])
+    _assert_one_line_and_nothing_written(code, capsys.readouterr().err, out, file_name,
+                                         variable)
+
+
+def test_the_command_exits_2_with_the_line_and_writes_nothing(data_copy, tmp_path):
+    """The same as a user runs it: `python -m workshop_lib run` in its own process."""
+    _missing_variable(data_copy)
     out = tmp_path / "results.npz"
     completed = subprocess.run(
         [sys.executable, "-m", "workshop_lib", "run", "--data", str(data_copy), "--model",
          "solution", "--out", str(out)], capture_output=True, text=True, timeout=120)
-    assert completed.returncode == 2, completed.stderr
-    lines = completed.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: "), completed.stderr
-    assert file_name in lines[0] and variable in lines[0]
-    assert "Traceback" not in completed.stderr
-    assert not out.exists()
-    assert not list(tmp_path.glob(".results.npz.*"))
+    _assert_one_line_and_nothing_written(completed.returncode, completed.stderr, out,
+                                         "lMT.mat", "LMT_lengths")
 
 
 def test_missing_data_folder(tmp_path):

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workshop_lib import load_dataset, simulate
+from workshop_lib import cli, load_dataset, simulate
 from workshop_lib.data import REQUIRED_FILES, demo
 from workshop_lib.data.formats import EXTENSOR_MUSCLES, FLEXOR_MUSCLES, INTRINSIC_MUSCLES
 from workshop_lib.data.kinematics import flexion_angle_from_cue
@@ -167,6 +167,7 @@ def test_fallback_when_no_data_goes_through_the_same_loader(tmp_path, monkeypatc
     assert dataset.muscles == direct.muscles
 
 
+@pytest.mark.slow
 def test_fallback_says_so_once_per_process(tmp_path):
     (tmp_path / "Input_data").mkdir()
     script = ("from workshop_lib import load_dataset\n"
@@ -213,14 +214,20 @@ def test_run_on_a_machine_without_data_uses_the_demo(tmp_path):
 
 # --- demo-data command ------------------------------------------------------------------------
 
-def _demo_data(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "workshop_lib", "demo-data", *args], cwd=cwd,
-                          capture_output=True, text=True, timeout=120)
+@pytest.fixture
+def demo_data(monkeypatch, capsys):
+    """``demo-data ARGS`` through the command line's own code (cli.main), in ``cwd``:
+    (exit code, stderr)."""
+    def run(*args, cwd):
+        monkeypatch.chdir(cwd)
+        code = cli.main(["demo-data", *args])
+        return code, capsys.readouterr().err
+    return run
 
 
-def test_demo_data_command_writes_the_cached_files(tmp_path):
-    completed = _demo_data("--out", "demo", cwd=tmp_path)
-    assert completed.returncode == 0, completed.stderr
+def test_demo_data_command_writes_the_cached_files(tmp_path, demo_data):
+    code, stderr = demo_data("--out", "demo", cwd=tmp_path)
+    assert code == 0, stderr
     cached = demo.demo_data_dir()
     for name in REQUIRED_FILES:
         assert (tmp_path / "demo" / name).read_bytes() == (cached / name).read_bytes(), name
@@ -232,15 +239,15 @@ def test_demo_data_command_writes_the_cached_files(tmp_path):
     ("none", "missing/demo", "parent folder missing does not exist"),
     ("file", "afile", "--out exists and is not a folder"),
 ])
-def test_demo_data_command_errors_are_one_line(tmp_path, setup, out, phrase):
+def test_demo_data_command_errors_are_one_line(tmp_path, setup, out, phrase, demo_data):
     if setup == "files":
         demo.write_demo_subject(tmp_path / "demo")
     elif setup == "file":
         (tmp_path / "afile").write_text("x")
     before = sorted(p.name for p in tmp_path.rglob("*"))
-    completed = _demo_data("--out", out, cwd=tmp_path)
-    assert completed.returncode == 2
-    lines = completed.stderr.strip().splitlines()
+    code, stderr = demo_data("--out", out, cwd=tmp_path)
+    assert code == 2
+    lines = stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and phrase in lines[0], lines
     assert sorted(p.name for p in tmp_path.rglob("*")) == before
 

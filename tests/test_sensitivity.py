@@ -1,7 +1,6 @@
 """The sensitivity study and its explorer (notebook 08) run the model's own functions; the
 shape factor A needs the optional exercise and is skipped, saying so, without it."""
 
-import dataclasses
 
 import numpy as np
 import pytest
@@ -28,7 +27,7 @@ def test_every_parameter_at_both_ends(study):
 def test_without_the_optional_exercise_A_is_skipped_saying_so(dataset, solution_functions):
     from workshop_lib.teaching.sensitivity import sensitivity_study, sensitivity_text
 
-    without = dataclasses.replace(solution_functions, excitation_from_emg=None)
+    without = solution_functions.replaced(excitation_from_emg=None)
     study = sensitivity_study(dataset, without)
     assert [p.name for p, _ in study.skipped] == ["A"]
     assert "excitation_from_emg" in sensitivity_text(study)

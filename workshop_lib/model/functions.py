@@ -88,7 +88,7 @@ class ModelFunctions:
         """The function called ``name`` (one of :data:`EXERCISE_NAMES`)."""
         return getattr(self, name)
 
-    def replaced(self, **functions: Callable) -> ModelFunctions:
+    def replaced(self, **functions: Callable | None) -> ModelFunctions:
         """A copy with some functions swapped (an explorer's reshaped force-length curve)."""
         return ModelFunctions(origin=self.origin, **(self._functions | functions))
 
@@ -168,7 +168,7 @@ class StudentModel:
         """The current function called ``name``."""
         return self.snapshot().get(name)
 
-    def replaced(self, **functions: Callable) -> ModelFunctions:
+    def replaced(self, **functions: Callable | None) -> ModelFunctions:
         """The current functions with some swapped (an explorer's reshaped curve)."""
         return self.snapshot().replaced(**functions)
 
