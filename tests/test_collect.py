@@ -7,12 +7,12 @@ one over the size limit is refused, saying so; the output is replaced whole or n
 """
 
 import os
-import subprocess
-import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
+from workshop_lib import cli
 from workshop_lib.grading import collect as collect_module
 from workshop_lib.grading.collect import REPORT_NAME, collect, read_home
 from workshop_lib.grading.hidden import GradingError
@@ -29,13 +29,24 @@ def make_home(homes, name, text=None):
     return home
 
 
-def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "workshop_lib", "collect", *args],
-                          capture_output=True, text=True, cwd=ROOT, timeout=60,
-                          env=dict(os.environ, PYTHONPATH=str(ROOT)))
+@dataclass
+class Completed:
+    returncode: int
+    stdout: str
+    stderr: str
 
 
-def test_collect_copies_each_file_into_the_grader_layout(tmp_path):
+@pytest.fixture
+def run_cli(capsys):
+    """``collect ARGS`` through the command line's own code (cli.main), in this process."""
+    def run(*args):
+        code = cli.main(["collect", *args])
+        printed = capsys.readouterr()
+        return Completed(code, printed.out, printed.err)
+    return run
+
+
+def test_collect_copies_each_file_into_the_grader_layout(tmp_path, run_cli):
     homes = tmp_path / "homes"
     make_home(homes, "ada", "def activation_increment(emg, a, dt):\n    return 0\n")
     make_home(homes, "alan", "# alan's work\n")
@@ -119,7 +130,7 @@ def test_output_is_replaced_whole_or_not_at_all(tmp_path, monkeypatch):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["class", "homes"]   # no leftovers
 
 
-def test_one_line_errors(tmp_path):
+def test_one_line_errors(tmp_path, run_cli):
     (tmp_path / "notes").mkdir()
     result = run_cli("--homes", str(tmp_path / "missing"), "--out", str(tmp_path / "c"))
     assert result.returncode == 2

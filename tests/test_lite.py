@@ -10,6 +10,7 @@ import sys
 import pytest
 from lite_support import PYODIDE_DIR, ROOT
 
+from workshop_lib import cli
 from workshop_lib.delivery.lite import LiteError, _convert_dataset, build_site
 from workshop_lib.delivery.pyodide import validate_pyodide
 
@@ -56,13 +57,14 @@ def test_an_output_folder_that_is_not_a_site(tmp_path):
     assert (tmp_path / "site" / "notes.txt").read_text() == "mine"
 
 
-def test_the_command_line_is_one_line(tmp_path):
-    done = subprocess.run([sys.executable, "-m", "workshop_lib", "lite", "--out",
-                           str(tmp_path / "site")], capture_output=True, text=True, cwd=ROOT)
-    assert done.returncode == 2
-    assert done.stderr.count("\n") == 1 and done.stderr.startswith("error: --pyodide DIR")
+def test_the_command_line_is_one_line(tmp_path, capsys):
+    code = cli.main(["lite", "--out", str(tmp_path / "site")])
+    stderr = capsys.readouterr().err
+    assert code == 2
+    assert stderr.count("\n") == 1 and stderr.startswith("error: --pyodide DIR")
 
 
+@pytest.mark.slow
 def test_converted_dataset_loads_without_h5py_or_matio(tmp_path):
     from workshop_lib import load_dataset
     from workshop_lib.checks.reference import dataset_fingerprint

@@ -3,13 +3,11 @@ checks' reference, the explorers, the grader's references and the command line g
 arrays, bit for bit, and no other module multiplies F0M by anything."""
 
 import ast
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from workshop_lib import simulate
+from workshop_lib import cli, simulate
 from workshop_lib.checks.reference import ROUNDED_OUTPUTS, compute_dataset_case
 from workshop_lib.grading.hidden import reference_intermediates
 from workshop_lib.model.chain import STAGES
@@ -74,12 +72,13 @@ def test_grader_and_explorer_paths_equal_simulate(dataset, solution_functions):
 
 
 def test_command_line_writes_the_chains_arrays(tmp_path, data_dir, solution_functions,
-                                               dataset):
+                                               dataset, capsys):
+    """`run`'s own code (cli.main, in this process; tests/test_cli_run.py runs the command
+    in a process of its own)."""
     out = tmp_path / "run.npz"
-    completed = subprocess.run([sys.executable, "-m", "workshop_lib", "run", "--data",
-                                str(data_dir), "--model", "solution", "--out", str(out)],
-                               capture_output=True, text=True, timeout=300)
-    assert completed.returncode == 0, completed.stderr
+    code = cli.main(["run", "--data", str(data_dir), "--model", "solution", "--out",
+                     str(out)])
+    assert code == 0, capsys.readouterr().err
     whole = simulate(dataset, solution_functions)
     with np.load(out) as written:
         for name in ("emg", "activation", "l_norm", "force_length", "muscle_force",

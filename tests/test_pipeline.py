@@ -243,6 +243,7 @@ def test_emg_is_normalised_by_the_mvc_peak(real_dataset):
     assert 0.2 < task.max() < 1.5 and task.min() > -0.05
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("setting, expected", [(None, True), ("0", False)])
 def test_freed_memory_is_kept_by_the_entry_points_not_at_import(setting, expected, tmp_path):
     """Importing workshop_lib leaves glibc alone; the command line sets its thresholds

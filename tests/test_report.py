@@ -94,6 +94,7 @@ def test_report_rejects_an_unknown_benchmark(benchmark_dir):
     assert "no benchmark named nonexistent.py" in result.stderr
 
 
+@pytest.mark.slow
 def test_the_hub_benchmark_runs_only_with_its_flag(tmp_path):
     shutil.copy(REPO_ROOT / "benchmarks" / "_common.py", tmp_path / "_common.py")
     (tmp_path / "hub_load.py").write_text(textwrap.dedent(SCRIPTS["fast.py"]))

@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from workshop_lib import cli
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED = REPO_ROOT.parent / "shared"
 MODEL = SHARED / "MSK_modelling" / "Wrist_Model.osim"
@@ -118,13 +120,12 @@ def test_peak_flexion_torque_happens_in_full_extension(real_results):
     assert real_results.wrist_angle[peak] == pytest.approx(-1.2, abs=0.01)
 
 
-def test_run_says_how_far_the_fit_is_without_osim(real_data_dir, tmp_path):
-    completed = subprocess.run(
-        [sys.executable, "-m", "workshop_lib", "run", "--data", str(real_data_dir),
-         "--out", str(tmp_path / "fit.npz")], capture_output=True, text=True, timeout=300)
-    assert completed.returncode == 0, completed.stderr
-    assert "up to 23 % of max |K|" in completed.stdout
-    assert "the active part sum L^2*k only" in completed.stdout
+def test_run_says_how_far_the_fit_is_without_osim(real_data_dir, tmp_path, capsys):
+    code = cli.main(["run", "--data", str(real_data_dir), "--out", str(tmp_path / "fit.npz")])
+    printed = capsys.readouterr()
+    assert code == 0, printed.err
+    assert "up to 23 % of max |K|" in printed.out
+    assert "the active part sum L^2*k only" in printed.out
 
 
 # --- stiffness from exact geometry ------------------------------------------------------------
