@@ -107,8 +107,8 @@ class SensitivityRuns:
         """(N, 2) excitation for a delay (s) and shape factor A."""
         return excitation(self.model, delayed(self.emg, delay, self.dataset.time), A)
 
-    def flexion_torque(self, **values):
-        """Flexion torque (N·m, (N,)) with the handout's values but those given."""
+    def results(self, **values):
+        """The chain up to the torques (Results) with the handout's values but those given."""
         v = dict(HANDOUT, **values)
         functions = self.model.replaced(
             activation_increment=scaled_time_step_increment(
@@ -116,7 +116,11 @@ class SensitivityRuns:
             force_length_factor=shifted_force_length(self.model.force_length_factor,
                                                      v["width"], v["shift"]))
         return simulate(self.dataset, functions, "torque",
-                        emg=self.excitation(v["delay"], v["A"])).torque_flexion
+                        emg=self.excitation(v["delay"], v["A"]))
+
+    def flexion_torque(self, **values):
+        """Flexion torque (N·m, (N,)) with the handout's values but those given."""
+        return self.results(**values).torque_flexion
 
 
 @dataclass
