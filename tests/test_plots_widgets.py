@@ -45,7 +45,33 @@ def labelled(figure):
     return True
 
 
+def series(axis):
+    """Every (x, y) an axis draws: its lines and its scatter points."""
+    drawn = [(np.asarray(line.get_xdata(), float), np.asarray(line.get_ydata(), float))
+             for line in axis.get_lines()]
+    drawn += [(c.get_offsets()[:, 0], c.get_offsets()[:, 1]) for c in axis.collections
+              if len(c.get_offsets())]
+    return drawn
+
+
+def draws(axis, x, y, rtol=0.0):
+    """True when the axis draws y against x (bit for bit, or within rtol)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    return any(dx.shape == x.shape and dy.shape == y.shape and np.array_equal(dx, x)
+               and (np.array_equal(dy, y, equal_nan=True) if not rtol else
+                    np.allclose(dy, y, rtol=rtol, atol=0))
+               for dx, dy in series(axis))
+
+
 def test_every_figure_of_the_original_and_the_summary(dataset, results, solution_functions):
+    """Each figure is labelled, renders, and plots the data its title names (and, where the
+    figure shows a step of the model, values that obey that step's equation)."""
+    from workshop_lib.data.formats import EXTENSOR_GROUP, FLEXOR_GROUP, muscle_group
+    from workshop_lib.model import handout
+
+    t = results.time
+    column = {name: results.muscle(name) for name in ("EDCL", "EDM", "FCU")}
+    driven = [i for i, name in enumerate(results.muscles) if muscle_group(name) != "intrinsic"]
     figures = {
         "muscle_properties": plots.muscle_properties(dataset),
         "raw_and_envelope_emg": plots.raw_and_envelope_emg(dataset),
@@ -65,16 +91,66 @@ def test_every_figure_of_the_original_and_the_summary(dataset, results, solution
         assert isinstance(figure, Figure), name
         assert labelled(figure), name
         figure.canvas.draw()  # renders headless without error
-    units = " ".join(axis.get_ylabel() for axis in figures["total_torques"].axes)
-    assert "N·m" in units
-    assert "(N)" in figures["muscle_force (EDM)"].axes[1].get_ylabel()
-    # Per-muscle torques: one line per EMG-driven muscle, in the flexor and extensor colours.
-    colours = {line.get_color() for line in figures["muscle_torques"].axes[0].get_lines()}
-    assert {plots.GROUP_COLOURS["flexor"], plots.GROUP_COLOURS["extensor"]} <= colours
-    # The chain figure shows one muscle's e, a, l̄, F_FL, F^M and T.
-    assert len(figures["chain"].axes) == 6
-    # The stiffness figure shows the three estimates.
-    assert len(figures["stiffness flexion"].axes) == 3
+    axes = {name: figure.axes for name, figure in figures.items()}
+
+    left, right = axes["muscle_properties"]
+    assert draws(left, np.arange(43), dataset.F0M)
+    assert draws(right, dataset.l0M * 100, dataset.lsT * 100)
+    for panel in axes["raw_and_envelope_emg"]:      # each raw channel, centred, in grey
+        raw = [(x, y) for x, y in series(panel) if np.array_equal(x, dataset.time)]
+        assert len(raw) >= 4 and not any(np.allclose(y, 0) for _, y in raw)
+    for group in (FLEXOR_GROUP, EXTENSOR_GROUP):
+        assert draws(axes["emg_envelopes"][0], t, results.emg[:, group])
+        assert draws(axes["activations"][0], t, results.activation[:, group])
+    assert draws(axes["normalised_length (EDCL)"][0], t, results.l_norm[:, column["EDCL"]])
+
+    curves, over_time = axes["force_length_curves"]
+    l_bar = np.linspace(0.3, 1.8, 301)
+    for a in (0.0, 0.5, 1.0):                        # the handout's Gaussian, transcribed here
+        assert draws(curves, l_bar, handout_force_length(l_bar, a, handout.FL_WIDTH,
+                                                         handout.FL_OPTIMUM_SHIFT), rtol=1e-12)
+    assert draws(curves, results.l_norm[:, column["EDCL"]],
+                 results.force_length[:, column["EDCL"]])
+    assert draws(over_time, t, results.force_length[:, column["EDCL"]])
+
+    top, bottom = axes["muscle_force (EDM)"]
+    edm = column["EDM"]
+    assert draws(top, t, results.muscle_activation[:, edm])
+    assert draws(top, t, results.force_length[:, edm])
+    # F^M = F0M·a·F_FL: the force drawn is the product of the two curves above it.
+    assert draws(bottom, t, dataset.F0M[edm] * results.muscle_activation[:, edm]
+                 * results.force_length[:, edm], rtol=1e-12)
+
+    for panel, torques in zip(axes["muscle_torques"], (results.torque_flexion_muscles,
+                                                       results.torque_deviation_muscles)):
+        lines = panel.get_lines()
+        for i in driven:
+            assert draws(panel, t, torques[:, i]), results.muscles[i]
+        coloured = {line.get_color() for line in lines}
+        assert {plots.GROUP_COLOURS["flexor"], plots.GROUP_COLOURS["extensor"]} <= coloured
+
+    total = axes["total_torques"][0]
+    assert "N·m" in total.get_ylabel()
+    # The net torques are the sums of the per-muscle torques over the 43 muscles.
+    assert draws(total, t, results.torque_flexion_muscles.sum(axis=1), rtol=1e-12)
+    assert draws(total, t, results.torque_deviation_muscles.sum(axis=1), rtol=1e-12)
+
+    for axis_name in ("flexion", "deviation"):
+        fd, analytic, short_range = axes[f"stiffness {axis_name}"]
+        assert draws(fd, t[1:], getattr(results, f"stiffness_{axis_name}_fd"))
+        assert draws(analytic, t, getattr(results, f"stiffness_{axis_name}_analytic"))
+        assert draws(short_range, t, getattr(results, f"stiffness_{axis_name}_short_range"))
+        assert np.all(getattr(results, f"stiffness_{axis_name}_short_range") >= 0)
+
+    fcu = column["FCU"]
+    e, a, l_norm, force_length, force, torque = axes["chain"]
+    assert draws(e, t, results.emg[:, FLEXOR_GROUP])     # FCU is a flexor
+    assert draws(a, t, results.muscle_activation[:, fcu])
+    assert draws(l_norm, t, results.l_norm[:, fcu])
+    assert draws(force_length, t, results.force_length[:, fcu])
+    assert draws(force, t, results.muscle_force[:, fcu])
+    # T = L·F^M for that muscle.
+    assert draws(torque, t, results.L_flex[:, fcu] * results.muscle_force[:, fcu], rtol=1e-12)
 
 
 def test_pipeline_diagram_names_the_four_exercises():
