@@ -70,12 +70,29 @@ def test_stubs_say_not_implemented(dataset):
 
 
 def test_points_are_documented_and_total_20():
+    """The points the checks give are the points the package's docstring and the README say,
+    check by check, per function and in all (20)."""
+    import re
+    from pathlib import Path
+
+    doc = checks.__doc__
+    said = {kind: float(points) for kind, points in
+            re.findall(r"``F\.(\w+)`` \((\d+) points?\)", doc)}
+    per_function, in_all = map(float, re.search(
+        r"Total: (\d+) points per function, (\d+) in all", doc).groups())
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    readme_said = {kind: float(points) for kind, points in re.findall(
+        r"`(\w+)` \((\d+)(?: points)?\)", readme[readme.index("feed the\ngrader"):][:300])}
     catalogue = visible_checks()
-    assert len(catalogue) == 4 * len(CHECK_KINDS)
-    assert sum(points for _, _, points, _ in catalogue) == 20
+    assert set(said) == set(readme_said) == set(CHECK_KINDS)
+    by_function = {}
     for check_id, function, points, _ in catalogue:
-        assert check_id.startswith(function + ".") and points > 0
-        assert f"``{check_id.split('.')[1]}" in checks.__doc__.replace("F.", "")
+        kind = check_id.removeprefix(function + ".")
+        assert points == said[kind] == readme_said[kind], check_id
+        by_function[function] = by_function.get(function, 0.0) + points
+    assert set(by_function) == set(EXERCISE_NAMES)
+    assert set(by_function.values()) == {per_function}
+    assert sum(by_function.values()) == in_all == 20
 
 
 # --- planted mistakes: every one fails and the message names it --------------------------------
