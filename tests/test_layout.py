@@ -137,6 +137,24 @@ def test_readme_layout_table_matches_the_tree():
     assert not missing, f"README's layout table lacks {sorted(missing)}"
 
 
+def test_contributing_lists_every_module():
+    """CONTRIBUTING's layout table names each module of workshop_lib/, and only those."""
+    text = (ROOT / "CONTRIBUTING.md").read_text(encoding="utf-8")
+    section = text[text.index("## The layout"):text.index("\n## ", text.index("## The layout") + 1)]
+    listed = re.findall(r"^\| `(workshop_lib/[\w/]+\.py)` \|", section, re.M)
+    assert len(listed) == len(set(listed)), "a module is listed twice"
+    tree = {str(path.relative_to(ROOT)) for path in PACKAGE.rglob("*.py")
+            if path.name != "__init__.py"}
+    assert not tree - set(listed), f"CONTRIBUTING does not list {sorted(tree - set(listed))}"
+    assert not set(listed) - tree, f"CONTRIBUTING lists {sorted(set(listed) - tree)}"
+
+
+def test_contributing_says_how_to_add_a_command_and_an_exercise():
+    text = (ROOT / "CONTRIBUTING.md").read_text(encoding="utf-8")
+    assert "## Adding a command" in text and "`COMMANDS`" in text
+    assert "## Adding an exercise" in text and "ExerciseSpec(" in text
+
+
 def test_pyproject_dependencies_match_requirements():
     tomllib = pytest.importorskip("tomllib", reason="tomllib is standard from Python 3.11")
 
