@@ -3,6 +3,14 @@
     python benchmarks/equivalence.py snapshot DIR     # with the tree to test on PYTHONPATH
     python benchmarks/equivalence.py compare BEFORE AFTER
 
+Against main, from this tree:
+
+    git archive main | tar -x -C /tmp/main
+    EQUIVALENCE_ROOT=/tmp/main PYTHONPATH=/tmp/main python benchmarks/equivalence.py \
+        snapshot /tmp/eq/before
+    PYTHONPATH=. python benchmarks/equivalence.py snapshot /tmp/eq/after
+    python benchmarks/equivalence.py compare /tmp/eq/before /tmp/eq/after
+
 A snapshot holds the run's arrays (``run --model solution``, cache off), every visible check
 result (the solution, the stubs, every planted mistake of ``tests/mistakes/``, the optional
 exercise's mistakes) with its message, hint, score, points and status, the printed reports,

@@ -151,6 +151,17 @@ def _functions_for(functions):
     return functions, ""
 
 
+def _exercise_names(function_name: str | Callable | list[str]) -> list[str]:
+    """The exercises ``check`` was asked for: "all" is the graded ones, a function its name."""
+    if function_name == "all":
+        return list(EXERCISE_NAMES)
+    if isinstance(function_name, (list, tuple)):
+        return list(function_name)
+    if callable(function_name):
+        return [getattr(function_name, "__name__", str(function_name))]
+    return [function_name]
+
+
 def check(function_name: str | Callable | list[str], functions: Any = None,
           dataset: Dataset | DatasetCase | None = None,
           reference: Reference | str | os.PathLike | None = None) -> CheckReport:
@@ -177,14 +188,7 @@ def check(function_name: str | Callable | list[str], functions: Any = None,
     -------
     CheckReport
     """
-    if function_name == "all":
-        names = list(EXERCISE_NAMES)
-    elif isinstance(function_name, (list, tuple)):
-        names = list(function_name)
-    elif callable(function_name):
-        names = [getattr(function_name, "__name__", str(function_name))]
-    else:
-        names = [function_name]
+    names = _exercise_names(function_name)
     unknown = [name for name in names if name not in SPEC]
     if unknown:
         return CheckReport([result for name in unknown for result in unknown_exercise(name)])
