@@ -5,16 +5,17 @@ Each works elementwise on scalars, vectors and matrices with broadcasting.
 
 import numpy as np
 
-# The handout's constants, defined once (the hints, the explorers and the stubs' docstrings
-# use the same).
-from workshop_lib.model.handout import (
-    FL_OPTIMUM_SHIFT,
-    FL_WIDTH,
-    TAU_ACTIVATION_S,
-    TAU_DEACTIVATION_S,
-    TAU_SHAPE_OFFSET,
-    TAU_SHAPE_SLOPE,
-)
+# The handout's constants, as workshop_lib/model/handout.py defines them. Written here, not
+# imported: this file is also what a student's exercises.py looks like (the grading tests
+# grade it as a submission, and a submission that reads the workbook's own files is graded
+# "forbidden").
+# tests/test_exercise_spec.py checks that they are handout.py's.
+TAU_ACTIVATION_S = 0.010
+TAU_DEACTIVATION_S = 0.040
+TAU_SHAPE_OFFSET = 0.5
+TAU_SHAPE_SLOPE = 1.5
+FL_WIDTH = 0.45
+FL_OPTIMUM_SHIFT = 0.15
 
 
 def activation_increment(emg, a, dt):

@@ -92,10 +92,15 @@ def test_the_stubs_docstrings_show_the_handouts_constants():
 
 
 def test_the_solution_follows_the_handouts_constants():
-    """The solution's activation increment and force-length curve at points where each
-    constant alone decides the value."""
+    """The solution's constants are handout.py's (written out: the file is graded as a
+    submission in the grading tests, where reading the workbook's files is forbidden), and its
+    activation increment and force-length curve follow them where each constant alone decides
+    the value."""
     from solutions import exercises
 
+    for name in ("TAU_ACTIVATION_S", "TAU_DEACTIVATION_S", "TAU_SHAPE_OFFSET",
+                 "TAU_SHAPE_SLOPE", "FL_WIDTH", "FL_OPTIMUM_SHIFT"):
+        assert getattr(exercises, name) == getattr(handout, name), name
     da = exercises.activation_increment(1.0, 0.0, 1.0)
     assert da == pytest.approx(1.0 / (handout.TAU_ACTIVATION_S * handout.TAU_SHAPE_OFFSET))
     da = exercises.activation_increment(0.0, 1.0, 1.0)

@@ -1,6 +1,7 @@
-"""The handout's constants, defined once: the solutions, the hints of the checks, the
-explorers' "handout" positions and the stubs' docstrings (checked by
-``tests/test_exercise_spec.py``) all take them from here.
+"""The handout's constants, defined once: the hints of the checks, the explorers' "handout"
+positions and the sensitivity study take them from here; the stubs' docstrings and the
+solutions (student-shaped files, which a graded submission cannot import from the workbook)
+write them out, and ``tests/test_exercise_spec.py`` checks that they are these.
 
 Activation dynamics (section 1.2, activation_function.m)::
 
