@@ -36,6 +36,7 @@ from pathlib import Path
 from ..grading.hidden import GradingError
 from ..grading.private_files import warn_if_private_folders_are_readable
 from ..model.exercise_spec import SPEC
+from ..model.functions import EXERCISE_NAMES
 from ..teaching.notebook_files import strip_notebook
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
@@ -73,7 +74,7 @@ def solution_body_lines(path=None):
     lines = source.splitlines()
     found = []
     for node in tree.body:
-        if isinstance(node, ast.FunctionDef) and node.name in SPEC:
+        if isinstance(node, ast.FunctionDef) and node.name in EXERCISE_NAMES:
             body = node.body
             if body and isinstance(body[0], ast.Expr) and isinstance(
                     getattr(body[0], "value", None), ast.Constant):
