@@ -28,16 +28,21 @@ The reference comes from :func:`workshop_lib.checks.reference.load_reference`: l
 dataset is not in the baked bundle, the full-dataset check is *skipped* (score 0, status
 ``skipped``) and the report says the hand-made cases were checked only.
 
-The package, one job a module: :mod:`.outcome` (the result type and statuses), :mod:`.cases`
-(what each exercise takes and gives, the hand-made cases), :mod:`.calling` (calling student
-code safely), :mod:`.compare` (the tolerance and the messages), :mod:`.diagnoses` (naming
-typical mistakes), :mod:`.exercise_checks` (the three checks, :func:`run_checks`),
+What runs for each exercise, and for how many points, is its spec's
+(:data:`workshop_lib.model.exercise_spec.SPECS`); the optional exercise (notebook 08) gets its
+hand-made cases only, worth 0 points.
+
+The package, one job a module: :mod:`.outcome` (the result type, statuses and
+:class:`Finding`), :mod:`.cases` (the specs' parameters, symbols, hints and hand-made cases,
+by name), :mod:`.calling` (calling student code safely), :mod:`.compare` (the tolerance and
+the messages), :mod:`.diagnoses` (naming typical mistakes), :mod:`.full_dataset` (each
+exercise's full-dataset check), :mod:`.exercise_checks` (:func:`run_checks`),
 :mod:`.reference` (the expected values, live or baked) and :mod:`.report` (:func:`check`).
 """
 
 from .exercise_checks import run_checks
-from .outcome import CHECK_KINDS, CheckResult, CheckStatus, visible_checks
+from .outcome import CHECK_KINDS, CheckResult, CheckStatus, Finding, visible_checks
 from .report import CheckReport, check, check_all
 
-__all__ = ["CHECK_KINDS", "CheckReport", "CheckResult", "CheckStatus", "check", "check_all",
-           "run_checks", "visible_checks"]
+__all__ = ["CHECK_KINDS", "CheckReport", "CheckResult", "CheckStatus", "Finding", "check",
+           "check_all", "run_checks", "visible_checks"]

@@ -222,5 +222,5 @@ def check(function_name: str | Callable | list[str], functions: Any = None,
 
 def check_all(functions: Any = None, dataset: Dataset | DatasetCase | None = None,
               reference: Reference | str | os.PathLike | None = None) -> CheckReport:
-    """:func:`check` of the four exercise functions, in the workshop's order."""
+    """:func:`check` of the four graded exercise functions, in the workshop's order."""
     return check("all", functions, dataset, reference)

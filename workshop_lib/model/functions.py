@@ -1,6 +1,7 @@
-"""Which implementation of the four exercise functions to run: the student's, the solution's,
+"""Which implementation of the exercise functions to run: the student's, the solution's,
 or any module file (a submission being graded), and :func:`call_exercise`, the one way the
-chain calls one of them.
+chain calls one of them. Which functions there are is the specs'
+(:data:`~workshop_lib.model.exercise_spec.SPECS`): four graded, one optional.
 
 The student's functions are *live* (:class:`StudentModel`): every access reads
 ``workshop_lib/exercises.py`` as saved at that moment (re-executed only when its bytes
@@ -113,7 +114,7 @@ STUDENT_PATH = Path(__file__).resolve().parents[1] / "exercises.py"
 
 
 class StudentModel:
-    """The student's four functions, read from ``exercises.py`` as saved now.
+    """The student's exercise functions, read from ``exercises.py`` as saved now.
 
     Each attribute access (``model.activation_increment``) returns the function of the file's
     current contents: the file is read on every access and executed again only when its
@@ -132,7 +133,7 @@ class StudentModel:
         self._functions: ModelFunctions | None = None
 
     def snapshot(self) -> ModelFunctions:
-        """The four functions of the file as it is now (a frozen ModelFunctions)."""
+        """The exercise functions of the file as it is now (a frozen ModelFunctions)."""
         path = self.path
         try:
             source = path.read_bytes()
@@ -207,7 +208,8 @@ def solution_functions():
 
 
 def functions_from_file(path, module_name=None):
-    """Import the four functions from any .py file (e.g. a student's submitted exercises.py)."""
+    """Import the exercise functions from any .py file (e.g. a student's submitted
+    exercises.py)."""
     path = Path(path)
     if not path.is_file():
         raise ExerciseError(f"{path}: file not found (expected a Python module with the four "
