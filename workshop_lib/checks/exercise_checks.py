@@ -15,7 +15,7 @@ import numpy as np
 from ..data.reading import Dataset, load_dataset, resolve_data_dir
 from ..errors import WorkshopError
 from ..model.exercise_spec import SPEC, ExerciseSpec, HandCase
-from ..model.functions import EXERCISE_NAMES, OPTIONAL_EXERCISES
+from ..model.functions import EXERCISE_NAMES
 from ..model.student_code import (
     CALL_TIME_LIMIT_S,
     STUDENT_FILE,
@@ -327,10 +327,3 @@ def _optional_checks(spec: ExerciseSpec, function: Callable | None) -> list[Chec
     return [_optional_result(spec, False, right / len(cases), f"{message}; {right} of "
                              f"{len(cases)} hand-made cases right", hint,
                              n_cases=len(cases)), skipped]
-
-
-def run_optional_check(name: str, function: Callable | None) -> list[CheckResult]:
-    """:func:`run_checks` of an optional exercise (its hand-made cases only)."""
-    if name not in OPTIONAL_EXERCISES:
-        return unknown_exercise(name)
-    return _optional_checks(SPEC[name], function)
