@@ -13,7 +13,8 @@ Against main, from this tree:
 
 A snapshot holds the run's arrays (``run --model solution``, cache off), every visible check
 result (the solution, the stubs, every planted mistake of ``tests/mistakes/``, the optional
-exercise's mistakes) with its message, hint, score, points and status, the printed reports,
+exercise's mistakes) with its message, hint, score, points and status, the printed reports
+(of the solution, the stubs, every planted mistake and the optional exercise),
 the gradebook's columns and the hidden checks' ids, points, kinds and the bytes of their
 inputs and expected outputs. ``compare`` says which entries differ (arrays bit for bit,
 results field by field) and exits 1 when one does. Not a benchmark: report.py skips it.
@@ -81,6 +82,8 @@ def snapshot(folder: Path) -> None:
     for name, mistake, function, _ in MISTAKES:
         results = run_checks(name, function, dataset)
         out["results"][f"mistake/{name}/{mistake}"] = [_result(r) for r in results]
+        out["reports"][f"mistake/{name}/{mistake}"] = str(check(name, {name: function},
+                                                                dataset))
     for mistake, function, _ in OPTIONAL_MISTAKES:
         report = check("excitation_from_emg", {"excitation_from_emg": function})
         out["results"][f"optional/{mistake}"] = [_result(r) for r in report.results]
