@@ -137,6 +137,42 @@ def test_readme_layout_table_matches_the_tree():
     assert not missing, f"README's layout table lacks {sorted(missing)}"
 
 
+def test_contributing_lists_every_module():
+    """CONTRIBUTING's layout table names each module of workshop_lib/, and only those."""
+    text = (ROOT / "CONTRIBUTING.md").read_text(encoding="utf-8")
+    section = text[text.index("## The layout"):text.index("\n## ", text.index("## The layout") + 1)]
+    listed = re.findall(r"^\| `(workshop_lib/[\w/]+\.py)` \|", section, re.M)
+    assert len(listed) == len(set(listed)), "a module is listed twice"
+    tree = {str(path.relative_to(ROOT)) for path in PACKAGE.rglob("*.py")
+            if path.name != "__init__.py"}
+    assert not tree - set(listed), f"CONTRIBUTING does not list {sorted(tree - set(listed))}"
+    assert not set(listed) - tree, f"CONTRIBUTING lists {sorted(set(listed) - tree)}"
+
+
+def test_contributing_says_how_to_add_a_command_and_an_exercise():
+    text = (ROOT / "CONTRIBUTING.md").read_text(encoding="utf-8")
+    assert "## Adding a command" in text and "`COMMANDS`" in text
+    assert "## Adding an exercise" in text and "ExerciseSpec(" in text
+
+
+@pytest.mark.slow
+def test_the_trusted_core_type_checks():
+    """mypy --check-untyped-defs on workshop_lib/checks and workshop_lib/model, as .ci/run
+    runs it ([tool.mypy] in pyproject.toml)."""
+    import shutil
+    import subprocess
+
+    if shutil.which("mypy") is None:
+        pytest.skip("mypy is not installed here (requirements.txt installs it)")
+    tomllib = pytest.importorskip("tomllib", reason="tomllib is standard from Python 3.11")
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["mypy"]
+    assert set(config["files"]) >= {"workshop_lib/checks", "workshop_lib/model"}
+    assert config["check_untyped_defs"] is True
+    assert "\nmypy\n" in (ROOT / ".ci" / "run").read_text()
+    done = subprocess.run(["mypy"], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stdout[-3000:]
+
+
 def test_pyproject_dependencies_match_requirements():
     tomllib = pytest.importorskip("tomllib", reason="tomllib is standard from Python 3.11")
 

@@ -35,6 +35,7 @@ from pathlib import Path
 
 from ..grading.hidden import GradingError
 from ..grading.private_files import warn_if_private_folders_are_readable
+from ..model.exercise_spec import SPEC
 from ..model.functions import EXERCISE_NAMES
 from ..teaching.notebook_files import strip_notebook
 
@@ -132,10 +133,11 @@ def _narrow_packages(pyproject_path):
 
 
 def _check_stubs(exercises_path):
-    """Each exercise function of the bundled exercises.py must still raise NotImplementedError."""
+    """Each exercise function of the bundled exercises.py (graded and optional) must still
+    raise NotImplementedError."""
     tree = ast.parse(exercises_path.read_text(encoding="utf-8"))
     functions = {node.name: node for node in tree.body if isinstance(node, ast.FunctionDef)}
-    for name in EXERCISE_NAMES:
+    for name in SPEC:
         node = functions.get(name)
         raises = node is not None and any(
             isinstance(statement, ast.Raise) and "NotImplementedError" in ast.dump(statement)
