@@ -10,6 +10,7 @@ from pathlib import Path
 from ..data.caches import turn_caches_off
 from .grader import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT_S
 from .hidden import GradingError
+from .lms_export import EXPORT_FILES
 from .private_files import warn_if_private_folders_are_readable
 from .statuses import STATUSES
 
@@ -59,6 +60,18 @@ def register(subparsers):
                        help="where bubblewrap cannot run: grade with only a Python-level guard "
                             "inside each submission's process (much weaker: README, 'For "
                             "instructors'); every gradebook row says 'not sandboxed'")
+    grade.add_argument("--export", action="append", choices=sorted(EXPORT_FILES),
+                       metavar="LMS", help="also write the file a learning-management system "
+                       "imports, beside the gradebook: canvas (canvas_grades.csv), moodle "
+                       "(moodle_grades.csv) or csv (lms_grades.csv); may be repeated; needs "
+                       "--roster")
+    grade.add_argument("--roster", metavar="FILE",
+                       help="CSV mapping each submission's name to the LMS: columns student, "
+                            "lms_id, email (optional: name, sis_user_id, sis_login_id, "
+                            "section)")
+    grade.add_argument("--assignment", default="wrist-torque workbook", metavar="NAME",
+                       help="the assignment's column name in the LMS file (default: "
+                            "'wrist-torque workbook')")
     grade.set_defaults(handler=command_grade)
 
 
@@ -73,6 +86,7 @@ def command_grade(args: argparse.Namespace) -> int:
     from .submissions import find_submissions
 
     started = time.perf_counter()
+    roster = _roster_for_export(args)           # a bad roster is refused before any grading
     if not args.no_sandbox:
         from .site import SandboxUnavailable, find_bwrap
         try:
@@ -116,5 +130,35 @@ def command_grade(args: argparse.Namespace) -> int:
     print(f"graded {len(grades)} submissions in {time.perf_counter() - started:.1f} s "
           f"({summary}; {grader.sandbox_description})")
     print(f"wrote:  {path} and {out / 'feedback'}/")
+    for lms in dict.fromkeys(args.export or []):
+        _export(out, lms, roster, args.assignment, grader.max_total)
     warn_if_private_folders_are_readable(project)      # after the work: errors stay one line
     return 0
+
+
+def _roster_for_export(args: argparse.Namespace):
+    """The roster of ``--roster`` when ``--export`` asks for one (None otherwise)."""
+    from .lms_export import read_roster
+
+    if not args.export:
+        return None
+    if not args.roster:
+        raise GradingError(f"--export {args.export[0]} needs --roster FILE: a CSV with columns "
+                           f"student, lms_id, email")
+    return read_roster(args.roster)
+
+
+def _export(out: Path, lms: str, roster, assignment: str, max_total: float) -> None:
+    """Write one LMS file beside the gradebook and say whom it left out, in one line each."""
+    from .gradebook import format_points
+    from .lms_export import write_export
+
+    path, unmapped, without = write_export(out, lms, roster, assignment,
+                                           format_points(max_total))
+    print(f"wrote:  {path} ({lms})")
+    if unmapped:
+        print(f"unmapped: {len(unmapped)} graded but not in the roster, left out of {path.name}: "
+              f"{', '.join(unmapped)}")
+    if without:
+        print(f"no submission: {len(without)} in the roster, left out of {path.name}: "
+              f"{', '.join(without)}")

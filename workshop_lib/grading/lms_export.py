@@ -1,0 +1,194 @@
+"""Grades where the course keeps them: the file a learning-management system imports, written
+beside the gradebook by ``grade ... --export canvas|moodle|csv --roster ROSTER.csv``.
+
+The roster is the instructor's CSV that maps a submission's name to the student's identity in
+the LMS: a header row with at least ``student`` (the submission's folder or zip name, as in
+gradebook.csv), ``lms_id`` and ``email``; optional ``name``, ``sis_user_id``, ``sis_login_id``
+and ``section`` (Canvas's own columns). It is read, and refused in one line, before any
+submission is graded.
+
+Formats (each file's name says which):
+
+- ``canvas_grades.csv``: Canvas's gradebook import. Canvas requires the columns ``Student``,
+  ``ID`` (its numeric user id: the roster's ``lms_id``), ``SIS User ID``, ``SIS Login ID`` and
+  ``Section``, in that order, before the assignment columns; a column whose name Canvas does
+  not know creates that assignment, and the row that begins ``Points Possible`` gives its
+  maximum (Canvas guides, "How do I import grades in the Gradebook?").
+- ``moodle_grades.csv``: Moodle's "Import grades: CSV file". The importer identifies each
+  student by a column the instructor maps ("Map from" -> "Map to": ``Email address`` or
+  ``ID number``) and maps the grade column to a grade item; both identifier columns are
+  written, named as Moodle's own export names them, then the grade.
+- ``lms_grades.csv``: a generic table: ``student``, ``lms_id``, ``email``, ``points``,
+  ``max_points``, ``percent``, ``status``.
+
+A graded student missing from the roster is left out of the LMS file and listed in one line
+(``unmapped``); a roster student without a submission is listed too and left out, so an
+import never writes a 0 the instructor did not decide on. Every cell passes through
+:func:`csv_cell` (a spreadsheet must never read a student's text as a formula).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from .hidden import GradingError
+
+#: The export formats and the file each writes beside gradebook.csv.
+EXPORT_FILES = {"canvas": "canvas_grades.csv", "moodle": "moodle_grades.csv",
+                "csv": "lms_grades.csv"}
+#: Canvas's required leading columns of a gradebook import, in order.
+CANVAS_COLUMNS = ("Student", "ID", "SIS User ID", "SIS Login ID", "Section")
+#: The identifier columns of Moodle's own grade export, which its importer maps from.
+MOODLE_COLUMNS = ("Email address", "ID number")
+#: The roster's required and optional columns.
+ROSTER_REQUIRED = ("student", "lms_id", "email")
+ROSTER_OPTIONAL = ("name", "sis_user_id", "sis_login_id", "section")
+#: Largest roster accepted (bytes): a class list, not a data file.
+MAX_ROSTER_BYTES = 5_000_000
+#: First characters a spreadsheet reads as a formula or a control (OWASP, CSV injection).
+FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
+
+
+def csv_cell(text: object) -> str:
+    """One CSV cell a spreadsheet shows as text: a leading ``'`` where the cell would begin a
+    formula (OWASP's CSV-injection rule), and no line breaks (one row stays one row)."""
+    value = str(text).replace("\r", " ").replace("\n", " ")
+    if value.startswith(FORMULA_STARTS) and not _is_number(value):
+        return "'" + value
+    return value
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+@dataclass(frozen=True)
+class RosterEntry:
+    """One student of the roster: the submission's name and the LMS's identity."""
+
+    student: str
+    lms_id: str
+    email: str
+    name: str = ""
+    sis_user_id: str = ""
+    sis_login_id: str = ""
+    section: str = ""
+
+
+def read_roster(path: str | os.PathLike) -> dict[str, RosterEntry]:
+    """``{student: RosterEntry}`` from the roster CSV; a GradingError naming the file, the
+    row and the column for anything else."""
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+        if size > MAX_ROSTER_BYTES:
+            raise GradingError(f"{path}: the roster is {size} bytes, expected a class list "
+                               f"under {MAX_ROSTER_BYTES} bytes")
+        text = path.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise GradingError(f"{path}: roster not found (--roster: a CSV with columns "
+                           f"{', '.join(ROSTER_REQUIRED)})") from None
+    except UnicodeDecodeError:
+        raise GradingError(f"{path}: the roster is not UTF-8 text (save it as CSV UTF-8)") \
+            from None
+    except OSError as error:
+        raise GradingError(f"{path}: cannot read the roster ({error.strerror})") from None
+    rows = csv.DictReader(io.StringIO(text))
+    header = [name.strip().lower() for name in rows.fieldnames or []]
+    missing = [name for name in ROSTER_REQUIRED if name not in header]
+    if missing:
+        raise GradingError(f"{path}: the roster's header lacks {', '.join(missing)} (expected "
+                           f"at least {', '.join(ROSTER_REQUIRED)}; got "
+                           f"{', '.join(header) or 'no header'})")
+    rows.fieldnames = header
+    roster: dict[str, RosterEntry] = {}
+    for number, row in enumerate(rows, start=2):
+        values = {key: (row.get(key) or "").strip() for key in ROSTER_REQUIRED + ROSTER_OPTIONAL}
+        if not values["student"]:
+            raise GradingError(f"{path}: row {number}: column 'student' is empty (expected the "
+                               f"submission's name, as in gradebook.csv)")
+        if values["student"] in roster:
+            raise GradingError(f"{path}: row {number}: student {values['student']!r} is listed "
+                               f"twice")
+        if not values["lms_id"] and not values["email"]:
+            raise GradingError(f"{path}: row {number}: student {values['student']!r} has "
+                               f"neither lms_id nor email (the LMS could not tell who it is)")
+        roster[values["student"]] = RosterEntry(**values)
+    if not roster:
+        raise GradingError(f"{path}: the roster has no students")
+    return roster
+
+
+@dataclass(frozen=True)
+class GradedRow:
+    """One row of gradebook.csv as the export needs it."""
+
+    student: str
+    points: str
+    percent: str
+    status: str
+
+
+def read_gradebook(path: Path) -> list[GradedRow]:
+    """The student, total, percent and status of each row of the gradebook just written."""
+    with open(path, encoding="utf-8", newline="") as handle:
+        return [GradedRow(row["student"], row["total"], row["percent"], row["status"])
+                for row in csv.DictReader(handle)]
+
+
+def export_rows(lms: str, rows: list[GradedRow], roster: dict[str, RosterEntry],
+                assignment: str, max_points: str) -> list[list[str]]:
+    """The LMS file's rows (header first) for the graded students found in the roster."""
+    mapped = [(row, roster[row.student]) for row in rows if row.student in roster]
+    if lms == "canvas":
+        table = [list(CANVAS_COLUMNS) + [assignment],
+                 ["Points Possible", "", "", "", "", max_points]]
+        table += [[entry.name or entry.student, entry.lms_id, entry.sis_user_id,
+                   entry.sis_login_id, entry.section, row.points] for row, entry in mapped]
+    elif lms == "moodle":
+        table = [list(MOODLE_COLUMNS) + [assignment]]
+        table += [[entry.email, entry.lms_id, row.points] for row, entry in mapped]
+    elif lms == "csv":
+        table = [["student", "lms_id", "email", "points", "max_points", "percent", "status"]]
+        table += [[row.student, entry.lms_id, entry.email, row.points, max_points,
+                   row.percent, row.status] for row, entry in mapped]
+    else:
+        raise GradingError(f"--export must be one of {', '.join(EXPORT_FILES)}, got {lms!r}")
+    return table
+
+
+def write_export(out_dir: str | os.PathLike, lms: str, roster: dict[str, RosterEntry],
+                 assignment: str, max_points: str) -> tuple[Path, list[str], list[str]]:
+    """Write the ``lms`` file beside ``out_dir``'s gradebook.csv (mode 0600, atomically).
+
+    Returns (its path, graded students missing from the roster, roster students without a
+    submission)."""
+    out_dir = Path(out_dir)
+    rows = read_gradebook(out_dir / "gradebook.csv")
+    table = export_rows(lms, rows, roster, assignment, max_points)
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    for row in table:
+        writer.writerow([csv_cell(cell) for cell in row])
+    target = out_dir / EXPORT_FILES[lms]
+    temporary = target.with_name(f".{target.name}.{os.getpid()}.tmp")
+    descriptor = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    try:
+        with os.fdopen(descriptor, "w", encoding="utf-8", newline="") as handle:
+            handle.write(buffer.getvalue())
+        os.replace(temporary, target)
+    finally:
+        if temporary.exists():
+            temporary.unlink()
+    graded = {row.student for row in rows}
+    unmapped = sorted(graded - set(roster))
+    without_submission = sorted(set(roster) - graded)
+    return target, unmapped, without_submission
