@@ -43,6 +43,8 @@ cp "$DATA"/*.mat "$CLASS/data/"
 chown -R root:root "$CLASS/data"
 chmod 755 "$CLASS/data" && chmod 444 "$CLASS/data"/*
 cp "$HUB/jupyterhub_config.py" "$CLASS/jupyterhub_config.py"
+# The live class view, a service the hub runs (hub/class_view.py).
+cp "$HUB/class_view.py" "$HUB/class_view.html" "$HUB/class_view_config.py" "$CLASS/"
 touch "$CLASS/students.txt"
 if [ ! -s "$CLASS/password" ]; then
     (umask 077; "$PYTHON" -c "import secrets; print(secrets.token_urlsafe(9))" > "$CLASS/password")

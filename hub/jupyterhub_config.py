@@ -143,3 +143,11 @@ def pre_spawn_hook(spawner):
 
 
 c.Spawner.pre_spawn_hook = pre_spawn_hook
+
+# --- the instructor's live view of the class (hub/class_view.py) -------------------------
+# Each check() in a student's kernel posts its outcome with the student's own server token;
+# only the admin_users may open /services/class-view/ (README, "The class, live").
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from class_view_config import configure_class_view  # noqa: E402 (beside this file)
+
+configure_class_view(c, c.Authenticator.admin_users, STATE_DIR / "class_view")

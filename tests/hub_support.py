@@ -83,8 +83,10 @@ class ClassHub:
     else one is built in the temporary folder (about 40 s with pip's cache).
     """
 
-    def __init__(self, students, handout="git", env=None, data=None):
+    def __init__(self, students, handout="git", env=None, data=None, admins=()):
         self.count, self.handout = students, handout
+        #: Instructors (admin_users): not system users, they never spawn a server.
+        self.admins = list(admins)
         self.data = Path(data or os.environ.get("WORKSHOP_DATA") or ROOT / "Input_data")
         self.root = Path(tempfile.mkdtemp(prefix="wtb-hub-", dir="/tmp"))
         os.chmod(self.root, 0o755)
@@ -94,6 +96,7 @@ class ClassHub:
         self.names = [f"wtb{self.tag}s{i:02d}" for i in range(students)]
         self.password = secrets.token_urlsafe(9)
         self.port = _free_port()
+        self.class_view_port = _free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.process = None
         self.created_users = []
@@ -109,7 +112,9 @@ class ClassHub:
                "WORKSHOP_DATA": str(self.class_dir / "data"),
                "WORKBOOK_HUB_URL": self.url,
                "WORKBOOK_HUB_API_URL": f"http://127.0.0.1:{_free_port()}",
-               "WORKBOOK_PROXY_API_URL": f"http://127.0.0.1:{_free_port()}"}
+               "WORKBOOK_PROXY_API_URL": f"http://127.0.0.1:{_free_port()}",
+               "WORKBOOK_CLASS_VIEW_PORT": str(self.class_view_port),
+               "WORKBOOK_ADMINS": " ".join(self.admins)}
         if "PIP_INDEX_URL" in os.environ:
             env["PIP_INDEX_URL"] = os.environ["PIP_INDEX_URL"]
         return env

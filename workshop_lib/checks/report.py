@@ -17,6 +17,7 @@ from ..model.functions import (
     get_model_functions,
 )
 from ..model.student_code import CallTimeout, describe_exception, time_limit
+from .class_record import report_checks
 from .compare import fmt
 from .exercise_checks import CHECK_TIME_LIMIT_S, run_checks, run_optional_check
 from .outcome import CHECK_LABELS, CheckResult, CheckStatus, same_for_all_checks
@@ -219,6 +220,7 @@ def check(function_name: str | Callable | list[str], functions: Any = None,
                 "run the check cell again once the function returns quickly", CheckStatus.FAILED))
             notes.append("interrupted: the checks after this one were not run")
             break
+    report_checks(results)               # the hub's live class view; nothing elsewhere
     return CheckReport(results, notes)
 
 

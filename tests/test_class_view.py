@@ -1,0 +1,167 @@
+"""The instructor's live view of the class (issue 26): every check() reports to the hub's
+class-view service with the student's own token; instructors see it live, students are refused.
+
+The fast tests run the service's record parsing and summary, and the kernel side's reporter
+against a real local HTTP server (no hub); the slow test runs a real hub with real kernels and
+Chromium logged in as the instructor.
+"""
+
+import http.server
+import json
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "hub"))
+
+import class_view  # noqa: E402 (hub/, beside the hub's config)
+
+
+# --- the service's records and summary -------------------------------------------------------
+
+def _post(records):
+    return json.dumps(records).encode()
+
+
+def test_a_record_is_the_token_owners_whatever_the_body_says():
+    body = _post([{"exercise": "muscle_torques", "status": "failed", "points": 1,
+                   "max_points": 5, "diagnosis": "summed over muscles", "student": "bob"}])
+    (record,) = class_view.parse_records(body, "alice", 100.0)
+    assert record.student == "alice" and record.time == 100.0
+
+
+@pytest.mark.parametrize("body, words", [
+    (b"x" * (class_view.MAX_BODY_BYTES + 1), "body over"),
+    (b"{not json", "expected JSON"),
+    (_post([]), "a list of 1 to"),
+    (_post([{"exercise": "<script>", "status": "failed", "points": 0, "max_points": 5}]),
+     "expected a function name"),
+    (_post([{"exercise": "a", "status": "owned", "points": 0, "max_points": 5}]), "status"),
+    (_post([{"exercise": "a", "status": "passed", "points": 1e400, "max_points": 5}]),
+     "from 0 to 1000"),
+    (_post([{"exercise": "a", "status": "passed", "points": True, "max_points": 5}]),
+     "expected a number"),
+    (_post([{"exercise": "a", "status": "passed", "points": 1, "max_points": 5}] * 17),
+     "a list of 1 to"),
+])
+def test_a_bad_post_is_refused(body, words):
+    with pytest.raises(class_view.BadRecord, match=words):
+        class_view.parse_records(body, "alice", 0.0)
+
+
+def test_student_text_is_bounded_and_loses_its_control_characters():
+    text = "\u202eevil\x1b[31m" + "x" * 500
+    (record,) = class_view.parse_records(_post([{
+        "exercise": "a", "status": "failed", "points": 0, "max_points": 5,
+        "diagnosis": text}]), "alice", 0.0)
+    assert len(record.diagnosis) <= class_view.MAX_TEXT
+    assert not class_view.CONTROL.search(record.diagnosis)
+
+
+def _record(student, exercise, status, diagnosis, at):
+    return class_view.Record(student, exercise, status, 5.0 if status == "passed" else 0.0,
+                             5.0, diagnosis, at)
+
+
+def test_the_summary_counts_passes_tries_common_mistakes_and_who_is_stuck(tmp_path):
+    now = 10_000.0
+    state = class_view.ClassState(tmp_path)
+    state.add([_record("s1", "activation_increment", "failed", "tau in ms", now - 900),
+               _record("s2", "activation_increment", "failed", "tau in ms", now - 60),
+               _record("s2", "activation_increment", "failed", "tau in ms", now - 30),
+               _record("s3", "activation_increment", "failed", "other", now - 30),
+               _record("s3", "activation_increment", "passed", "", now - 10)])
+    summary = state.summary(now)
+    assert summary["exercises"] == [{"exercise": "activation_increment", "passed": 1,
+                                     "trying": 2}]
+    # s1's "tau in ms" is older than the recent window: one student each, recently.
+    recent = {row["diagnosis"]: row["students"] for row in summary["diagnoses"]}
+    assert recent["tau in ms"] == 1 and recent["other"] == 1
+    assert [row["student"] for row in summary["stuck"]] == ["s1"]
+    assert summary["students"][2]["exercises"] == {"activation_increment": "passed"}
+    # Kept on disk, mode 0600, and read back after a restart.
+    assert (tmp_path / "records.jsonl").stat().st_mode & 0o777 == 0o600
+    assert class_view.ClassState(tmp_path).summary(now) == summary
+
+
+# --- the kernel's side: check() reports, in the background ------------------------------------
+
+class _Collector(http.server.BaseHTTPRequestHandler):
+    received: list = []
+    delay_s = 0.0
+
+    def do_POST(self):  # noqa: N802 (http.server's name)
+        time.sleep(self.delay_s)
+        length = int(self.headers["Content-Length"])
+        type(self).received.append((self.headers.get("Authorization"),
+                                    json.loads(self.rfile.read(length))))
+        self.send_response(204)
+        self.end_headers()
+
+    def log_message(self, *args):
+        pass
+
+
+@pytest.fixture
+def collector():
+    _Collector.received, _Collector.delay_s = [], 0.0
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), _Collector)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    yield f"http://127.0.0.1:{server.server_address[1]}/records", _Collector
+    server.shutdown()
+
+
+def test_nothing_is_recorded_or_spent_without_the_hubs_variables(monkeypatch):
+    from workshop_lib.checks import class_record
+
+    monkeypatch.delenv(class_record.CLASS_VIEW_URL_ENV_VAR, raising=False)
+    assert class_record.report_checks([object()]) is None
+
+
+def test_check_reports_its_outcome_with_the_token_and_never_the_code(monkeypatch, collector,
+                                                                      dataset):
+    from workshop_lib.checks import class_record
+    from workshop_lib.checks.report import check
+
+    url, server = collector
+    monkeypatch.setenv(class_record.CLASS_VIEW_URL_ENV_VAR, url)
+    monkeypatch.setenv(class_record.TOKEN_ENV_VAR, "secret-token")
+    started = []
+    original = class_record.report_checks
+
+    def remember(results):
+        thread = original(results)
+        started.append(thread)
+        return thread
+
+    monkeypatch.setattr("workshop_lib.checks.report.report_checks", remember)
+    check("activation_increment", functions="solution", dataset=dataset)
+    started[0].join(5)
+    (authorization, records), = server.received
+    assert authorization == "token secret-token"
+    assert records == [{"exercise": "activation_increment", "status": "passed",
+                        "points": 5.0, "max_points": 5.0, "diagnosis": ""}]
+
+
+def test_a_slow_or_dead_service_never_delays_the_check(monkeypatch, collector):
+    from workshop_lib.checks import class_record
+    from workshop_lib.checks.outcome import CheckResult
+
+    url, server = collector
+    server.delay_s = 3.0
+    result = CheckResult("muscle_torques.hand_cases", "muscle_torques", False, 0.0, 2.0,
+                         "summed over muscles: expected 0.25, got 1.75", "per muscle")
+    monkeypatch.setenv(class_record.TOKEN_ENV_VAR, "t")
+    for target in (url, "http://127.0.0.1:9/records"):      # slow, then nothing listening
+        monkeypatch.setenv(class_record.CLASS_VIEW_URL_ENV_VAR, target)
+        started = time.perf_counter()
+        thread = class_record.report_checks([result])
+        assert time.perf_counter() - started < 0.05
+        thread.join(class_record.REPORT_TIMEOUT_S + 2)
+        assert not thread.is_alive()            # one attempt, bounded
+    assert class_record.records_of([result])[0]["diagnosis"] == "summed over muscles"
