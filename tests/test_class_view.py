@@ -20,7 +20,6 @@ sys.path.insert(0, str(ROOT / "hub"))
 
 import class_view  # noqa: E402 (hub/, beside the hub's config)
 
-
 # --- the service's records and summary -------------------------------------------------------
 
 def _post(records):
