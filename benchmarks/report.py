@@ -43,7 +43,7 @@ NOT_RUN_EXIT = 3
 DEFAULT_TIMEOUT_S = 900.0
 #: Benchmarks left out unless their flag is given (or they are named in --only): the class of
 #: 30 on a hub takes minutes and root (creates system users).
-OPTIONAL_BENCHMARKS = {"hub_load.py": "--hub"}
+OPTIONAL_BENCHMARKS = {"hub_load.py": "--hub", "instructor_view.py": "--hub"}
 FIGURE_FIELDS = ("name", "median", "minimum", "maximum", "runs", "unit")
 MISSING_MODULE = re.compile(r"No module named '([\w.]+)'")
 
@@ -209,7 +209,8 @@ def main(argv=None):
     parser.add_argument("--only", nargs="+", default=(), metavar="NAME",
                         help="run only these benchmarks (e.g. pipeline grading)")
     parser.add_argument("--hub", action="store_true",
-                        help="also run hub_load.py: 30 students on a JupyterHub (minutes; "
+                        help="also run hub_load.py and instructor_view.py: 30 students on a "
+                             "JupyterHub (minutes; "
                              "root: it creates temporary users)")
     parser.add_argument("--benchmarks-dir", type=Path, default=BENCHMARKS_DIR,
                         help=argparse.SUPPRESS)
