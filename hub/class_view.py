@@ -228,8 +228,13 @@ class PageHandler(HubOAuthenticated, web.RequestHandler):
         self.set_header("Content-Security-Policy",
                         "default-src 'self'; script-src 'self' 'unsafe-inline'; "
                         "style-src 'self' 'unsafe-inline'")
+        # The page's fetches are cookie-authenticated, so JupyterHub's HubOAuth wants its
+        # xsrf token with each (a fetch is not a navigation): handed to the page here.
+        token = self.xsrf_token
+        token = token.decode() if isinstance(token, bytes) else token
         page = (Path(__file__).with_name("class_view.html").read_text(encoding="utf-8")
-                .replace("{{POLL_MS}}", str(int(POLL_SECONDS * 1000))))
+                .replace("{{POLL_MS}}", str(int(POLL_SECONDS * 1000)))
+                .replace("{{XSRF_JSON}}", json.dumps(token)))
         self.write(page)
 
 

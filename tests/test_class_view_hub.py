@@ -7,6 +7,7 @@ kernels, the class-view service the hub starts, Chromium logged in through the h
 Needs root, useradd, configurable-http-proxy and Chromium; says which is missing.
 """
 
+import os
 import time
 
 import pytest
@@ -40,7 +41,9 @@ def test_the_instructor_sees_a_students_check_live_and_students_are_refused(real
     reason = hub_missing_reason() or browser_support.chromium_missing_reason()
     if reason:
         pytest.skip(reason)
-    hub = ClassHub(2, handout="git", data=real_data_dir, admins=["wtbteacher"])
+    # $WORKBOOK_HUB_ENV: an existing shared environment to reuse (as tests/test_hub.py).
+    hub = ClassHub(2, handout="git", env=os.environ.get("WORKBOOK_HUB_ENV"),
+                   data=real_data_dir, admins=["wtbteacher"])
     try:
         hub.install()
         hub.start()
@@ -60,7 +63,12 @@ def test_the_instructor_sees_a_students_check_live_and_students_are_refused(real
             page.fill("#password_input", hub.password)
             page.click("#login_submit")
             page.wait_for_selector("text=The class, live", timeout=60_000)
-            page.wait_for_selector("#status:has-text('checks recorded')", timeout=30_000)
+            try:
+                page.wait_for_selector("#status:has-text('checks recorded')", timeout=30_000)
+            except Exception:
+                page.screenshot(path=str(tmp_path / "class_view_not_updating.png"))
+                raise AssertionError(f"the page does not update: "
+                                     f"{page.inner_text('#status')!r} at {page.url}") from None
 
             # A failing check: its diagnosis appears on the page.
             student.save_file(EXERCISES, _with_tau_in_ms(solution))
