@@ -164,3 +164,19 @@ def test_a_slow_or_dead_service_never_delays_the_check(monkeypatch, collector):
         thread.join(class_record.REPORT_TIMEOUT_S + 2)
         assert not thread.is_alive()            # one attempt, bounded
     assert class_record.records_of([result])[0]["diagnosis"] == "summed over muscles"
+
+
+def test_the_diagnosis_sent_names_the_mistake_not_where_or_the_numbers(tmp_path, dataset):
+    """τ typed in ms: the record says which τ is wrong, the same words for every student."""
+    from workshop_lib.checks.class_record import records_of
+    from workshop_lib.checks.report import check
+
+    solution = (ROOT / "solutions" / "exercises.py").read_text(encoding="utf-8")
+    wrong = tmp_path / "exercises.py"
+    wrong.write_text(solution.replace("0.010", "10.0").replace("0.040", "40.0"),
+                     encoding="utf-8")
+    (record,) = records_of(check("activation_increment", functions=str(wrong),
+                                 dataset=dataset).results)
+    assert record["status"] == "failed" and record["points"] < record["max_points"]
+    assert "tau" in record["diagnosis"] and "wrong" in record["diagnosis"]
+    assert not any(character.isdigit() for character in record["diagnosis"])

@@ -28,15 +28,23 @@ REPORT_TIMEOUT_S = 2.0
 MAX_DIAGNOSIS = 160
 #: Numbers in a message (expected vs got values) are left out of the diagnosis text, so that
 #: one mistake made by many students reads as one diagnosis on the instructor's page.
-NUMBER = re.compile(r"[-+]?\d[\d.,eE+-]*")
+NUMBER = re.compile(r"[-+]?\d[\d.]*(?:[eE][-+]?\d+)?")
+#: Clauses of a check's message that say where it failed, not what is wrong (the diagnosis is
+#: the first clause after them): "7 of 8 hand-made cases wrong", "differs on the full
+#: dataset (Input_data)", "for sample 0 (t = 0 s), ...".
+WHERE_CLAUSE = re.compile(r"^(# of # hand-made cases? wrong|differs on the full dataset|"
+                          r"for sample #)")
 
 
 def diagnosis_text(result) -> str:
-    """The short text of a failed check's diagnosis: its message without the numbers, up to
-    the first colon; empty for a passed check."""
+    """The short text of a failed check's diagnosis: the first clause of its message that
+    names the mistake (``tau for emg > a is wrong``), numbers masked; empty when passed."""
     if result.passed:
         return ""
-    text = NUMBER.sub("#", result.message.split(": ", 1)[0])
+    clauses = [NUMBER.sub("#", clause).strip()
+               for clause in re.split(r": |; ", result.message) if clause.strip()]
+    named = [clause for clause in clauses if not WHERE_CLAUSE.match(clause)]
+    text = (named or clauses or [""])[0]
     return " ".join(text.split())[:MAX_DIAGNOSIS]
 
 
