@@ -65,7 +65,7 @@ def test_the_instructor_sees_a_students_check_live_and_students_are_refused(real
             page.wait_for_selector("text=The class, live", timeout=60_000)
             try:
                 page.wait_for_selector("#status:has-text('checks recorded')", timeout=30_000)
-            except Exception:
+            except Exception:  # noqa: BLE001 - playwright's timeout: say what the page shows
                 page.screenshot(path=str(tmp_path / "class_view_not_updating.png"))
                 raise AssertionError(f"the page does not update: "
                                      f"{page.inner_text('#status')!r} at {page.url}") from None
