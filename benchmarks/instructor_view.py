@@ -1,6 +1,6 @@
 """Benchmark: the instructor's live view with a class checking at once (issue 26).
 
-    python benchmarks/instructor_view.py --students N [--checks K] [--json [FILE]]
+    python benchmarks/instructor_view.py --students N [--checks K] [--json [FILE]] [--env DIR]
 
 Installs a class with the README's scripts in a temporary folder (N temporary system users),
 starts the hub on 127.0.0.1 with its class-view service, logs every student in, pulls the
@@ -118,8 +118,8 @@ class SummaryPoller(threading.Thread):
         return next((at for at, seen in self.seen if seen >= count), None)
 
 
-def run(students, checks, overhead_runs):
-    hub = ClassHub(students, handout="git", admins=[INSTRUCTOR])
+def run(students, checks, overhead_runs, env=None):
+    hub = ClassHub(students, handout="git", env=env, admins=[INSTRUCTOR])
     try:
         hub.install()
         hub.start(timeout=300)
@@ -198,12 +198,14 @@ def main(argv=None):
     parser.add_argument("--checks", type=int, default=3, help="checks per student at once")
     parser.add_argument("--overhead-runs", type=int, default=15)
     parser.add_argument("--json", nargs="?", const="-", metavar="FILE")
+    parser.add_argument("--env", metavar="DIR", help="an existing shared environment to reuse "
+                                                    "(else one is built, about a minute)")
     args = parser.parse_args(argv)
     reason = hub_missing_reason()
     if reason:
         print(f"not run: {reason}", file=sys.stderr)
         return NOT_RUN_EXIT
-    result = run(args.students, args.checks, args.overhead_runs)
+    result = run(args.students, args.checks, args.overhead_runs, args.env)
     if args.json == "-":
         report(figures_of(result), ["--json"])
         return 0
