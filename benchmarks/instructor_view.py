@@ -8,7 +8,9 @@ workbook and opens notebook 01's kernel with its setup cells run. Then:
 
 - ``check_overhead_ms_median``: in one student's kernel, the median time of
   ``check("activation_increment")`` with reporting on minus the median with it off
-  (``WORKSHOP_CLASS_VIEW_URL`` unset), K checks each, alternated;
+  (``WORKSHOP_CLASS_VIEW_URL`` unset), alternated (a difference of two medians: noisy on a
+  busy machine), and ``report_call_ms_median``, the time of the one call the check makes
+  (building the records and starting the thread that sends them), median of 50;
 - all N students run K checks each at the same moment; an instructor's session polls
   ``api/summary`` as the page does (every 0.25 s here, to time it finely), and
   ``page_update_p95_s`` is the 95th percentile, over the checks, of the time from a check's
@@ -65,7 +67,14 @@ _on, _off = [], []
 for _ in range({runs}):
     _off.append(_timed(False)); _on.append(_timed(True))
 os.environ["WORKSHOP_CLASS_VIEW_URL"] = _url
-print(sorted(_on)[len(_on) // 2] - sorted(_off)[len(_off) // 2])
+from workshop_lib.checks.class_record import report_checks
+_results = check("activation_increment").results
+_direct = []
+for _ in range(50):
+    started = time.perf_counter()
+    report_checks(_results)
+    _direct.append((time.perf_counter() - started) * 1e3)
+print(sorted(_on)[len(_on) // 2] - sorted(_off)[len(_off) // 2], sorted(_direct)[25])
 """
 
 
@@ -130,7 +139,7 @@ def run(students, checks, overhead_runs, env=None):
         status, text, error = kernel.execute(TIMED_CHECK.format(runs=overhead_runs), 600)
         if status != "ok":
             raise RuntimeError(f"the timed check failed: {error}")
-        overhead_ms = float(text.strip().splitlines()[-1])
+        overhead_ms, direct_ms = map(float, text.strip().splitlines()[-1].split())
         poller.start()
         # Every student's K checks at the same moment; the end time of each check.
         ends = []
@@ -171,6 +180,7 @@ def run(students, checks, overhead_runs, env=None):
                 "page_update_p95_s": p95,
                 "page_update_median_s": statistics.median(delays) if delays else float("nan"),
                 "check_overhead_ms_median": overhead_ms,
+                "report_call_ms_median": direct_ms,
                 "overhead_runs": overhead_runs}
     finally:
         problems = hub.close()
@@ -184,6 +194,9 @@ def figures_of(result):
                result["check_overhead_ms_median"], result["check_overhead_ms_median"],
                result["check_overhead_ms_median"], result["overhead_runs"], "ms",
                TARGETS["check_overhead_ms_median"]),
+        Figure("live view: the report's own call in check() (median of 50)",
+               result["report_call_ms_median"], result["report_call_ms_median"],
+               result["report_call_ms_median"], 50, "ms", TARGETS["check_overhead_ms_median"]),
         Figure(f"live view: page update p95, {result['students']} students checking at once",
                result["page_update_p95_s"], result["page_update_median_s"],
                result["page_update_p95_s"], result["students"] * result["checks_per_student"],
