@@ -12,6 +12,7 @@ from ..errors import WorkshopError
 from ..model.exercise_spec import SPEC
 from ..model.functions import EXERCISE_NAMES, MODEL_ENV_VAR, StudentModel, get_model_functions
 from ..model.student_code import CallTimeout, describe_exception, time_limit
+from .class_record import report_checks
 from .compare import fmt
 from .exercise_checks import CHECK_TIME_LIMIT_S, run_checks, unknown_exercise
 from .outcome import CHECK_LABELS, CheckResult, CheckStatus, same_for_all_checks
@@ -217,6 +218,7 @@ def check(function_name: str | Callable | list[str], functions: Any = None,
                 "run the check cell again once the function returns quickly", CheckStatus.FAILED))
             notes.append("interrupted: the checks after this one were not run")
             break
+    report_checks(results)               # the hub's live class view; nothing elsewhere
     return CheckReport(results, notes)
 
 
