@@ -23,6 +23,7 @@ from .model.memory import keep_freed_memory
 #: command is registered (CONTRIBUTING, "Adding a command").
 COMMANDS = {
     "demo-data": "workshop_lib.data.demo",
+    "class-cache": "workshop_lib.model.class_cache",
     "msk": "workshop_lib.osim.msk",
     "grade": "workshop_lib.grading.cli",
     "collect": "workshop_lib.grading.collect",

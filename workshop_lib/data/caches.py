@@ -8,12 +8,22 @@ gets a new key and a stale entry cannot be read. Entries are written to a tempor
 same folder and renamed into place, so two processes writing the same entry at once both
 succeed and a reader never sees half a file. ``WORKSHOP_CACHE=0`` (or a command's
 ``--no-cache``) turns every cache off.
+
+The class cache (:data:`CLASS_CACHE_FOLDER`, inside a data folder) holds the dataset's and the
+signals' entries for a whole class: the instructor builds it once (``python -m workshop_lib
+class-cache --data DIR``) and every student's kernel reads it before its own cache. What a
+reader trusts there is decided in one place, :func:`trusted_folder`: an entry is read only
+from a folder that no other user can change (owned by root or by the reader, writable by its
+owner alone, no link on the way; or on a read-only file system), and only under the key the
+reader computed itself, so a stale or planted entry is never served. Anything else is a miss,
+and the user's own cache serves as before.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import stat
 import tempfile
 from pathlib import Path
 
@@ -25,10 +35,47 @@ CACHE_FOLDER_NAME = "wrist-torque-workbook"
 CACHE_SWITCH = "WORKSHOP_CACHE"
 
 
+#: The class cache's folder inside a data folder (see the module docstring).
+CLASS_CACHE_FOLDER = "class-cache"
+
+
 def user_cache_dir(kind: str) -> Path:
     """``$XDG_CACHE_HOME`` (else ``~/.cache``)``/wrist-torque-workbook/<kind>`` (not created)."""
     root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
     return root / CACHE_FOLDER_NAME / kind
+
+
+def class_cache_dir(data_folder, kind: str) -> Path | None:
+    """``<data_folder>/class-cache/<kind>`` when caches are on and that folder is trusted
+    (:func:`trusted_folder`), else None (no class cache: the user's own cache serves)."""
+    if data_folder is None or not caches_enabled():
+        return None
+    root = Path(data_folder) / CLASS_CACHE_FOLDER
+    folder = root / kind
+    return folder if trusted_folder(root) and trusted_folder(folder) else None
+
+
+def trusted_folder(path) -> bool:
+    """True when no user but root and the caller can change what ``path`` (a folder) holds:
+    a real folder (not a link) that :func:`unchangeable_by_others` says so of. Its parents
+    need no check: a folder only its owner can write cannot be swapped by another user."""
+    try:
+        status = os.lstat(path)
+        return stat.S_ISDIR(status.st_mode) and unchangeable_by_others(status, path)
+    except OSError:
+        return False
+
+
+def unchangeable_by_others(status: os.stat_result, path) -> bool:
+    """The one rule of trust of the class cache, for a folder or an entry: owned by root or
+    by the calling user and writable by its owner alone, or on a read-only file system (a
+    Kubernetes volume mounted ``readOnly``)."""
+    if status.st_uid in (0, os.getuid()) and not status.st_mode & 0o022:
+        return True
+    try:
+        return bool(os.statvfs(path).f_flag & os.ST_RDONLY)
+    except OSError:
+        return False
 
 
 def caches_enabled() -> bool:
@@ -119,32 +166,38 @@ def _remove_least_recently_used(folder, suffix):
 ARRAYS_SUFFIX = ".npy"
 
 
-def keep_arrays(path, arrays: dict) -> bool:
-    """Store named arrays as one cache entry (see :func:`keep_in_cache`).
-
-    The entry is numpy's own .npy format, one array after another in one file (the names
-    first): writing 11 MB takes about 3 ms and reading it 5 ms, against 7 and 9 ms for an
-    .npz, whose zip layer and CRCs a cache does not need.
-    """
+def arrays_writer(arrays: dict):
+    """A ``write(file_object)`` for :func:`write_atomically` that stores named arrays as one
+    entry: numpy's own .npy format, one array after another in one file (the names first).
+    Writing 11 MB takes about 3 ms and reading it 5 ms, against 7 and 9 ms for an .npz, whose
+    zip layer and CRCs a cache does not need."""
     def write(handle):
         np.save(handle, np.array(list(arrays)), allow_pickle=False)
         for value in arrays.values():
             np.save(handle, np.asarray(value), allow_pickle=False)
+    return write
 
-    return keep_in_cache(path, write)
+
+def keep_arrays(path, arrays: dict) -> bool:
+    """Store named arrays as one cache entry (:func:`arrays_writer`, :func:`keep_in_cache`)."""
+    return keep_in_cache(path, arrays_writer(arrays))
 
 
-def read_cached_arrays(path) -> dict | None:
+def read_cached_arrays(path, *, shared: bool = False) -> dict | None:
     """The named arrays of an entry written by :func:`keep_arrays`, or None when it is absent
     or unreadable (a truncated or foreign file is a miss, never an error: the entry is simply
-    made again)."""
+    made again). ``shared``: an entry of the class cache, read only when
+    :func:`unchangeable_by_others` (checked on the open file) and not marked as used."""
     try:
         with open(path, "rb") as handle:
+            if shared and not unchangeable_by_others(os.fstat(handle.fileno()), path):
+                return None
             names = np.load(handle, allow_pickle=False)
             arrays = {str(name): np.load(handle, allow_pickle=False) for name in names}
             if handle.read(1):                 # more than was written: not our entry
                 return None
-        mark_used(path)
+        if not shared:
+            mark_used(path)
         return arrays
     except (OSError, ValueError, EOFError, TypeError):
         return None

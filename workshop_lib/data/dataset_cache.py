@@ -5,8 +5,10 @@ An entry's key is a digest of the nine files' names and bytes (and of ``msk_prov
 when it is there), of the source of the code that parses them and of the installed readers'
 versions (:func:`workshop_lib.data.caches.library_stamp`): editing one byte of one file, the
 reader or a library makes a new key, so a stale entry is never read. Entries live in the
-user's cache folder (``datasets``, see :mod:`workshop_lib.data.caches`), are written
-atomically, and are skipped with ``WORKSHOP_CACHE=0`` or ``load_dataset(..., cache=False)``.
+class cache of the data folder when the instructor built one (``class-cache/datasets``, read
+first, never written by a student's kernel) and in the user's cache folder (``datasets``; see
+:mod:`workshop_lib.data.caches` for both), are written atomically, and are skipped with
+``WORKSHOP_CACHE=0`` or ``load_dataset(..., cache=False)``.
 
 The files' digest costs about 5 ms. For a folder never seen before it is computed on a
 second thread while the files are parsed (hashlib releases the GIL), so a first load costs
@@ -25,6 +27,7 @@ import numpy as np
 
 from .caches import (
     ARRAYS_SUFFIX,
+    class_cache_dir,
     content_key,
     keep_arrays,
     keep_in_cache,
@@ -102,6 +105,12 @@ def load_through_cache(folder, parse: Callable[[Path], Dataset]) -> Dataset:
     hint = _stat_hint(folder)
     if hint is None:                  # a file missing or unreadable: the reader says which
         return parse(folder)
+    shared = class_cache_dir(folder, "datasets")
+    if shared is not None:            # the instructor's entry, under the key computed here
+        key = dataset_key(folder)
+        dataset = cached_dataset(folder, key, shared) if key else None
+        if dataset is not None:
+            return dataset
     if _hint_path(hint).is_file():    # seen before, probably unchanged: the entry, verified
         key = dataset_key(folder)
         dataset = cached_dataset(folder, key) if key else None
@@ -133,13 +142,14 @@ def _parse_and_digest(folder, parse):
     return dataset, found.get("key")
 
 
-def _entry(key):
-    return cache_root() / f"{key}{ARRAYS_SUFFIX}"
+def _entry(key, root=None):
+    return (root or cache_root()) / f"{key}{ARRAYS_SUFFIX}"
 
 
-def cached_dataset(folder, key) -> Dataset | None:
-    """The Dataset of entry ``key`` with ``source`` set to ``folder``, or None on a miss."""
-    stored = read_cached_arrays(_entry(key))
+def cached_dataset(folder, key, shared_root=None) -> Dataset | None:
+    """The Dataset of entry ``key`` with ``source`` set to ``folder``, or None on a miss;
+    ``shared_root``: that entry in a class cache folder instead of the user's."""
+    stored = read_cached_arrays(_entry(key, shared_root), shared=shared_root is not None)
     if stored is None or not all(name in stored for name in ARRAY_FIELDS):
         return None
     labels = stored.get("labels") if bool(stored.get("has_labels", False)) else None
@@ -149,11 +159,16 @@ def cached_dataset(folder, key) -> Dataset | None:
                    **{name: stored[name] for name in ARRAY_FIELDS})
 
 
-def keep_dataset(dataset: Dataset, key: str) -> bool:
-    """Store ``dataset`` as entry ``key``; False when the cache folder cannot be written."""
+def dataset_arrays(dataset: Dataset) -> dict:
+    """The named arrays of an entry (what :func:`cached_dataset` reads back)."""
     arrays = {name: getattr(dataset, name) for name in ARRAY_FIELDS}
     arrays.update(muscles=np.array(dataset.muscles), angle_convention=dataset.angle_convention,
                   has_labels=dataset.labels is not None)
     if dataset.labels is not None:
         arrays["labels"] = dataset.labels
-    return keep_arrays(_entry(key), arrays)
+    return arrays
+
+
+def keep_dataset(dataset: Dataset, key: str) -> bool:
+    """Store ``dataset`` as entry ``key``; False when the cache folder cannot be written."""
+    return keep_arrays(_entry(key), dataset_arrays(dataset))

@@ -6,9 +6,11 @@ Computing them costs the import of scipy.signal (about 0.7 s) plus ~10 ms; readi
 costs one small file. The key is a digest of the very arrays they are computed from (the raw
 EMG of the task and of both MVCs, the time base, the cue), of the source of the code that
 computes them and of numpy's and scipy's versions, so a dataset changed in memory, an edited
-filter or an upgraded scipy makes a new key: a stale entry is never read. Entries live in the
-user's cache folder (``signals``, :mod:`workshop_lib.data.caches`), are written atomically,
-and are skipped with ``WORKSHOP_CACHE=0``.
+filter or an upgraded scipy makes a new key: a stale entry is never read. Entries are read
+from the class cache of the dataset's folder when the instructor built one
+(``class-cache/signals``, never written by a student's kernel), then from the user's cache
+folder (``signals``; :mod:`workshop_lib.data.caches` for both), are written atomically, and
+are skipped with ``WORKSHOP_CACHE=0``.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from ..data import kinematics
 from ..data.caches import (
     ARRAYS_SUFFIX,
     caches_enabled,
+    class_cache_dir,
     content_key,
     keep_arrays,
     library_stamp,
@@ -56,12 +59,26 @@ def signals_key(dataset: Dataset) -> str:
 
 def emg_and_cue_angle(dataset: Dataset) -> tuple[np.ndarray, np.ndarray | None]:
     """(normalised envelopes (N, 2), flexion angle from the cue (N,) rad or None)."""
-    path = cache_root() / f"{signals_key(dataset)}{ARRAYS_SUFFIX}" if caches_enabled() else None
-    stored = read_cached_arrays(path) if path is not None else None
+    if not caches_enabled():
+        return _from(compute_signals(dataset))
+    name = f"{signals_key(dataset)}{ARRAYS_SUFFIX}"
+    shared = class_cache_dir(dataset.source, "signals")
+    stored = read_cached_arrays(shared / name, shared=True) if shared is not None else None
+    if stored is None or "emg" not in stored:
+        stored = read_cached_arrays(cache_root() / name)
     if stored is not None and "emg" in stored:
-        return stored["emg"], stored.get("cue_angle")
+        return _from(stored)
+    arrays = compute_signals(dataset)
+    keep_arrays(cache_root() / name, arrays)
+    return _from(arrays)
+
+
+def compute_signals(dataset: Dataset) -> dict:
+    """The entry's arrays, computed: ``emg`` (N, 2) and, with a cue, ``cue_angle`` (N,) rad."""
     emg = emg_module.representative_emg(dataset)
     angle = kinematics.flexion_angle_from_cue(dataset.labels, dataset.n_samples)
-    if path is not None:
-        keep_arrays(path, {"emg": emg} if angle is None else {"emg": emg, "cue_angle": angle})
-    return emg, angle
+    return {"emg": emg} if angle is None else {"emg": emg, "cue_angle": angle}
+
+
+def _from(arrays):
+    return arrays["emg"], arrays.get("cue_angle")
