@@ -1,6 +1,7 @@
 """Benchmark: a class of N students on one JupyterHub at once (issue 17).
 
-    python benchmarks/hub_load.py --students N [--json [FILE]] [--env DIR] [--handout git|copy]
+    python benchmarks/hub_load.py --students N [--warm] [--json [FILE]] [--env DIR]
+                                  [--handout git|copy]
 
 Installs a class with the README's scripts (hub/install.sh, hub/add_students.sh) in a
 temporary folder with N temporary system users, starts the hub on 127.0.0.1 (real proxy, real
@@ -11,18 +12,23 @@ up to the stub's check (it must say "not implemented"), the instructor's solutio
 their exercises.py through the contents API, the check again (it must pass), the tab closed.
 Then one more student opens notebooks 00-07 one after another, runs every cell and closes
 each tab (JupyterLab's kernelShutdown), and the memory of their processes is followed.
+``--warm``: before the logins, the class is warmed as the README says (``hub/warm_class.py``:
+every server started through the REST API, the workbook pulled, the class cache rebuilt);
+the students then log in to running servers. Without it every server starts at the login
+(cold); the class cache that ``install.sh`` builds is there in both.
 
 Printed: server-ready and first-check p50/p95 (seconds from the student's login), errors,
 peak memory (PSS of every student process, hub and proxy; also the students' RSS and the
 machine's rise in used memory, which counts other users' work) and memory per student (PSS:
 pages shared by many students counted once in all), and the all-notebooks student's peak.
-``--json FILE`` writes them as JSON (keys ``students``,
+``--json FILE`` writes them as JSON (keys ``students``, ``warm`` (false, or the warm-up's
+``seconds``, ``servers`` and ``errors``),
 ``errors``, ``ready_p95_s``, ``first_check_p95_s``, ``peak_gb``, ``gb_per_student``, ...);
 ``--json`` alone prints benchmarks/report.py's figures. Then the users are deleted and
 everything started is stopped, within ``--deadline`` seconds in all. Needs root, useradd, git
 and configurable-http-proxy (npm); without them it exits with code 3 and says why.
-Targets (2 cores, 24 GB): 30 students, 0 errors, first check p95 <= 90 s, <= 0.35 GB per
-student, all notebooks < 0.8 GB.
+Targets (2 cores, 24 GB, 40 students logging in within 3 s): 0 errors, first check p95 <=
+30 s warm and <= 90 s cold, <= 0.25 GB per student, all notebooks < 0.8 GB.
 """
 
 from __future__ import annotations
@@ -58,7 +64,9 @@ ALL_NOTEBOOKS = [f"workbook/notebooks/{name}" for name in (
     "00_introduction.ipynb", "01_activation_dynamics.ipynb", "02_fibre_length.ipynb",
     "03_force_length.ipynb", "04_muscle_force.ipynb", "05_joint_torque.ipynb",
     "06_stiffness.ipynb", "07_own_recording.ipynb")]
-TARGETS = {"first_check_p95_s": 90.0, "gb_per_student": 0.35, "all_notebooks_peak_gb": 0.8}
+TARGETS = {"first_check_p95_s": 90.0, "warm_first_check_p95_s": 30.0, "gb_per_student": 0.25,
+           "all_notebooks_peak_gb": 0.8}
+HUB_DIR = Path(__file__).resolve().parents[1] / "hub"
 
 
 class MemorySampler(threading.Thread):
@@ -181,11 +189,14 @@ def run_class(args):
     watchdog = threading.Timer(args.deadline, lambda: os.kill(os.getpid(), signal.SIGINT))
     watchdog.daemon = True
     watchdog.start()
-    result = {"students": args.students, "handout": args.handout, "tabs_open": args.tabs_open}
+    result = {"students": args.students, "handout": args.handout, "tabs_open": args.tabs_open,
+              "warm": False}
     try:
         print(f"installing a class of {args.students} (+1) in {hub.root} ...", file=sys.stderr)
         hub.install()
         hub.start()
+        if args.warm:
+            result["warm"] = warm_class(hub, deadline)
         uids = hub.uids()
         class_names, last = hub.names[:-1], hub.names[-1]
         sampler = MemorySampler([uids[n] for n in class_names], hub_pids(hub))
@@ -236,6 +247,28 @@ def run_class(args):
     return result
 
 
+def warm_class(hub, deadline):
+    """The README's warm-up (hub/warm_class.py, by the class's python, as root) of every
+    student of ``hub``; {seconds, servers, errors}. Any student not warmed is an error."""
+    import subprocess
+
+    names = hub.root / "warm-students.txt"
+    names.write_text("\n".join(hub.names) + "\n", encoding="utf-8")
+    report_file = hub.root / "warm.json"
+    print(f"warming {len(hub.names)} servers ...", file=sys.stderr)
+    completed = subprocess.run(
+        [str(hub.env / "bin" / "python"), str(HUB_DIR / "warm_class.py"), "--students",
+         str(names), "--hub-url", hub.url, "--json", str(report_file)],
+        env=hub.environ(), capture_output=True, text=True, stdin=subprocess.DEVNULL,
+        timeout=max(1, deadline - time.monotonic()))
+    if completed.returncode != 0:
+        lines = (completed.stderr or completed.stdout).strip().splitlines() or ["no output"]
+        raise RuntimeError(f"the warm-up failed ({completed.returncode}): {lines[-1]}")
+    warmed = json.loads(report_file.read_text(encoding="utf-8"))
+    return {"seconds": round(warmed["seconds"], 1), "servers": len(warmed["ready_s"]),
+            "errors": len(warmed["errors"])}
+
+
 def hub_pids(hub):
     """The hub's own processes (the hub and its proxy), found from its process group."""
     import psutil
@@ -256,12 +289,16 @@ def hub_pids(hub):
 
 def figures_of(result):
     n = result["students"]
+    warm = result.get("warm")
+    start = "warm" if warm else "cold"
     figures = [
-        Figure(f"server ready p95, {n} students", result["ready_p95_s"],
+        Figure(f"server ready p95, {n} students, {start}", result["ready_p95_s"],
                result["ready_p50_s"], result["ready_p95_s"], n, "s"),
-        Figure(f"first check p95 from login, {n} students", result["first_check_p95_s"],
-               result["first_check_p50_s"], result["first_check_p95_s"], n, "s",
-               TARGETS["first_check_p95_s"], "min = p50"),
+        Figure(f"first check p95 from login, {n} students, {start}",
+               result["first_check_p95_s"], result["first_check_p50_s"],
+               result["first_check_p95_s"], n, "s",
+               TARGETS["warm_first_check_p95_s" if warm else "first_check_p95_s"],
+               "min = p50" + (f"; warm-up {warm['seconds']} s before" if warm else "")),
         Figure(f"errors, {n} students", result["errors"], result["errors"], result["errors"],
                1, "errors", 1),
         Figure("memory per student", result["gb_per_student"], result["gb_per_student"],
@@ -281,7 +318,7 @@ def figures_of(result):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--students", type=int, default=30, help="students (default: 30)")
+    parser.add_argument("--students", type=int, default=40, help="students (default: 40)")
     parser.add_argument("--handout", choices=("git", "copy"), default="git",
                         help="nbgitpuller link (default) or the release copied at spawn")
     parser.add_argument("--env", default=os.environ.get("WORKBOOK_HUB_ENV"),
@@ -289,6 +326,8 @@ def main():
                              "$WORKBOOK_HUB_ENV, else a new one in the temporary folder)")
     parser.add_argument("--deadline", type=float, default=840.0,
                         help="seconds for everything, clean-up included (default: 840)")
+    parser.add_argument("--warm", action="store_true",
+                        help="warm the class first (hub/warm_class.py), as before the bell")
     parser.add_argument("--no-all-notebooks", action="store_true",
                         help="skip the one student who opens notebooks 00-07")
     parser.add_argument("--tabs-open", action="store_true",

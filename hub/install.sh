@@ -41,8 +41,8 @@ chmod 755 "$CLASS"
 chmod 700 "$CLASS/state"
 cp "$DATA"/*.mat "$CLASS/data/"
 chown -R root:root "$CLASS/data"
-chmod 755 "$CLASS/data" && chmod 444 "$CLASS/data"/*
-cp "$HUB/jupyterhub_config.py" "$CLASS/jupyterhub_config.py"
+chmod 755 "$CLASS/data" && chmod 444 "$CLASS/data"/*.mat
+cp "$HUB/jupyterhub_config.py" "$HUB/hub_settings.py" "$HUB/overrides.json" "$CLASS/"
 touch "$CLASS/students.txt"
 if [ ! -s "$CLASS/password" ]; then
     (umask 077; "$PYTHON" -c "import secrets; print(secrets.token_urlsafe(9))" > "$CLASS/password")

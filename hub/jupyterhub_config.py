@@ -15,6 +15,7 @@ Every setting comes from an environment variable with a default for a real class
 benchmark and the slow test use the same file with temporary folders and ports.
 """
 
+import importlib.util
 import os
 import pwd
 import subprocess
@@ -94,19 +95,17 @@ else:
     c.Spawner.default_url = (f"/git-pull?repo={quote(f'file://{REPO}', safe='')}"
                              f"&branch=main&targetpath={COPY}"
                              f"&urlpath={quote(f'lab/tree/{FIRST_NOTEBOOK}')}")
-c.Spawner.args = [
-    # Kernels on unix sockets: at 45 students TCP kernels raced for ports ("Address already
-    # in use"); the sockets sit beside each kernel's connection file (pre_spawn_hook).
-    "--KernelManager.transport=ipc",
-    # A kernel idle for 20 minutes is shut down, even with its tab open (a student who left);
-    # JupyterLab's kernelShutdown (overrides.json) shuts a kernel when its tab closes.
-    "--MappingKernelManager.cull_idle_timeout=1200",
-    "--MappingKernelManager.cull_interval=60",
-    "--MappingKernelManager.cull_connected=True",
-    "--MappingKernelManager.cull_busy=False",
-    # A server nobody used for an hour stops (the student logs in again to restart it).
-    "--ServerApp.shutdown_no_activity_timeout=3600",
-]
+# The server's arguments (kernels on unix sockets, culling) and the warm-up service
+# (hub/warm_class.py) come from hub/hub_settings.py, the one source Kubernetes shares.
+_spec = importlib.util.spec_from_file_location(   # beside this file: install.sh copies both
+    "hub_settings", Path(__file__).resolve().with_name("hub_settings.py"))
+hub_settings = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(hub_settings)
+
+c.Spawner.args = list(hub_settings.ONE_MACHINE_ARGS)
+_warm_service, _warm_role = hub_settings.warm_service(STATE_DIR)
+c.JupyterHub.services.append(_warm_service)
+c.JupyterHub.load_roles.append(_warm_role)
 
 
 def _home(spawner):

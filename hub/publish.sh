@@ -25,6 +25,12 @@ trap 'rm -rf "$WORK"' EXIT
 cp -R "$RELEASE" "$WORK/build-copy"
 "$ENV/bin/python" -m pip install -q --no-deps --force-reinstall "$WORK/build-copy"
 chmod -R a+rX "$ENV"
+# The class cache (README, "The class cache"): the dataset parsed and the EMG filtered once,
+# by the python and the release the kernels run (its key holds both), from / so that no
+# workshop_lib of the current folder is imported instead of the installed one.
+if [ -d "$CLASS/data" ]; then
+    (cd / && env -u PYTHONPATH -u WORKSHOP_CACHE "$ENV/bin/python" -m workshop_lib class-cache --data "$CLASS/data")
+fi
 rm -rf "$CLASS/release.new"
 cp -R "$RELEASE" "$CLASS/release.new"
 chmod -R a+rX,go-w "$CLASS/release.new"

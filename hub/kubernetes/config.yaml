@@ -1,8 +1,13 @@
-# Zero to JupyterHub (the jupyterhub Helm chart, 4.x) for a class beyond one machine:
-#   helm upgrade --install workbook jupyterhub/jupyterhub --namespace workbook \
-#     --create-namespace --values hub/kubernetes/config.yaml
-# NOT TESTED HERE: these machines have no Kubernetes and no Docker (README says so); the
-# settings mirror hub/jupyterhub_config.py, which is tested on one machine.
+# Zero to JupyterHub (the jupyterhub Helm chart, pinned: 4.4.0) for a class beyond one machine
+# (README, "Beyond one machine: Kubernetes"):
+#   kubectl create namespace workbook
+#   kubectl apply --namespace workbook -f hub/kubernetes/workshop-data.yaml
+#   helm upgrade --install workbook jupyterhub/jupyterhub --version 4.4.0 \
+#     --namespace workbook --values hub/kubernetes/config.yaml
+# CHECKED, NOT RUN: no cluster runs here. tests/test_kubernetes.py validates this file merged
+# over the pinned chart's defaults against its schema (hub/kubernetes/chart-4.4.0/), and
+# checks that the blocks marked "generated" are what hub/kubernetes/generate.py makes from
+# hub/hub_settings.py, the one-machine hub's own source (edit that, then run the generator).
 hub:
   config:
     JupyterHub:
@@ -12,14 +17,19 @@ hub:
     Authenticator:
       allow_all: true                      # one class password; list allowed_users instead
   extraConfig:
-    workbook: |
-      # Kernels on unix sockets (TCP port races at 45 students on one machine), culling.
+    # BEGIN generated (server-args) by hub/kubernetes/generate.py from hub/hub_settings.py: do not edit
+    workbook-server-args: |
+      # The single-user server's arguments: jupyter_server's culling of idle kernels
+      # and servers; kernels on TCP (hub_settings.POD_ARGS: one pod per student has no
+      # port race, and unix sockets on a network home volume can fail).
       c.KubeSpawner.args = [
-          "--KernelManager.transport=ipc",
           "--MappingKernelManager.cull_idle_timeout=1200",
           "--MappingKernelManager.cull_interval=60",
           "--MappingKernelManager.cull_connected=True",
+          "--MappingKernelManager.cull_busy=False",
+          "--ServerApp.shutdown_no_activity_timeout=3600",
       ]
+    # END generated
 
 singleuser:
   image:
@@ -28,6 +38,20 @@ singleuser:
   # The nbgitpuller link to the release's repository (a git host the cluster can reach),
   # landing on notebook 00.
   defaultUrl: "/git-pull?repo=https%3A%2F%2Fgit.example.org%2Fcourse%2Fworkbook&branch=main&targetpath=workbook&urlpath=lab%2Ftree%2Fworkbook%2Fnotebooks%2F00_introduction.ipynb"
+  # The chart's default policy lets a student's pod reach public addresses only: a git host
+  # on the campus network (a private address) would be unreachable for nbgitpuller. This rule
+  # lets the pods reach that one host over HTTPS; put its address here (`getent hosts
+  # git.example.org`), or its subnet. (`egressAllowRules.privateIPs: true` would open every
+  # private address instead: the campus's other machines too.)
+  networkPolicy:
+    enabled: true
+    egress:
+      - to:
+          - ipBlock:
+              cidr: 10.0.0.10/32           # CHANGE-ME: the campus git host's address
+        ports:
+          - port: 443
+            protocol: TCP
   memory:
     guarantee: 400M                        # one server and one kernel: 0.32 GB measured
     limit: 2G                              # all notebooks open with culling: under 0.8 GB
@@ -41,7 +65,7 @@ singleuser:
     extraVolumes:
       - name: workshop-data
         persistentVolumeClaim:
-          claimName: workshop-data         # a ReadOnlyMany claim holding the nine files
+          claimName: workshop-data         # hub/kubernetes/workshop-data.yaml makes it
           readOnly: true
     extraVolumeMounts:
       - name: workshop-data
@@ -50,8 +74,10 @@ singleuser:
   extraEnv:
     WORKSHOP_DATA: /srv/data
 
+# BEGIN generated (cull) by hub/kubernetes/generate.py from hub/hub_settings.py: do not edit
 # Servers idle for an hour are stopped (the hub's idle culler service).
 cull:
   enabled: true
   timeout: 3600
   every: 300
+# END generated
