@@ -16,9 +16,10 @@ RUN apt-get update && apt-get install -y --no-install-recommends git tini \
 # hub's (the single-user server, nbgitpuller: hub/requirements-hub.txt, as on one machine),
 # and the release installed non-editably.
 COPY requirements.txt /tmp/requirements-release.txt
-COPY --from=hub requirements-hub.txt /tmp/requirements-hub.txt
+COPY --from=hub requirements-hub.txt requirements-hub-remove.txt /tmp/
 RUN grep -v '^-e' /tmp/requirements-release.txt > /tmp/requirements.txt \
     && pip install --no-cache-dir -r /tmp/requirements.txt -r /tmp/requirements-hub.txt \
+    && pip uninstall -y -r /tmp/requirements-hub-remove.txt \
     && rm /tmp/requirements*.txt
 COPY . /opt/release
 RUN pip install --no-cache-dir --no-deps /opt/release

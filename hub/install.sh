@@ -28,6 +28,8 @@ if [ ! -x "$ENV/bin/jupyterhub" ]; then
 fi
 grep -v '^-e' "$RELEASE/requirements.txt" > "$ENV/requirements-release.txt"
 "$ENV/bin/python" -m pip install -q -r "$ENV/requirements-release.txt" -r "$HUB/requirements-hub.txt"
+# What only slows every server's start (hub/requirements-hub-remove.txt says why).
+"$ENV/bin/python" -m pip uninstall -q -y -r "$HUB/requirements-hub-remove.txt"
 # JupyterLab shuts a notebook's kernel when its tab closes.
 mkdir -p "$ENV/share/jupyter/lab/settings"
 cp "$HUB/overrides.json" "$ENV/share/jupyter/lab/settings/overrides.json"

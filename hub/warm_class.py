@@ -11,8 +11,9 @@ through JupyterHub's REST API (``POST /hub/api/users/{name}/server``, as the hub
 ``workbook-warm-up`` service, whose token ``jupyterhub_config.py`` keeps in the hub's state
 folder and whose role can start and reach servers and nothing else), waited for until the hub
 says it is ready, and nbgitpuller's pull of the release run on it, as the link does at a
-login (with ``WORKBOOK_HANDOUT=copy`` the spawn itself copied the release). A student who
-then logs in lands on a running server with the workbook in place.
+login (with ``WORKBOOK_HANDOUT=copy`` the spawn itself copied the release), and their copy
+compiled to bytecode, as them. A student who then logs in lands on a running server with the
+workbook in place.
 
 Run it within the hour before class: a server nobody uses stops after an hour
 (``hub_settings.CULL_ARGS``). One line per student that could not be warmed; the exit status
@@ -24,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import pwd
 import subprocess
 import sys
 import time
@@ -128,6 +130,21 @@ class Hub:
         raise WarmError(f"{name}: the pull ended without finishing: {last.strip()[:150]}")
 
 
+def precompile(name):
+    """The student's copy of the package compiled to bytecode, as the student (isolated
+    python: nothing of theirs is imported): their first kernel then compiles nothing."""
+    account = pwd.getpwnam(name)
+    package = Path(account.pw_dir) / COPY / "workshop_lib"
+    completed = subprocess.run([sys.executable, "-I", "-m", "compileall", "-q", str(package)],
+                               user=account.pw_uid, group=account.pw_gid, extra_groups=[],
+                               umask=0o077, cwd="/", env={"PATH": "/usr/bin:/bin"},
+                               capture_output=True, text=True, timeout=300,
+                               stdin=subprocess.DEVNULL)
+    if completed.returncode != 0:
+        lines = (completed.stdout + completed.stderr).strip().splitlines() or ["no output"]
+        raise WarmError(f"{name}: compiling {package} failed: {lines[-1][:150]}")
+
+
 def build_class_cache(data):
     """``python -m workshop_lib class-cache`` by this python (the kernels'), from ``/`` so
     that the installed release is imported, never a checkout in the current folder."""
@@ -163,6 +180,8 @@ def warm(args) -> dict:
         seconds = hub.start(name)
         if repo:
             hub.pull(name, repo)
+        if os.geteuid() == 0:
+            precompile(name)
         return seconds
 
     ready, errors = {}, []

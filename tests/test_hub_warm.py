@@ -1,0 +1,171 @@
+"""Warm before the bell, on a real JupyterHub (issue 25, finding 6; README, "Warm before the
+bell" and "The class cache").
+
+A class of two installed with the README's scripts (tests/hub_support.py): ``install.sh``
+builds the class cache, root's and read-only; ``hub/warm.sh`` starts both servers through the
+hub's REST API and pulls their workbook; a student who then logs in lands on the running
+server (the same process), their kernel runs notebook 01's check without importing
+scipy.signal or scipy.io and keeps nothing of the dataset in their home, and it cannot write
+the class cache nor read the warm-up's token. The servers run with the arguments of
+``hub/hub_settings.py``, the one source Kubernetes shares. A student the hub does not know
+is one line and exit status 1. Skips, saying why, without root, useradd, git or
+configurable-http-proxy.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import pwd
+import shutil
+import subprocess
+import tempfile
+import time
+
+import pytest
+from hub_support import NOTEBOOK_01, ROOT, ClassHub, Student, hub_missing_reason
+
+pytestmark = pytest.mark.slow
+
+_spec = importlib.util.spec_from_file_location("hub_settings", ROOT / "hub" / "hub_settings.py")
+hub_settings = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(hub_settings)
+
+#: Run in the student's kernel after the check: what it imported, what its cache holds, and
+#: whether it could write the class cache.
+PROBE = """
+import sys, pathlib, os
+print("IMPORTED:" + ",".join(m for m in ("scipy.io", "scipy.signal", "h5py", "matio")
+                             if m in sys.modules))
+home_cache = pathlib.Path.home() / ".cache" / "wrist-torque-workbook"
+print("HOME-ENTRIES:" + str(len(list(home_cache.rglob("*.npy"))) if home_cache.is_dir()
+                            else "HOME-ENTRIES:0"))
+shared = pathlib.Path(os.environ["WORKSHOP_DATA"]) / "class-cache"
+outcomes = []
+for attempt in (lambda: open(next(shared.glob("datasets/*.npy")), "ab"),
+                lambda: (shared / "signals" / "planted.npy").write_bytes(b"x"),
+                lambda: (shared.parent / "class-cache.new").mkdir()):
+    try:
+        attempt()
+        outcomes.append("wrote")
+    except PermissionError:
+        outcomes.append("refused")
+print("WRITES:" + ",".join(outcomes))
+"""
+
+
+@pytest.fixture(scope="module")
+def hub_env():
+    """$WORKBOOK_HUB_ENV, else an environment for this module's hub, removed afterwards."""
+    if os.environ.get("WORKBOOK_HUB_ENV"):
+        yield os.environ["WORKBOOK_HUB_ENV"]
+        return
+    folder = tempfile.mkdtemp(prefix="wtb-env-", dir="/tmp")
+    os.chmod(folder, 0o755)
+    try:
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def server_process(uid):
+    """(pid, command line) of the student's single-user server."""
+    import psutil
+    for process in psutil.process_iter(["uids", "cmdline"]):
+        cmdline = process.info["cmdline"] or []
+        if (process.info["uids"] and process.info["uids"].real == uid
+                and any(part.endswith("jupyterhub-singleuser") for part in cmdline)):
+            return process.pid, cmdline
+    return None, []
+
+
+def warm(hub, *args):
+    return subprocess.run([str(ROOT / "hub" / "warm.sh"), *args], env=hub.environ(),
+                          capture_output=True, text=True, timeout=600,
+                          stdin=subprocess.DEVNULL)
+
+
+def test_a_warmed_class_logs_in_to_running_servers(real_data_dir, tmp_path, hub_env):
+    reason = hub_missing_reason()
+    if reason:
+        pytest.skip(reason)
+    hub = ClassHub(2, handout="git", env=hub_env, data=real_data_dir)
+    try:
+        hub.install()
+        cache = hub.class_dir / "data" / "class-cache"
+        entries = sorted(cache.rglob("*.npy"))
+        assert [path.parent.name for path in entries] == ["datasets", "signals"]
+        for path in [cache, *cache.iterdir(), *entries]:
+            status = path.stat()
+            assert status.st_uid == 0, path
+            assert oct(status.st_mode & 0o777) == ("0o755" if path.is_dir() else "0o444"), path
+        # What only slowed every server's start is not in the class's environment.
+        probe = subprocess.run([str(hub.env / "bin" / "python"), "-c",
+                                "import importlib.util as u; print(u.find_spec('rfc3987_syntax'))"],
+                               capture_output=True, text=True, timeout=60)
+        assert probe.stdout.strip() == "None", probe.stdout + probe.stderr
+        hub.start()
+        token = hub.class_dir / "state" / hub_settings.WARM_TOKEN_NAME
+        assert oct(token.stat().st_mode & 0o777) == "0o600" and token.stat().st_uid == 0
+
+        names = tmp_path / "students.txt"
+        names.write_text("\n".join(hub.names) + "\n", encoding="utf-8")
+        started = time.monotonic()
+        completed = warm(hub, "--students", str(names), "--hub-url", hub.url)
+        assert completed.returncode == 0, completed.stderr
+        assert "warm: 2 of 2 students ready in" in completed.stdout, completed.stdout
+        assert "workbook pulled" in completed.stdout
+        warmed_in = time.monotonic() - started
+
+        uids = hub.uids()
+        pids = {}
+        for name in hub.names:
+            pid, cmdline = server_process(uids[name])
+            assert pid, f"{name}: no server running after the warm-up"
+            # The one source's arguments, on the real server's command line.
+            assert set(hub_settings.ONE_MACHINE_ARGS) <= set(cmdline), cmdline
+            pids[name] = pid
+            copy = hub.home(name) / "workbook"
+            assert (copy / "workshop_lib" / "exercises.py").is_file()
+            assert copy.stat().st_uid == uids[name]
+
+        student = Student(hub, hub.names[0])
+        login_started = time.monotonic()
+        student.login(timeout=120)
+        login_s = time.monotonic() - login_started
+        assert server_process(uids[student.name])[0] == pids[student.name]   # not respawned
+        kernel = student.open_notebook(NOTEBOOK_01, timeout=180)
+        text = ""
+        for code in student.cells(NOTEBOOK_01):
+            status, text, error = kernel.execute(code, timeout=180)
+            assert status == "ok", error
+            if code.startswith("check("):
+                break
+        assert "not implemented" in text, text[-300:]
+        status, text, error = kernel.execute(PROBE, timeout=60)
+        assert status == "ok", error
+        lines = dict(line.split(":", 1) for line in text.splitlines() if ":" in line)
+        assert lines["IMPORTED"] == "", lines
+        assert lines["HOME-ENTRIES"] == "0", lines
+        assert lines["WRITES"] == "refused,refused,refused", lines
+        # The student cannot read the warm-up's token either.
+        account = pwd.getpwnam(student.name)
+        peek = subprocess.run(["/usr/bin/cat", str(token)], user=account.pw_uid,
+                              group=account.pw_gid, extra_groups=[], capture_output=True,
+                              text=True, timeout=30, cwd="/")
+        assert peek.returncode != 0 and peek.stdout == ""
+        student.close_notebook(NOTEBOOK_01)
+
+        # A name the hub does not know: one line, exit status 1, the others still warmed.
+        names.write_text(f"{hub.names[1]}\nnobody{hub.tag}\n", encoding="utf-8")
+        completed = warm(hub, "--students", str(names), "--hub-url", hub.url,
+                         "--no-class-cache")
+        assert completed.returncode == 1
+        errors = completed.stderr.strip().splitlines()
+        assert errors == [f"error: nobody{hub.tag}: not a user of the hub (in students.txt, "
+                          f"but the hub started before it was added: restart the hub)"]
+        assert "warm: 1 of 2 students ready" in completed.stdout
+        print(f"warm-up of 2: {warmed_in:.1f} s; a warm login: {login_s:.1f} s")
+    finally:
+        problems = hub.close()
+    assert not problems, problems
