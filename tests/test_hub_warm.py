@@ -38,8 +38,7 @@ import sys, pathlib, os
 print("IMPORTED:" + ",".join(m for m in ("scipy.io", "scipy.signal", "h5py", "matio")
                              if m in sys.modules))
 home_cache = pathlib.Path.home() / ".cache" / "wrist-torque-workbook"
-print("HOME-ENTRIES:" + str(len(list(home_cache.rglob("*.npy"))) if home_cache.is_dir()
-                            else "HOME-ENTRIES:0"))
+print(f"HOME-ENTRIES:{len(list(home_cache.rglob('*.npy')))}")
 shared = pathlib.Path(os.environ["WORKSHOP_DATA"]) / "class-cache"
 outcomes = []
 for attempt in (lambda: open(next(shared.glob("datasets/*.npy")), "ab"),

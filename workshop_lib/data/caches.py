@@ -74,7 +74,7 @@ def unchangeable_by_others(status: os.stat_result, path) -> bool:
         return True
     try:
         return bool(os.statvfs(path).f_flag & os.ST_RDONLY)
-    except OSError:
+    except (OSError, AttributeError):     # no statvfs (the browser's Pyodide): not read-only
         return False
 
 
