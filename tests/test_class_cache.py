@@ -252,13 +252,18 @@ def test_the_command_builds_and_says_where(class_data):
     assert (class_data / "class-cache" / "signals").is_dir()
 
 
-@pytest.mark.parametrize("problem", ["missing", "writable by others", "not a dataset"])
+@pytest.mark.parametrize("problem", ["missing", "writable by others", "another user's",
+                                     "not a dataset"])
 def test_the_command_refuses_in_one_line(class_data, tmp_path, problem):
     folder = class_data
     if problem == "missing":
         folder = tmp_path / "nowhere"
     elif problem == "writable by others":
         class_data.chmod(0o777)
+    elif problem == "another user's":
+        if os.geteuid() != 0:
+            pytest.skip("needs root to give the folder to another user")
+        os.chown(class_data, NOBODY, NOBODY)
     else:
         folder = tmp_path / "empty"
         folder.mkdir(mode=0o755)
@@ -268,6 +273,8 @@ def test_the_command_refuses_in_one_line(class_data, tmp_path, problem):
     assert len(lines) == 1 and lines[0].startswith(f"error: {folder}"), completed.stderr
     if problem == "writable by others":
         assert f"chmod go-w {folder}" in lines[0]
+    if problem == "another user's":
+        assert f"belongs to uid {NOBODY}" in lines[0] and f"chown root {folder}" in lines[0]
     assert not (folder / "class-cache").exists()
 
 

@@ -54,9 +54,13 @@ def build_class_cache(data_folder) -> Path:
     if not folder.is_dir():
         raise WorkshopError(f"{folder}: --data is not a folder")
     status = folder.stat()
-    if status.st_mode & 0o022 or status.st_uid not in (0, os.getuid()):
+    if status.st_mode & 0o022:
         raise WorkshopError(f"{folder}: others can write this data folder, so no kernel would "
                             f"trust a cache in it (run: chmod go-w {folder})")
+    if status.st_uid not in (0, os.getuid()):
+        raise WorkshopError(f"{folder}: this data folder belongs to uid {status.st_uid}, so no "
+                            f"other user's kernel would trust a cache in it (run: chown root "
+                            f"{folder})")
     dataset = load_dataset(folder, cache=False)     # parsed here, never from any cache
     key = dataset_key(folder)
     if key is None:
