@@ -22,16 +22,13 @@ DEFAULT_PORT = 10_181
 ACCESS_SCOPE = f"access:services!service={SERVICE_NAME}"
 
 
-def _configured(section, name, default):
-    """The value set in the config ``section`` (``c.JupyterHub``...), else ``default``."""
-    return section[name] if name in section else default
-
-
 def configure_class_view(c, admins, state_dir: Path, port: int | None = None) -> str:
     """Add the live class view to the config ``c``; returns the service's URL."""
     port = port or int(os.environ.get("WORKBOOK_CLASS_VIEW_PORT", DEFAULT_PORT))
     url = f"http://127.0.0.1:{port}"
-    c.JupyterHub.services = list(_configured(c.JupyterHub, "services", [])) + [{
+    # append and update, never assignment: the warm-up service and role of hub_settings.py
+    # (and any other part of the config) stay.
+    c.JupyterHub.services.append({
         "name": SERVICE_NAME,
         "url": url,
         "command": [sys.executable, str(Path(__file__).with_name("class_view.py"))],
@@ -39,24 +36,18 @@ def configure_class_view(c, admins, state_dir: Path, port: int | None = None) ->
         "oauth_client_allowed_scopes": [READ_SCOPE],
         "oauth_no_confirm": True,
         "display": True,
-    }]
+    })
     c.JupyterHub.custom_scopes = {READ_SCOPE: {
         "description": "see every student's checks live (the class view)"}}
-    roles = [role for role in _configured(c.JupyterHub, "load_roles", [])
-             if role.get("name") not in ("user", "class-view-instructors")]
-    roles += [
-        # Every user may reach the service (to post their own checks; the page needs more).
-        {"name": "user", "scopes": ["self", ACCESS_SCOPE]},
-        {"name": "class-view-instructors", "scopes": [READ_SCOPE, ACCESS_SCOPE],
-         "users": sorted(admins)},
-    ]
-    c.JupyterHub.load_roles = roles
+    # Every user may reach the service (to post their own checks; the page needs more).
+    c.JupyterHub.load_roles.append({"name": "user", "scopes": ["self", ACCESS_SCOPE]})
+    c.JupyterHub.load_roles.append({"name": "class-view-instructors",
+                                    "scopes": [READ_SCOPE, ACCESS_SCOPE],
+                                    "users": sorted(admins)})
     # The server's token ($JUPYTERHUB_API_TOKEN, which the kernel inherits) gets the access
     # scope beside the server role's own, so a check can post with it.
     c.Spawner.server_token_scopes = ["users:activity!user", "access:servers!server",
                                      ACCESS_SCOPE]
     records_url = f"{url}/services/{SERVICE_NAME}/api/records"
-    environment = dict(_configured(c.Spawner, "environment", {}))
-    environment["WORKSHOP_CLASS_VIEW_URL"] = records_url
-    c.Spawner.environment = environment
+    c.Spawner.environment.update({"WORKSHOP_CLASS_VIEW_URL": records_url})
     return url

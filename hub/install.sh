@@ -28,6 +28,8 @@ if [ ! -x "$ENV/bin/jupyterhub" ]; then
 fi
 grep -v '^-e' "$RELEASE/requirements.txt" > "$ENV/requirements-release.txt"
 "$ENV/bin/python" -m pip install -q -r "$ENV/requirements-release.txt" -r "$HUB/requirements-hub.txt"
+# What only slows every server's start (hub/requirements-hub-remove.txt says why).
+"$ENV/bin/python" -m pip uninstall -q -y -r "$HUB/requirements-hub-remove.txt"
 # JupyterLab shuts a notebook's kernel when its tab closes.
 mkdir -p "$ENV/share/jupyter/lab/settings"
 cp "$HUB/overrides.json" "$ENV/share/jupyter/lab/settings/overrides.json"
@@ -41,8 +43,8 @@ chmod 755 "$CLASS"
 chmod 700 "$CLASS/state"
 cp "$DATA"/*.mat "$CLASS/data/"
 chown -R root:root "$CLASS/data"
-chmod 755 "$CLASS/data" && chmod 444 "$CLASS/data"/*
-cp "$HUB/jupyterhub_config.py" "$CLASS/jupyterhub_config.py"
+chmod 755 "$CLASS/data" && chmod 444 "$CLASS/data"/*.mat
+cp "$HUB/jupyterhub_config.py" "$HUB/hub_settings.py" "$HUB/overrides.json" "$CLASS/"
 # The live class view, a service the hub runs (hub/class_view.py).
 cp "$HUB/class_view.py" "$HUB/class_view.html" "$HUB/class_view_config.py" "$CLASS/"
 touch "$CLASS/students.txt"
