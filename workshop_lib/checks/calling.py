@@ -68,7 +68,7 @@ def call_student(name, function, args):
     try:
         with quiet_numerics():
             value = np.array(raw, dtype=np.float64)
-    except (TypeError, ValueError):
+    except Exception:  # noqa: BLE001  (10**399's OverflowError, MemoryError...: the student's value)
         return Call(kind="error", problem=f"returned a {type(raw).__name__}, expected numbers",
                     hint="return a NumPy array (or a float) of numbers", modified=modified)
     return Call(value=value, modified=modified)

@@ -14,6 +14,13 @@ number formats, no times or dates), so the same submissions give the same bytes.
   hidden checks only pass/fail and points.
 - ``logs/<student>.log``: for the instructor only: the first 64 kB the submission printed
   (it may hold hidden inputs the submission printed, so never hand it out).
+
+Every string a student controls reaches these files only through :mod:`.escaping`: a
+Markdown line is one line without control characters or backticks, a CSV cell that starts
+like a formula is prefixed with ``'``, a log keeps its lines but no other control
+character. Every file is written mode 0600 and every folder 0700 (the feedback and logs are
+the instructor's to hand out). One student's feedback that cannot be written costs that
+file only: the gradebook is always written.
 """
 
 from __future__ import annotations
@@ -22,17 +29,22 @@ import csv
 import io
 import os
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 
 from ..model.functions import EXERCISE_NAMES, EXERCISE_SECTIONS
-from .statuses import STATUS_TEXT
+from .escaping import csv_cell, log_text, markdown_text
+from .statuses import STATUS_TEXT, Status
 
 GRADEBOOK_NAME = "gradebook.csv"
 CHECKS_NAME = "checks.csv"
 FEEDBACK_DIR = "feedback"
 LOGS_DIR = "logs"
-
+#: Most characters of a submission's log (it keeps the first 64 kB printed).
+LOG_CHARS = 64 * 1024
+FILE_MODE = 0o600
+FOLDER_MODE = 0o700
 
 
 def format_points(value):
@@ -50,9 +62,10 @@ def gradebook_text(columns, grades, max_total, sandbox="not sandboxed"):
     for grade in grades:
         total = grade.total
         percent = 100.0 * total / max_total if max_total else 0.0
-        writer.writerow([grade.student]
+        writer.writerow([csv_cell(grade.student)]
                         + [format_points(grade.items[c.check_id].points_earned) for c in columns]
-                        + [format_points(total), f"{percent:.1f}", grade.status, sandbox])
+                        + [format_points(total), f"{percent:.1f}", csv_cell(grade.status),
+                           csv_cell(sandbox)])
     return buffer.getvalue()
 
 
@@ -62,22 +75,23 @@ def checks_text(columns):
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(["check", "function", "kind", "points", "description"])
     for c in columns:
-        writer.writerow([c.check_id, c.function, "visible" if c.visible else "hidden",
-                         format_points(c.points), c.label or c.check_id.rsplit(".", 1)[-1]
-                         .replace("_", " ")])
+        writer.writerow([csv_cell(c.check_id), csv_cell(c.function),
+                         "visible" if c.visible else "hidden", format_points(c.points),
+                         csv_cell(c.label or c.check_id.rsplit(".", 1)[-1].replace("_", " "))])
     return buffer.getvalue()
 
 
 def feedback_text(grade, columns, max_total):
     """Markdown feedback for one student: never a hidden input or expected value."""
-    lines = [f"# Feedback for {grade.student}", ""]
+    lines = [f"# Feedback for {markdown_text(grade.student)}", ""]
+    status = Status(grade.status)
     lines.append(f"**{format_points(grade.total)} / {format_points(max_total)} points** "
                  f"({100.0 * grade.total / max_total if max_total else 0:.1f} %). "
-                 f"Status: `{grade.status}`: {STATUS_TEXT.get(grade.status, grade.status)}.")
+                 f"Status: `{status}`: {STATUS_TEXT[status]}.")
     if grade.source_path:
-        lines.append(f"Graded file: `{grade.source_path}`.")
+        lines.append(f"Graded file: `{markdown_text(grade.source_path)}`.")
     for note in grade.notes:
-        lines.append(f"- {note}")
+        lines.append(f"- {_one_line(note)}")
     for name in EXERCISE_NAMES:
         mine = [c for c in columns if c.function == name]
         earned = sum(grade.items[c.check_id].points_earned for c in mine)
@@ -108,7 +122,30 @@ def feedback_text(grade, columns, max_total):
 
 
 def _one_line(text):
-    return " ".join(str(text).split())
+    """A grader's message (whose student parts crossed the boundary neutralised) as one
+    Markdown line: its own code spans kept."""
+    return markdown_text(" ".join(str(text).split()), backticks=False)
+
+
+def _write_file(path, data):
+    """Create ``path`` (mode 0600, never through a link, never over a file)."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, FILE_MODE)
+    with os.fdopen(fd, "wb") as handle:
+        handle.write(data)
+
+
+def _write_student_files(grade, columns, max_total, feedback, logs):
+    """The feedback and log of one student; an error costs only these (one line on stderr)."""
+    try:
+        _write_file(feedback / f"{grade.student}.md",
+                    feedback_text(grade, columns, max_total).encode("utf-8"))
+        if grade.log:
+            _write_file(logs / f"{grade.student}.log",
+                        log_text(grade.log, LOG_CHARS).encode("utf-8"))
+    except (OSError, ValueError) as error:
+        print(f"grade: the feedback of {markdown_text(grade.student)!r} was not written "
+              f"({type(error).__name__}: {markdown_text(error, 200)}); its gradebook row "
+              f"is written", file=sys.stderr)
 
 
 def _replace_folder(staged, target):
@@ -132,21 +169,21 @@ def write_outputs(out_dir, columns, grades, max_total, sandbox="not sandboxed"):
     Returns the gradebook's path.
     """
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    if not out_dir.exists():
+        out_dir.mkdir(parents=True, mode=FOLDER_MODE)
+        os.chmod(out_dir, FOLDER_MODE)               # whatever the umask
     staging = Path(tempfile.mkdtemp(dir=out_dir, prefix=".grading-"))
     try:
         feedback = staging / FEEDBACK_DIR
         logs = staging / LOGS_DIR
-        feedback.mkdir()
-        logs.mkdir()
+        for folder in (feedback, logs):
+            folder.mkdir(mode=FOLDER_MODE)
+            os.chmod(folder, FOLDER_MODE)
         for grade in grades:
-            (feedback / f"{grade.student}.md").write_text(
-                feedback_text(grade, columns, max_total), encoding="utf-8")
-            if grade.log:
-                (logs / f"{grade.student}.log").write_bytes(grade.log)
-        (staging / CHECKS_NAME).write_text(checks_text(columns), encoding="utf-8")
-        (staging / GRADEBOOK_NAME).write_text(
-            gradebook_text(columns, grades, max_total, sandbox), encoding="utf-8")
+            _write_student_files(grade, columns, max_total, feedback, logs)
+        _write_file(staging / CHECKS_NAME, checks_text(columns).encode("utf-8"))
+        _write_file(staging / GRADEBOOK_NAME,
+                    gradebook_text(columns, grades, max_total, sandbox).encode("utf-8"))
         _replace_folder(feedback, out_dir / FEEDBACK_DIR)
         _replace_folder(logs, out_dir / LOGS_DIR)
         os.replace(staging / CHECKS_NAME, out_dir / CHECKS_NAME)

@@ -47,10 +47,6 @@ from .site import SandboxSite, SandboxUnavailable
 from .statuses import worst
 from .submissions import locate_source
 
-#: Why a submission entry is not graded, for its note.
-NOT_GRADED = {"symlink": "the submission is a symbolic link: not graded (hand in a folder or "
-                         "a .zip)",
-              "dot-named": "the submission's name starts with a dot: not graded (rename it)"}
 #: Defaults a normal submission never comes near (it needs ~0.3 s and ~150 MB).
 DEFAULT_TIMEOUT_S = 60.0
 DEFAULT_MEMORY_MB = 2048
@@ -170,33 +166,21 @@ class ClassGrader:
         """Grade one Submission; never raises for anything the submission does."""
         started = time.monotonic()
         if submission.not_graded:
-            note = NOT_GRADED[submission.not_graded]
-            grade = SubmissionGrade(submission.student, f"not-graded: {submission.not_graded}",
+            note = submission.note
+            grade = SubmissionGrade(submission.student, submission.not_graded,
                                     self._zero(note), [note])
         else:
-            located = locate_source(submission)
-            if located.source is None:
-                grade = SubmissionGrade(submission.student, "missing-file",
-                                        self._zero(located.problem), [located.problem])
+            located = locate_source(submission)      # read and compiled in a limited child
+            if located.status is not None:
+                grade = SubmissionGrade(submission.student, located.status,
+                                        self._zero(located.problem), [located.problem],
+                                        located.where)
             else:
                 grade = self._grade_source(submission.student, located)
         grade.elapsed_s = time.monotonic() - started
         return grade
 
     def _grade_source(self, student, located):
-        try:
-            compile(located.source, located.where or "exercises.py", "exec", dont_inherit=True)
-        except Exception as error:                      # noqa: BLE001
-            # SyntaxError and ValueError (null bytes) say where; a hostile file can also
-            # make the compiler raise RecursionError or MemoryError: same status.
-            if isinstance(error, (SyntaxError, ValueError)):
-                line = getattr(error, "lineno", None)
-                why = f"{getattr(error, 'msg', error)}" + (f" (line {line})" if line else "")
-            else:
-                why = f"too deeply nested or too large for Python ({type(error).__name__})"
-            note = f"{located.where} does not parse: {why}"
-            return SubmissionGrade(student, "syntax-error", self._zero(note), [note],
-                                   located.where)
         visible = SubmissionProcess(self.site, located.source, self.memory_mb)
         hidden = SubmissionProcess(self.site, located.source, self.memory_mb,
                                    confidential=True)

@@ -7,7 +7,10 @@ import builtins
 
 import numpy as np
 
-_EXCEPTION_TYPES = {}
+from .statuses import Status
+from .untrusted import NotANumber
+
+_EXCEPTION_TYPES: dict[str, type] = {}
 
 
 def student_exception(type_name, message):
@@ -44,10 +47,19 @@ class SubmittedFunction:
         self.__code__ = compile("pass", process.source_label, "exec")
 
     def __call__(self, *args, **kwargs):
-        return self._process.call(self.__name__, args, kwargs)
+        return self._noted(self._process.call(self.__name__, args, kwargs))
 
     def integrate_euler(self, emg, dt, initial):
-        return self._process.euler(self.__name__, emg, dt, initial)
+        return self._noted(self._process.euler(self.__name__, emg, dt, initial))
+
+    def _noted(self, value):
+        """``value``; a reply that is not numbers also marks the row ``invalid-result``."""
+        if isinstance(value, NotANumber):
+            note = f"{self.__name__} returned a {value.description}, not usable as numbers"
+            if note not in self._process.notes:
+                self._process.notes.append(note)
+            self._process.events.append(Status.INVALID_RESULT)
+        return value
 
     def __repr__(self):
         return f"<sandboxed {self.__name__}>"

@@ -1,6 +1,9 @@
 """The strict schema of every message a submission's process sends the grader.
 
-No ProtocolError message quotes the child's bytes (it may reach a note in the feedback).
+No ProtocolError message quotes the child's bytes (it may reach a note in the feedback);
+every text the child sends (error messages, type names, refusals) is kept only as
+:func:`.untrusted.child_text` makes it, and every int as :func:`.untrusted.reply_number`
+makes it (a float, or the student's ``invalid-result``).
 
 The child is the student's code: it may write anything to its pipes. :func:`read_reply`
 reads one framed message and :func:`validate_reply` checks it completely (exact keys, types,
@@ -36,6 +39,7 @@ import numpy as np
 # A returned object that is not numbers (e.g. a str) stands in as the runner's own
 # UnusableResult on both sides of the pipe: never a pass.
 from .runner import UnusableResult, split_payloads
+from .untrusted import child_text, reply_number
 
 #: Largest JSON header accepted from a child (bytes).
 MAX_HEADER_BYTES = 64 * 1024
@@ -106,7 +110,8 @@ def validate_error(error):
         raise ProtocolError("error message is not a string of at most 2000 characters")
     if lineno is not None and not (type(lineno) is int and 1 <= lineno <= 1_000_000):
         raise ProtocolError("error line number is not a positive integer")
-    return type_name, message, lineno
+    # The message reaches notes and feedback: it crosses here, neutralised once.
+    return type_name, child_text(message), lineno
 
 
 def decode_value(description, payloads, used):
@@ -131,12 +136,12 @@ def decode_value(description, payloads, used):
         _keys(description, ("t", "v"), what="value")
         if not isinstance(description["v"], str) or not _INTEGER.match(description["v"]):
             raise ProtocolError("int value is not a decimal string of at most 400 digits")
-        return int(description["v"])
+        return reply_number(int(description["v"]))
     if kind == "other":
         _keys(description, ("t", "type"), what="value")
         if not isinstance(description["type"], str) or len(description["type"]) > 200:
             raise ProtocolError("type name is not a short string")
-        return UnusableResult(description["type"][:80])
+        return UnusableResult(child_text(description["type"], 80))
     if kind == "array":
         _keys(description, ("t", "dtype", "shape", "p", "scalar"), what="array")
         dtype_text, shape, index = description["dtype"], description["shape"], description["p"]
@@ -192,7 +197,7 @@ def validate_call_reply(header, payloads, arg_count):
             raise ProtocolError("error reply carries payloads")
         return "error", validate_error(header["error"])
     _keys(header, ("ok", "result", "mutated", "payload_sizes"))
-    used = set()
+    used: set[int] = set()
     result = decode_value(header["result"], payloads, used)
     mutated_in = header["mutated"]
     if not isinstance(mutated_in, dict) or len(mutated_in) > arg_count:
@@ -226,4 +231,4 @@ def parse_refusals(data):
     for line in lines:
         if not line or len(line) > 300 or not line.isprintable():
             raise ProtocolError("the refusal report is not short lines of printable text")
-    return lines
+    return [child_text(line, 300) for line in lines]

@@ -1,29 +1,28 @@
 """Find the students' submissions and the exercises.py inside each.
 
 A SUBMISSIONS folder holds one entry per student: a folder or a ``.zip`` (the student's name
-is the entry's name without ``.zip``). The ``exercises.py`` may be anywhere inside (a whole
-copy of the workbook is fine): the one that defines the four exercise functions is graded.
-Files are only read, never executed here, never modified.
+is the entry's name without ``.zip``, in any case). The ``exercises.py`` may be anywhere
+inside (a whole copy of the workbook is fine): the one that defines the most exercise
+functions is graded. Files are only read, never executed here, never modified.
 
-Nothing a student hands in is trusted: an entry that is a symbolic link (it could point at
-solutions/) or whose name starts with a dot is not graded but gets a row saying why; inside a
-submission, links and oversized files are skipped; a zip is read entry by entry with limits
-(entries, bytes per entry and in all, path depth; zips inside zips are never opened), and
-only the best candidate so far is kept in memory; a source that makes the parser fail in any
-way (RecursionError, MemoryError, ...) counts as not parsing.
+Nothing a student hands in is trusted, and one bad entry is one bad row: an entry that is a
+symbolic link (it could point at solutions/), a pipe or a device, whose name starts with a
+dot or is not UTF-8, or whose name another entry also gives (``alice/`` beside
+``alice.Zip``) is not graded but gets a row saying why; every other student is graded.
+The names cross the trust boundary in :func:`.untrusted.list_entries` (printable, escaped);
+the submission's bytes are read, and its source compiled, only by the limited child of
+:func:`.untrusted.inspect_submission`, with the limits below.
 """
 
 from __future__ import annotations
 
-import ast
-import os
-import zipfile
-import zlib
 from dataclasses import dataclass
-from pathlib import Path, PurePosixPath
+from pathlib import Path
 
-from ..model.functions import EXERCISE_NAMES
+from .escaping import name_text
 from .hidden import GradingError
+from .statuses import Status
+from .untrusted import Inspection, inspect_submission, list_entries
 
 #: The file graded in each submission.
 SOURCE_NAME = "exercises.py"
@@ -32,171 +31,120 @@ MAX_SOURCE_BYTES = 2 * 1024 * 1024
 #: Folders never searched (and, at the top of SUBMISSIONS, tools' folders that are no one's).
 SKIPPED_FOLDERS = {"__MACOSX", ".ipynb_checkpoints", "__pycache__", ".git", ".venv", "venv",
                    "node_modules"}
-#: Limits of one zip: entries listed, exercises.py candidates read, bytes read in all,
-#: folders deep.
+#: Limits of one zip: entries listed, size of its central directory (bytes, checked in its
+#: End of Central Directory record before it is read), exercises.py candidates read, bytes
+#: read in all, folders deep.
 MAX_ZIP_ENTRIES = 10_000
+MAX_DIRECTORY_BYTES = 4 * 1024 * 1024
 MAX_CANDIDATES = 50
 MAX_READ_BYTES = 32 * 1024 * 1024
 MAX_DEPTH = 32
 #: Limit of one submission folder: files and folders looked at.
 MAX_WALKED = 100_000
+#: The limits the inspection child applies (see :mod:`.inspector`).
+LIMITS = {"source_name": SOURCE_NAME, "max_source": MAX_SOURCE_BYTES,
+          "max_candidates": MAX_CANDIDATES, "max_read": MAX_READ_BYTES,
+          "max_depth": MAX_DEPTH, "max_walked": MAX_WALKED,
+          "max_zip_entries": MAX_ZIP_ENTRIES, "max_directory_bytes": MAX_DIRECTORY_BYTES,
+          "skipped": sorted(SKIPPED_FOLDERS)}
+#: Why an entry is not graded, for its note.
+NOT_GRADED_NOTES = {
+    Status.NOT_GRADED_SYMLINK: "the submission is a symbolic link: not graded (hand in a "
+                               "folder or a .zip)",
+    Status.NOT_GRADED_DOT_NAMED: "the submission's name starts with a dot: not graded "
+                                 "(rename it)",
+    Status.NOT_GRADED_NAME_NOT_UTF8: "the submission's name is not UTF-8 (shown with "
+                                     "backslash escapes): not graded (rename it)",
+    Status.NOT_GRADED_SPECIAL_FILE: "the submission is not a folder or a regular .zip "
+                                    "file: not graded",
+}
 
 
 @dataclass(frozen=True)
 class Submission:
     """One student's entry in the SUBMISSIONS folder.
 
-    ``not_graded`` is why it is not graded ('symlink', 'dot-named'), or '' to grade it.
+    ``student`` is the printable name the outputs use; ``not_graded`` is the status of an
+    entry that is not graded (``not-graded: ...``), or None to grade it, and ``note`` why.
     """
 
     student: str
     path: Path
-    not_graded: str = ""
+    not_graded: Status | None = None
+    note: str = ""
 
 
-@dataclass(frozen=True)
-class LocatedSource:
-    """The exercises.py chosen in a submission (``source`` None when there is none)."""
+#: What :func:`locate_source` returns (the source, where it is, or why nothing runs).
+LocatedSource = Inspection
 
-    source: bytes | None
-    where: str                    # path inside the submission, for the feedback
-    problem: str = ""             # why nothing was found
+
+def _student_of(entry):
+    """(student name, Submission status or None) of one entry; student None: not one's."""
+    name = entry.name
+    is_zip = entry.kind in ("file", "special") and name.lower().endswith(".zip")
+    if entry.kind == "file" and not is_zip:
+        return None, None                      # a loose file (notes.txt): not a submission
+    if entry.kind == "folder" and name in SKIPPED_FOLDERS:
+        return None, None                      # a tool's folder (.git, __MACOSX): no one's
+    student = name[: -len(".zip")] if is_zip else name
+    if entry.kind == "symlink":
+        return student, Status.NOT_GRADED_SYMLINK
+    if entry.kind == "special":
+        return student, Status.NOT_GRADED_SPECIAL_FILE
+    if not entry.utf8:
+        return student, Status.NOT_GRADED_NAME_NOT_UTF8
+    if name.startswith("."):
+        return student, Status.NOT_GRADED_DOT_NAMED
+    return student, None
 
 
 def find_submissions(folder):
-    """Every submission in ``folder``, sorted by student name.
+    """Every submission in ``folder``, sorted by student name; one per student name.
 
     Raises
     ------
     GradingError
-        The folder is missing, empty, or two entries give the same student name.
+        The folder is missing, cannot be listed, or holds no submission.
     """
     folder = Path(folder)
     if not folder.is_dir():
         raise GradingError(f"{folder}: submissions folder not found (expected a folder with "
                            f"one folder or .zip per student)")
-    found = {}
-    for entry in sorted(folder.iterdir()):
-        not_graded = ""
-        if entry.is_symlink():
-            not_graded = "symlink"
-        elif entry.name in SKIPPED_FOLDERS:
-            continue                          # a tool's folder (.git, __MACOSX, ...): no one's
-        elif entry.name.startswith(".") and (entry.is_dir() or entry.suffix.lower() == ".zip"):
-            not_graded = "dot-named"
-        if entry.is_dir() or entry.suffix.lower() != ".zip":
-            if not entry.is_dir() and not not_graded:
-                continue                      # a loose file (notes.txt): not a submission
-            student = entry.name
-        else:
-            student = entry.name[: -len(".zip")]
-        if student in found:
-            raise GradingError(f"{folder}: two submissions for student {student!r}: "
-                               f"{found[student].path.name} and {entry.name}")
-        found[student] = Submission(student, entry, not_graded)
+    try:
+        entries = list_entries(folder)
+    except OSError as error:
+        raise GradingError(f"{folder}: cannot list the submissions folder "
+                           f"({error.strerror})") from None
+    found: dict[str, list] = {}
+    for entry in entries:
+        student, status = _student_of(entry)
+        if student is not None:
+            found.setdefault(student, []).append((entry, status))
     if not found:
         raise GradingError(f"{folder}: no submissions (expected one folder or .zip per "
                            f"student)")
-    return [found[name] for name in sorted(found)]
-
-
-def defined_exercises(source):
-    """How many of the four exercise functions a source defines at module level (no run).
-
-    Returns -1 when the source does not parse, for whatever reason (a hostile file can make
-    the parser raise RecursionError or MemoryError as well as SyntaxError).
-    """
-    try:
-        tree = ast.parse(source)
-    except Exception:                                  # noqa: BLE001
-        return -1
-    names = set()
-    for node in tree.body:
-        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-            names.add(node.name)
-        elif isinstance(node, ast.Assign):
-            names.update(t.id for t in node.targets if isinstance(t, ast.Name))
-    return len(names & set(EXERCISE_NAMES))
-
-
-def _folder_candidates(root):
-    walked = 0
-    for current, folders, files in os.walk(root, followlinks=False):
-        walked += len(folders) + len(files)
-        if walked > MAX_WALKED:
-            return
-        folders[:] = sorted(f for f in folders if f not in SKIPPED_FOLDERS)
-        if SOURCE_NAME in files:
-            path = Path(current) / SOURCE_NAME
-            if path.is_symlink() or not path.is_file():
-                continue
-            if path.stat().st_size > MAX_SOURCE_BYTES:
-                continue
-            yield path.relative_to(root).as_posix(), path.read_bytes
-
-
-def _zip_candidates(archive, budget):
-    """(name, read) of each exercises.py in ``archive``, within the zip limits.
-
-    ``read()`` streams the entry and stops past MAX_SOURCE_BYTES whatever its header says
-    (a zip's sizes are the student's word); ``budget`` counts bytes read in all.
-    """
-    listed = 0
-    for info in archive.infolist():
-        listed += 1
-        if listed > MAX_ZIP_ENTRIES:
-            return
-        name = PurePosixPath(info.filename)
-        if (info.is_dir() or name.name != SOURCE_NAME or info.file_size > MAX_SOURCE_BYTES
-                or len(name.parts) > MAX_DEPTH or set(name.parts) & SKIPPED_FOLDERS):
-            continue
-        # A symlink stored in a zip has the S_IFLNK bits in the high external attributes.
-        if (info.external_attr >> 16) & 0o170000 == 0o120000:
-            continue
-
-        def read(info=info):
-            with archive.open(info) as handle:
-                data = handle.read(MAX_SOURCE_BYTES + 1)
-            budget[0] += len(data)
-            return None if len(data) > MAX_SOURCE_BYTES else data
-        yield info.filename, read
-        if budget[0] > MAX_READ_BYTES:
-            return
-
-
-def _choose(candidates):
-    """The candidate defining the most exercise functions; ties: shallowest, then name.
-
-    Reads one candidate at a time and keeps only the best so far.
-    """
-    best = None
-    for count, (where, read) in enumerate(candidates):
-        if count >= MAX_CANDIDATES:
-            break
-        source = read()
-        if source is None:
-            continue
-        key = (-defined_exercises(source), where.count("/"), where)
-        if best is None or key < best[0]:
-            best = (key, where, source)
-    if best is None:
-        return None
-    return LocatedSource(best[2], best[1])
+    submissions = []
+    for student in sorted(found):
+        (entry, status), *others = found[student]
+        if others:
+            names = " and ".join(e.name + ("/" if e.kind == "folder" else "")
+                                 for e, _ in found[student])
+            submissions.append(Submission(
+                student, entry.path, Status.NOT_GRADED_DUPLICATE,
+                f"two submissions give the student name {student!r} ({names}): neither "
+                f"was graded (keep one and grade again)"))
+        elif status is not None:
+            submissions.append(Submission(student, entry.path, status,
+                                          NOT_GRADED_NOTES[status]))
+        else:
+            submissions.append(Submission(student, entry.path))
+    return submissions
 
 
 def locate_source(submission):
-    """The exercises.py to grade in ``submission`` (a LocatedSource)."""
-    path = submission.path
-    if path.is_dir():
-        chosen = _choose(_folder_candidates(path))
-    else:
-        try:
-            with zipfile.ZipFile(path) as archive:
-                chosen = _choose(_zip_candidates(archive, [0]))
-        except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, RuntimeError,
-                NotImplementedError, ValueError, EOFError, zlib.error) as error:
-            return LocatedSource(None, path.name, f"{path.name} is not a readable zip "
-                                                  f"archive ({error})")
-    if chosen is None:
-        return LocatedSource(None, "", f"no {SOURCE_NAME} found in the submission")
-    return chosen
+    """The exercises.py to grade in ``submission`` and its syntax check (an Inspection),
+    read by the limited inspection child."""
+    kind = "folder" if submission.path.is_dir() and not submission.path.is_symlink() \
+        else "zip"
+    return inspect_submission(submission.path, kind, name_text(submission.path.name), LIMITS,
+                              SOURCE_NAME)

@@ -1,0 +1,226 @@
+"""The limited child that reads a submission's bytes for the grader (THREAT_MODEL.md).
+
+Run only by :func:`workshop_lib.grading.untrusted.inspect_submission` as
+``python -I -S -B inspector.py PATH CONFIG``; it imports the standard library alone. Before
+it reads a byte it limits itself (address space, CPU time, no file written, few
+descriptors, no core); the parent adds a wall-clock deadline. It finds the exercises.py to
+grade in a submission folder or zip (the zip's End of Central Directory record is checked
+before :mod:`zipfile` builds its list), sends it to the parent, and only then compiles it
+(the syntax check), so a source that costs the compiler every limit still reaches the
+parent as "does not parse".
+
+Its stdout, read by the parent with a size limit: one JSON line (``found``, ``where_hex``
+(the path inside the submission, raw bytes in hex), ``problem``, ``detail``,
+``source_bytes``), the source's bytes, then one JSON line with the syntax verdict
+(``ok``, ``msg``, ``lineno``, ``limits``).
+"""
+
+import json
+import os
+import re
+import resource
+import stat
+import struct
+import sys
+
+_EOCD = struct.Struct("<4s4H2LH")
+_ZIP64_LOCATOR = struct.Struct("<4sLQL")
+_ZIP64_EOCD = struct.Struct("<4sQ2H2L4Q")
+
+
+def limit_self(config):
+    mb = config["memory_mb"] * 1024 * 1024
+    for which, value in ((resource.RLIMIT_AS, mb), (resource.RLIMIT_CPU, config["cpu_s"]),
+                         (resource.RLIMIT_FSIZE, 0), (resource.RLIMIT_CORE, 0),
+                         (resource.RLIMIT_NOFILE, 32)):
+        resource.setrlimit(which, (value, value))
+
+
+def read_regular(path, dir_fd, limit):
+    """Up to ``limit`` + 1 bytes of the regular file ``path`` (no link followed), or None."""
+    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK, dir_fd=dir_fd)
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            return None
+        chunks, size = [], 0
+        while size <= limit:
+            chunk = os.read(fd, min(1 << 20, limit + 1 - size))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+        return b"".join(chunks)
+    finally:
+        os.close(fd)
+
+
+def defined_count(source, names):
+    """How many of ``names`` the source defines at module level (def or assignment at
+    column 0), by a scan of its bytes: choosing among candidates parses none of them."""
+    alternatives = b"|".join(re.escape(name.encode()) for name in names)
+    pattern = re.compile(rb"^(?:async[ \t]+)?def[ \t]+(" + alternatives + rb")\b|^("
+                         + alternatives + rb")[ \t]*[=:]", re.M)
+    return len({a or b for a, b in pattern.findall(source)})
+
+
+class Chooser:
+    """Keeps the best candidate so far: most functions defined, then shallowest, then name."""
+
+    def __init__(self, config):
+        self.config = config
+        self.best = None
+        self.seen = 0
+        self.read = 0
+
+    def offer(self, where, read):
+        if self.seen >= self.config["max_candidates"] or self.read > self.config["max_read"]:
+            return False
+        self.seen += 1
+        source = read()
+        if source is None or len(source) > self.config["max_source"]:
+            return True
+        self.read += len(source)
+        key = (-defined_count(source, self.config["names"]), where.count(b"/"), where)
+        if self.best is None or key < self.best[0]:
+            self.best = (key, where, source)
+        return True
+
+
+def from_folder(path, config, chooser):
+    skipped = {name.encode() for name in config["skipped"]}
+    wanted = config["source_name"].encode()
+    top = os.open(path, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
+    walked = 0
+    for current, folders, files, fd in os.fwalk(dir_fd=top, follow_symlinks=False,
+                                                top=b"."):
+        walked += len(folders) + len(files)
+        if walked > config["max_walked"]:
+            break
+        depth = current.count(b"/")
+        folders[:] = sorted(f for f in folders if f not in skipped
+                            and depth < config["max_depth"])
+        if wanted in files:
+            where = os.path.normpath(os.path.join(current, wanted))
+            try:
+                if not chooser.offer(where, lambda fd=fd: read_regular(
+                        wanted, fd, config["max_source"])):
+                    break
+            except OSError:
+                continue
+    os.close(top)
+
+
+def check_end_record(handle, config):
+    """(problem, detail) from the zip's End of Central Directory record, before zipfile
+    reads the central directory it describes; (None, None) when within the limits."""
+    size = handle.seek(0, os.SEEK_END)
+    tail_size = min(size, _EOCD.size + 65535)
+    handle.seek(size - tail_size)
+    tail = handle.read(tail_size)
+    at = tail.rfind(b"PK\x05\x06")
+    if at < 0 or len(tail) - at < _EOCD.size:
+        return "not-a-zip", "no end of central directory record"
+    fields = _EOCD.unpack_from(tail, at)
+    entries, directory_bytes, offset = fields[4], fields[5], fields[6]
+    if entries == 0xFFFF or directory_bytes == 0xFFFFFFFF or offset == 0xFFFFFFFF:
+        start = size - tail_size + at - _ZIP64_LOCATOR.size
+        if start >= 0:
+            handle.seek(start)
+            locator = _ZIP64_LOCATOR.unpack(handle.read(_ZIP64_LOCATOR.size))
+            if locator[0] == b"PK\x06\x07" and locator[2] + _ZIP64_EOCD.size <= size:
+                handle.seek(locator[2])
+                record = _ZIP64_EOCD.unpack(handle.read(_ZIP64_EOCD.size))
+                if record[0] == b"PK\x06\x06":
+                    entries, directory_bytes = record[6], record[7]
+    if entries > config["max_zip_entries"]:
+        return "zip-entries", str(entries)
+    if directory_bytes > config["max_directory_bytes"]:
+        return "zip-directory", str(directory_bytes)
+    return None, None
+
+
+def from_zip(path, config, chooser):
+    # Imported only here: its import alone costs a folder's whole check.
+    import zipfile
+
+    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    handle = os.fdopen(fd, "rb")
+    with handle:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            return "unreadable", "not a regular file"
+        problem, detail = check_end_record(handle, config)
+        if problem:
+            return problem, detail
+        handle.seek(0)
+        try:
+            archive = zipfile.ZipFile(handle)
+        except (zipfile.BadZipFile, zipfile.LargeZipFile, ValueError, EOFError,
+                NotImplementedError, struct.error) as error:
+            return "not-a-zip", str(error)
+        listed = archive.infolist()
+        if len(listed) > config["max_zip_entries"]:
+            return "zip-entries", str(len(listed))
+        skipped = set(config["skipped"])
+        for info in listed:
+            parts = info.filename.split("/")
+            if (info.is_dir() or parts[-1] != config["source_name"]
+                    or info.file_size > config["max_source"]
+                    or len(parts) > config["max_depth"] or skipped & set(parts)
+                    # A symlink stored in a zip has S_IFLNK in the high external bits.
+                    or (info.external_attr >> 16) & 0o170000 == 0o120000):
+                continue
+
+            def read(info=info):
+                try:
+                    with archive.open(info) as entry:
+                        return entry.read(config["max_source"] + 1)
+                except (zipfile.BadZipFile, NotImplementedError, RuntimeError, ValueError,
+                        EOFError, OSError, struct.error):
+                    return None
+            raw_name = info.orig_filename.encode("utf-8" if info.flag_bits & 0x800
+                                                 else "cp437", "surrogateescape")
+            if not chooser.offer(raw_name, read):
+                break
+    return None, None
+
+
+def syntax_verdict(source):
+    try:
+        compile(source, "exercises.py", "exec", dont_inherit=True)
+    except (SyntaxError, ValueError) as error:
+        line = getattr(error, "lineno", None)
+        return {"ok": False, "msg": str(getattr(error, "msg", error))[:500],
+                "lineno": line if isinstance(line, int) else None, "limits": False}
+    except (MemoryError, RecursionError, OverflowError) as error:
+        return {"ok": False, "msg": type(error).__name__, "lineno": None, "limits": True}
+    return {"ok": True, "msg": "", "lineno": None, "limits": False}
+
+
+def main(argv):
+    config = json.loads(argv[2])
+    limit_self(config)
+    path = os.fsencode(argv[1])
+    chooser = Chooser(config)
+    problem, detail = None, None
+    try:
+        if config["kind"] == "zip":
+            problem, detail = from_zip(path, config, chooser)
+        else:
+            from_folder(path, config, chooser)
+    except OSError as error:
+        problem, detail = "unreadable", os.strerror(error.errno or 0)
+    out = sys.stdout.buffer
+    best = chooser.best if problem is None else None
+    found = best is not None
+    where, source = (best[1], best[2]) if best is not None else (b"", b"")
+    out.write(json.dumps({"found": found, "where_hex": where.hex(), "problem": problem,
+                          "detail": detail, "source_bytes": len(source)}).encode() + b"\n")
+    out.write(source)
+    out.flush()
+    if found:
+        out.write(json.dumps(syntax_verdict(source)).encode() + b"\n")
+        out.flush()
+
+
+if __name__ == "__main__":
+    main(sys.argv)
