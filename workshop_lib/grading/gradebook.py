@@ -134,13 +134,20 @@ def _write_file(path, data):
         handle.write(data)
 
 
+def file_stem(student):
+    """The name of a student's feedback and log files: the printable student name (a
+    folder entry's name never holds a slash; one that did would be escaped, not a path)."""
+    stem = student.replace("/", "\\x2f")
+    return stem if stem.strip(".") else stem.replace(".", "\\x2e")
+
+
 def _write_student_files(grade, columns, max_total, feedback, logs):
     """The feedback and log of one student; an error costs only these (one line on stderr)."""
     try:
-        _write_file(feedback / f"{grade.student}.md",
+        _write_file(feedback / f"{file_stem(grade.student)}.md",
                     feedback_text(grade, columns, max_total).encode("utf-8"))
         if grade.log:
-            _write_file(logs / f"{grade.student}.log",
+            _write_file(logs / f"{file_stem(grade.student)}.log",
                         log_text(grade.log, LOG_CHARS).encode("utf-8"))
     except (OSError, ValueError) as error:
         print(f"grade: the feedback of {markdown_text(grade.student)!r} was not written "

@@ -63,6 +63,7 @@ from .schema import (
 )
 from .site import child_environment, enlarge_pipe
 from .statuses import PROCESS_STATUSES
+from .untrusted import source_lines
 
 #: What the instructor's log keeps of a submission's output (bytes).
 LOG_BYTES = 64 * 1024
@@ -304,7 +305,7 @@ class SubmissionProcess:
         """The file name the submission's frames carry in the grader (see _raise_at_line)."""
         if self._source_label is None:
             self._source_label = f"<submission {id(self):x}>/exercises.py"
-            lines = self.source.decode("utf-8", "replace").splitlines(keepends=True)
+            lines = source_lines(self.source)
             linecache.cache[self._source_label] = (len(self.source), None, lines,
                                                    self._source_label)
         return self._source_label

@@ -86,7 +86,7 @@ def _student_of(entry):
         return None, None                      # a loose file (notes.txt): not a submission
     if entry.kind == "folder" and name in SKIPPED_FOLDERS:
         return None, None                      # a tool's folder (.git, __MACOSX): no one's
-    student = name[: -len(".zip")] if is_zip else name
+    student = name[: -len(".zip")] if is_zip and len(name) > len(".zip") else name
     if entry.kind == "symlink":
         return student, Status.NOT_GRADED_SYMLINK
     if entry.kind == "special":

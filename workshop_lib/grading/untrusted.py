@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import select
 import signal
 import stat
@@ -237,6 +238,13 @@ def child_text(value, max_chars=MAX_CHILD_TEXT):
     if not isinstance(value, str):
         return ""
     return markdown_text(value, max_chars)
+
+
+def source_lines(source):
+    """The submission's source as the lines a check quotes ("line 3 of exercises.py:
+    `...`"), numbered as the compiler numbers them, each through :func:`child_text`."""
+    text = bytes(source).decode("utf-8", "replace")
+    return [child_text(line, 300) + "\n" for line in re.split(r"\r\n|\r|\n", text)]
 
 
 class NotANumber:
