@@ -131,7 +131,7 @@ def check_end_record(handle, config):
                 handle.seek(locator[2])
                 record = _ZIP64_EOCD.unpack(handle.read(_ZIP64_EOCD.size))
                 if record[0] == b"PK\x06\x06":
-                    entries, directory_bytes = record[6], record[7]
+                    entries, directory_bytes = record[7], record[8]
     if entries > config["max_zip_entries"]:
         return "zip-entries", str(entries)
     if directory_bytes > config["max_directory_bytes"]:
@@ -157,6 +157,8 @@ def from_zip(path, config, chooser):
         except (zipfile.BadZipFile, zipfile.LargeZipFile, ValueError, EOFError,
                 NotImplementedError, struct.error) as error:
             return "not-a-zip", str(error)
+        except MemoryError:
+            return "not-a-zip", "its central directory does not fit the grader's limits"
         listed = archive.infolist()
         if len(listed) > config["max_zip_entries"]:
             return "zip-entries", str(len(listed))
