@@ -11,6 +11,13 @@ Each submission runs in two bubblewrap sandboxes (visible checks, hidden checks)
 sandbox's own start-up is reported apart: an interpreter importing numpy started inside
 bwrap (the grader's exact options) against the same interpreter started directly.
 
+The trust boundary's costs are reported too: the inspection child that finds and compiles
+one correct submission's exercises.py (its share of the time per submission), and the
+grader's own peak memory (VmHWM) on a class of the bytes-and-names attacks of issue 23 (16
+one-list sources in a zip, a zip listing 600 000 entries, a forged score line, 10**399
+replies) beside a correct and a wrong classmate (target: under 300 MB, and no more than the
+classmates alone).
+
     python benchmarks/grading.py [--submissions N] [--jobs J] [--no-sandbox] [--json]
 """
 
@@ -31,6 +38,7 @@ from _common import Figure, measure, report  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 TARGET_PER_SUBMISSION_S = 1.0
+TARGET_PEAK_MEMORY_MB = 300
 
 
 def make_class(folder, count):
@@ -98,6 +106,59 @@ def sandbox_startup(runs=20):
     ]
 
 
+def inspection_cost(runs=10):
+    """The inspection child on one correct submission (ms): start, discovery, compile."""
+    from workshop_lib.grading.submissions import Submission, locate_source
+
+    with tempfile.TemporaryDirectory(prefix="inspection-benchmark-") as temp:
+        make_class(Path(temp), 1)
+        submission = Submission("student_000", Path(temp) / "student_000")
+        median, low, high = measure(lambda: locate_source(submission), runs=runs)
+    return [Figure("boundary: inspect one submission in the limited child", median, low,
+                   high, runs, "ms", note="python -I -S, find exercises.py, compile it")]
+
+
+def _peak_memory_mb(submissions, out, jobs, extra):
+    """The grader's VmHWM (MB) grading ``submissions``, by the red team's own wrapper."""
+    from test_grading_attacks import HWM_WRAPPER
+
+    hwm = submissions.parent / f"{out.name}-peak.txt"
+    subprocess.run([sys.executable, "-c", HWM_WRAPPER, str(hwm), "grade", str(submissions),
+                    "--out", str(out), "--jobs", str(jobs), "--timeout", "10",
+                    "--no-progress", *extra], capture_output=True, text=True,
+                   cwd=submissions.parent, check=True)
+    return int(hwm.read_text()) / 1024
+
+
+def attack_class_memory(jobs, extra=()):
+    """The grader's peak memory (MB) on the bytes-and-names attack class and alone."""
+    sys.path.insert(0, str(REPO_ROOT / "tests"))      # the attacks live with the tests
+    from bytes_attack_support import long_list_zip, many_entries_zip
+
+    source = (REPO_ROOT / "solutions" / "exercises.py").read_text()
+    classmates = {"correct": source,
+                  "wrong": source.replace("TAU_ACTIVATION_S = 0.010", "TAU_ACTIVATION_S = 0.040")}
+    attacks = REPO_ROOT / "tests" / "attacks"
+    with tempfile.TemporaryDirectory(prefix="attack-memory-") as temp:
+        alone, attacked = Path(temp) / "alone", Path(temp) / "attacked"
+        for folder in (alone, attacked):
+            for student, text in classmates.items():
+                (folder / student).mkdir(parents=True)
+                (folder / student / "exercises.py").write_text(text)
+        long_list_zip(attacked / "long_lists.zip")
+        many_entries_zip(attacked / "many_entries.zip")
+        for name in ("forged_score_line", "huge_int_replies"):
+            (attacked / name).mkdir()
+            (attacked / name / "exercises.py").write_text((attacks / f"{name}.py").read_text())
+        alone_mb = _peak_memory_mb(alone, Path(temp) / "graded-alone", jobs, extra)
+        attacked_mb = _peak_memory_mb(attacked, Path(temp) / "graded-attacked", jobs, extra)
+    note = f"correct + wrong classmates, --jobs {jobs}"
+    return [Figure("grader peak memory: attack class", attacked_mb, attacked_mb, attacked_mb,
+                   1, "MB", TARGET_PEAK_MEMORY_MB, note=note + " + 4 bytes attacks"),
+            Figure("grader peak memory: classmates alone", alone_mb, alone_mb, alone_mb, 1,
+                   "MB", note=note)]
+
+
 def _children_cpu():
     usage = resource.getrusage(resource.RUSAGE_CHILDREN)
     return usage.ru_utime + usage.ru_stime
@@ -141,6 +202,8 @@ def main(argv=None):
     ]
     if not args.no_sandbox:
         figures += sandbox_startup()
+    figures += inspection_cost()
+    figures += attack_class_memory(args.jobs, extra)
     report(figures, ["--json"] if args.json else [])
 
 
