@@ -154,11 +154,10 @@ def from_zip(path, config, chooser):
         handle.seek(0)
         try:
             archive = zipfile.ZipFile(handle)
-        except (zipfile.BadZipFile, zipfile.LargeZipFile, ValueError, EOFError,
-                NotImplementedError, struct.error) as error:
-            return "not-a-zip", str(error)
         except MemoryError:
             return "not-a-zip", "its central directory does not fit the grader's limits"
+        except Exception as error:  # noqa: BLE001  (hostile bytes: any failure is "not a zip")
+            return "not-a-zip", str(error)[:200]
         listed = archive.infolist()
         if len(listed) > config["max_zip_entries"]:
             return "zip-entries", str(len(listed))
@@ -176,8 +175,7 @@ def from_zip(path, config, chooser):
                 try:
                     with archive.open(info) as entry:
                         return entry.read(config["max_source"] + 1)
-                except (zipfile.BadZipFile, NotImplementedError, RuntimeError, ValueError,
-                        EOFError, OSError, struct.error):
+                except Exception:  # noqa: BLE001  (bad CRC, zlib.error, encrypted: unread)
                     return None
             raw_name = info.orig_filename.encode("utf-8" if info.flag_bits & 0x800
                                                  else "cp437", "surrogateescape")
@@ -211,6 +209,8 @@ def main(argv):
             from_folder(path, config, chooser)
     except OSError as error:
         problem, detail = "unreadable", os.strerror(error.errno or 0)
+    except MemoryError:
+        problem, detail = "unreadable", "more than the grader's limits allow"
     out = sys.stdout.buffer
     best = chooser.best if problem is None else None
     found = best is not None
