@@ -114,6 +114,13 @@ def test_a_value_that_is_not_numbers_is_the_students_invalid_result(grades):
         assert earned == 0, (student, earned)
 
 
+def test_in_the_notebook_too_a_reply_beyond_float_is_the_students(dataset):
+    """check() runs the student's function in the kernel: the same value, the same verdict."""
+    for result in run_checks("muscle_torques", lambda L, F_M: 10**399, dataset):
+        assert INTERNAL not in result.message and not result.passed, result.message
+    assert "returned a int, expected numbers" in result.message
+
+
 @pytest.mark.slow
 def test_control_the_detector_sees_the_graders_own_fault(dataset):
     """A grader fault (here: a reference that breaks) is an internal error, and the

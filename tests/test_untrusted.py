@@ -85,6 +85,16 @@ def test_a_zip_listing_600000_entries_is_refused_from_its_end_record(tmp_path):
 
 
 @pytest.mark.slow
+def test_a_zip_that_understates_its_entries_is_counted_again(tmp_path):
+    """50 000 entries in a 3 MB directory whose end records claim 5: zipfile reads it in
+    the child (within its limits), and the list is refused by its own length."""
+    liar = many_entries_zip(tmp_path / "liar.zip", entries=50_000, claimed=5)
+    found = locate_source(Submission("liar", liar))
+    assert found.status == Status.MISSING_FILE, found
+    assert "lists 50000 entries" in found.problem
+
+
+@pytest.mark.slow
 def test_control_zipfile_in_the_grader_would_read_the_whole_directory(tmp_path):
     archive = many_entries_zip(tmp_path / "attacker.zip", entries=200_000)
     figures = measure("import zipfile", f"result = len(zipfile.ZipFile({str(archive)!r})"
