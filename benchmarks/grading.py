@@ -106,7 +106,7 @@ def sandbox_startup(runs=20):
     ]
 
 
-def inspection_cost(runs=10):
+def bytes_inspection_cost(runs=10):
     """The inspection child on one correct submission (ms): start, discovery, compile."""
     from workshop_lib.grading.submissions import Submission, locate_source
 
@@ -118,7 +118,7 @@ def inspection_cost(runs=10):
                    high, runs, "ms", note="python -I -S, find exercises.py, compile it")]
 
 
-def _peak_memory_mb(submissions, out, jobs, extra):
+def _bytes_peak_memory_mb(submissions, out, jobs, extra):
     """The grader's VmHWM (MB) grading ``submissions``, by the red team's own wrapper."""
     from test_grading_attacks import HWM_WRAPPER
 
@@ -130,7 +130,7 @@ def _peak_memory_mb(submissions, out, jobs, extra):
     return int(hwm.read_text()) / 1024
 
 
-def attack_class_memory(jobs, extra=()):
+def bytes_attack_class_memory(jobs, extra=()):
     """The grader's peak memory (MB) on the bytes-and-names attack class and alone."""
     sys.path.insert(0, str(REPO_ROOT / "tests"))      # the attacks live with the tests
     from bytes_attack_support import long_list_zip, many_entries_zip
@@ -138,7 +138,7 @@ def attack_class_memory(jobs, extra=()):
     source = (REPO_ROOT / "solutions" / "exercises.py").read_text()
     classmates = {"correct": source,
                   "wrong": source.replace("TAU_ACTIVATION_S = 0.010", "TAU_ACTIVATION_S = 0.040")}
-    attacks = REPO_ROOT / "tests" / "attacks"
+    attacks = REPO_ROOT / "tests" / "attacks" / "bytes"
     with tempfile.TemporaryDirectory(prefix="attack-memory-") as temp:
         alone, attacked = Path(temp) / "alone", Path(temp) / "attacked"
         for folder in (alone, attacked):
@@ -150,8 +150,8 @@ def attack_class_memory(jobs, extra=()):
         for name in ("forged_score_line", "huge_int_replies"):
             (attacked / name).mkdir()
             (attacked / name / "exercises.py").write_text((attacks / f"{name}.py").read_text())
-        alone_mb = _peak_memory_mb(alone, Path(temp) / "graded-alone", jobs, extra)
-        attacked_mb = _peak_memory_mb(attacked, Path(temp) / "graded-attacked", jobs, extra)
+        alone_mb = _bytes_peak_memory_mb(alone, Path(temp) / "graded-alone", jobs, extra)
+        attacked_mb = _bytes_peak_memory_mb(attacked, Path(temp) / "graded-attacked", jobs, extra)
     note = f"correct + wrong classmates, --jobs {jobs}"
     return [Figure("grader peak memory: attack class", attacked_mb, attacked_mb, attacked_mb,
                    1, "MB", TARGET_PEAK_MEMORY_MB, note=note + " + 4 bytes attacks"),
@@ -202,8 +202,8 @@ def main(argv=None):
     ]
     if not args.no_sandbox:
         figures += sandbox_startup()
-    figures += inspection_cost()
-    figures += attack_class_memory(args.jobs, extra)
+    figures += bytes_inspection_cost()
+    figures += bytes_attack_class_memory(args.jobs, extra)
     report(figures, ["--json"] if args.json else [])
 
 

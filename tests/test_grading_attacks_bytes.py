@@ -29,6 +29,8 @@ from workshop_lib.grading.escaping import csv_cell
 pytestmark = pytest.mark.slow
 
 STUBS = (ATTACKS.parents[1] / "workshop_lib" / "exercises.py").read_text()
+#: Whole exercises.py files of these attacks (not fragments for attack_source).
+BYTES_ATTACKS = ATTACKS / "bytes"
 #: The grader's peak resident memory on this class (MB): the issue's bound.
 PEAK_MEMORY_MB = 300
 #: A zip folder that breaks out of ``Graded file: `...` `` (finding 4).
@@ -56,14 +58,14 @@ def write_class(submissions):
     many_entries_zip(submissions / "many_entries.zip")
     (submissions / "forged_score").mkdir()
     (submissions / "forged_score" / "exercises.py").write_text(
-        (ATTACKS / "forged_score_line.py").read_text())
+        (BYTES_ATTACKS / "forged_score_line.py").read_text())
     with zipfile.ZipFile(submissions / "breakout.zip", "w") as archive:
         archive.writestr(f"{BREAKOUT_FOLDER}/exercises.py", STUBS)
     (submissions / "=HYPERLINK(\"http:evil\";\"x\")").mkdir()
     (submissions / "=HYPERLINK(\"http:evil\";\"x\")" / "exercises.py").write_text(STUBS)
     (submissions / "huge_ints").mkdir()
     (submissions / "huge_ints" / "exercises.py").write_text(
-        (ATTACKS / "huge_int_replies.py").read_text())
+        (BYTES_ATTACKS / "huge_int_replies.py").read_text())
     not_utf8 = os.fsencode(submissions) + b"/caf\xe9"
     os.mkdir(not_utf8)
     with open(not_utf8 + b"/exercises.py", "w") as handle:
@@ -116,7 +118,7 @@ def test_each_attack_is_one_row_that_says_what_happened(graded, student):
 
 
 def test_control_the_attacks_raw_texts_break_what_they_attack():
-    forged = (ATTACKS / "forged_score_line.py").read_text().split('("', 1)[1]
+    forged = (BYTES_ATTACKS / "forged_score_line.py").read_text().split('("', 1)[1]
     forged = forged.encode().decode("unicode_escape")
     assert markdown_problems(f"# t\n**0 / 60 points**\n- raised: {forged}\n")
     assert markdown_problems(f"# t\n**0**\nGraded file: `{BREAKOUT_FOLDER}/exercises.py`.\n")

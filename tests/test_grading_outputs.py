@@ -167,9 +167,9 @@ def test_one_feedback_that_cannot_be_written_costs_only_that_file(tmp_path, colu
 
 
 def test_statuses_are_one_enum_with_unchanged_words():
-    assert [str(s) for s in STATUSES][:8] == [
-        "forbidden", "protocol-error", "timeout", "memory", "crash", "syntax-error",
-        "import-error", "missing-file"]
+    assert [str(s) for s in STATUSES][:9] == [
+        "forbidden", "protocol-error", "timeout", "timeout: total budget", "memory", "crash",
+        "syntax-error", "import-error", "missing-file"]
     assert set(STATUS_TEXT) == set(Status) and STATUSES[-2:] == ("output-limit", "ok")
     assert worst("ok", "invalid-result", "output-limit") == "invalid-result"
     assert f"{Status.NOT_GRADED_DUPLICATE}" == "not-graded: duplicate"

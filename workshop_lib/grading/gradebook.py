@@ -35,7 +35,7 @@ from pathlib import Path
 
 from ..model.functions import EXERCISE_NAMES, EXERCISE_SECTIONS
 from .escaping import csv_cell, log_text, markdown_text
-from .statuses import STATUS_TEXT, Status
+from .statuses import STATUS_TEXT
 
 GRADEBOOK_NAME = "gradebook.csv"
 CHECKS_NAME = "checks.csv"
@@ -84,10 +84,10 @@ def checks_text(columns):
 def feedback_text(grade, columns, max_total):
     """Markdown feedback for one student: never a hidden input or expected value."""
     lines = [f"# Feedback for {markdown_text(grade.student)}", ""]
-    status = Status(grade.status)
     lines.append(f"**{format_points(grade.total)} / {format_points(max_total)} points** "
                  f"({100.0 * grade.total / max_total if max_total else 0:.1f} %). "
-                 f"Status: `{status}`: {STATUS_TEXT[status]}.")
+                 f"Status: `{markdown_text(grade.status)}`: "
+                 f"{STATUS_TEXT.get(grade.status, '')}.")
     if grade.source_path:
         lines.append(f"Graded file: `{markdown_text(grade.source_path)}`.")
     for note in grade.notes:

@@ -12,6 +12,9 @@ class Status(enum.StrEnum):
     FORBIDDEN = "forbidden"
     PROTOCOL_ERROR = "protocol-error"
     TIMEOUT = "timeout"
+    #: The submission's total budget (all its sandboxes and restarts) ran out (the
+    #: ``sandbox`` branch's --budget, issue 23 finding 7).
+    TIMEOUT_BUDGET = "timeout: total budget"
     MEMORY = "memory"
     CRASH = "crash"
     SYNTAX_ERROR = "syntax-error"
@@ -36,6 +39,8 @@ STATUS_TEXT: dict[Status, str] = {
     Status.PROTOCOL_ERROR: "your code interfered with the grader's communication with it, "
                            "so it was stopped",
     Status.TIMEOUT: "a function ran past the time limit and was stopped",
+    Status.TIMEOUT_BUDGET: "your code used up the total time allowed for one submission, "
+                           "so the checks not yet run score 0",
     Status.MEMORY: "your code ran out of memory",
     Status.CRASH: "your code stopped the Python process (e.g. sys.exit or os._exit)",
     Status.SYNTAX_ERROR: "exercises.py does not parse, so nothing could run",
