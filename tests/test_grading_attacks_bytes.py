@@ -98,7 +98,7 @@ def test_the_class_is_graded_and_the_classmates_rows_are_exact(graded, alone):
     out, result, _ = graded
     rows = read_rows(out)
     assert sorted(rows) == sorted(["correct", "wrong", *map(csv_cell, EXPECTED)]), sorted(rows)
-    alone_rows, alone_feedback, _ = alone
+    alone_rows, alone_feedback = alone[0], alone[1]      # (rows, feedback, peak MB, ...)
     for student in ("correct", "wrong"):
         assert rows[student] == alone_rows[student], student
         assert feedback_of(out, student) == alone_feedback[student]
