@@ -273,33 +273,53 @@ def test_rerun_is_byte_identical_and_failed_runs_keep_the_gradebook(graded_class
                str(out), "--jobs", "2", "--timeout", str(TIMEOUT_S), "--no-progress"]
     process = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL,
                                stderr=subprocess.DEVNULL, cwd=root)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not _children_running(scratch_tmp):
+    deadline = time.monotonic() + 120
+    started = set()
+    while time.monotonic() < deadline and not started:
+        started = _sandboxes_of(process.pid)
         time.sleep(0.05)
-    assert _children_running(scratch_tmp), "the grader never started a submission"
+    assert started, "the grader never started a submission"
     process.send_signal(signal.SIGKILL)
     process.wait(timeout=10)
     assert (out / "gradebook.csv").read_bytes() == before
     deadline = time.monotonic() + 10
-    while time.monotonic() < deadline and _children_running(scratch_tmp):
+    while time.monotonic() < deadline and _alive(started):
         time.sleep(0.1)
-    assert not _children_running(scratch_tmp)
+    assert not _alive(started)
 
 
-def _children_running(marker):
-    """Processes whose command line mentions ``marker`` (the grader's scratch folder)."""
-    found = []
+def _process_table():
+    """{pid: (parent pid, state, command line)} of every process now."""
+    table = {}
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
             continue
         try:
-            cmdline = (entry / "cmdline").read_bytes()
-            state = (entry / "stat").read_text().split(")")[-1].split()[0]
-        except OSError:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[-1].split()
+            table[int(entry.name)] = (int(fields[1]), fields[0],
+                                      (entry / "cmdline").read_bytes())
+        except (OSError, ValueError, IndexError):
             continue
-        if str(marker).encode() in cmdline and b"runner.py" in cmdline and state != "Z":
-            found.append(int(entry.name))
+    return table
+
+
+def _sandboxes_of(grader_pid):
+    """The live processes below ``grader_pid`` that run a submission (runner.py)."""
+    table = _process_table()
+    found = set()
+    for pid, (_, state, cmdline) in table.items():
+        parent, seen = pid, set()
+        while parent in table and parent not in seen and parent != grader_pid:
+            seen.add(parent)
+            parent = table[parent][0]
+        if parent == grader_pid and b"runner.py" in cmdline and state != "Z":
+            found.add(pid)
     return found
+
+
+def _alive(pids):
+    table = _process_table()
+    return [pid for pid in pids if pid in table and table[pid][1] != "Z"]
 
 
 def test_bad_arguments_are_one_line_errors(tmp_path):

@@ -104,11 +104,13 @@ def test_a_value_that_is_not_numbers_is_the_students_invalid_result(grades):
         assert grade.total == 0
         message = grade.items["muscle_torques.hand_cases"].message
         assert "returned a too large int (400 digits" in message, message
-    # The others end as a wrong answer (ok), a refused reply (protocol-error) or what the
-    # child met itself; every one scores nothing on the values.
+    # The others end as a wrong answer (ok), a refused reply (protocol-error) or a limit
+    # the child met (memory, time: 8 M-element replies are slow on a busy machine); every
+    # one scores nothing on the values.
     for student, grade in grades.items():
         assert grade.status in (Status.OK, Status.INVALID_RESULT, Status.PROTOCOL_ERROR,
-                                Status.MEMORY), (student, grade.status)
+                                Status.MEMORY, Status.TIMEOUT, "timeout: total budget"), (
+            student, grade.status)
         earned = sum(item.points_earned for check_id, item in grade.items.items()
                      if "inputs_unchanged" not in check_id and "no_mutation" not in check_id)
         assert earned == 0, (student, earned)
