@@ -29,12 +29,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 BENCHMARKS_DIR = Path(__file__).resolve().parent
-NOT_BENCHMARKS = {"_common.py", Path(__file__).name}
+NOT_BENCHMARKS = {"_common.py", "equivalence.py", Path(__file__).name}
 #: The benchmarks the issues ask for (loading and pipeline, slider callback, slider latency in
 #: the browser, grading per submission, msk per recording): a full report says so when one of
 #: them is absent.
 EXPECTED_BENCHMARKS = ("pipeline.py", "sliders.py", "slider_latency.py", "grading.py", "msk.py",
-                       "startup.py")
+                       "startup.py", "test_run.py")
 #: Exit status of a benchmark that cannot run here and says why on stderr (no browser, no
 #: Pyodide folder): reported as not run, like a missing package. The same number as
 #: benchmarks/_common.py's NOT_RUN_EXIT (imported there by the scripts, not here: report.py
@@ -43,7 +43,7 @@ NOT_RUN_EXIT = 3
 DEFAULT_TIMEOUT_S = 900.0
 #: Benchmarks left out unless their flag is given (or they are named in --only): the class of
 #: 30 on a hub takes minutes and root (creates system users).
-OPTIONAL_BENCHMARKS = {"hub_load.py": "--hub"}
+OPTIONAL_BENCHMARKS = {"hub_load.py": "--hub", "instructor_view.py": "--hub"}
 FIGURE_FIELDS = ("name", "median", "minimum", "maximum", "runs", "unit")
 MISSING_MODULE = re.compile(r"No module named '([\w.]+)'")
 
@@ -209,7 +209,8 @@ def main(argv=None):
     parser.add_argument("--only", nargs="+", default=(), metavar="NAME",
                         help="run only these benchmarks (e.g. pipeline grading)")
     parser.add_argument("--hub", action="store_true",
-                        help="also run hub_load.py: 30 students on a JupyterHub (minutes; "
+                        help="also run hub_load.py and instructor_view.py: 30 students on a "
+                             "JupyterHub (minutes; "
                              "root: it creates temporary users)")
     parser.add_argument("--benchmarks-dir", type=Path, default=BENCHMARKS_DIR,
                         help=argparse.SUPPRESS)

@@ -5,17 +5,22 @@ Each works elementwise on scalars, vectors and matrices with broadcasting.
 
 import numpy as np
 
-#: Activation and deactivation time constants (s).
+# The handout's constants, as workshop_lib/model/handout.py defines them. Written here, not
+# imported: this file is also what a student's exercises.py looks like (the grading tests
+# grade it as a submission, and a submission that reads the workbook's own files is graded
+# "forbidden").
+# tests/test_exercise_spec.py checks that they are handout.py's.
 TAU_ACTIVATION_S = 0.010
 TAU_DEACTIVATION_S = 0.040
-#: Width of the Gaussian force-length curve and the shift of its optimum with activation.
+TAU_SHAPE_OFFSET = 0.5
+TAU_SHAPE_SLOPE = 1.5
 FL_WIDTH = 0.45
 FL_OPTIMUM_SHIFT = 0.15
 
 
 def activation_increment(emg, a, dt):
     """Euler increment of the active state: da = (e - a) / tau(e, a) * dt (dimensionless)."""
-    shape = 0.5 + 1.5 * a
+    shape = TAU_SHAPE_OFFSET + TAU_SHAPE_SLOPE * a
     # Blend the two branches with the boolean instead of np.where: identical on arrays, and
     # on the plain floats that the pipeline's Euler loop passes it is several times faster.
     rising = emg > a

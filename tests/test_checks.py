@@ -40,7 +40,7 @@ def test_solution_passes_every_check_on_the_dataset(dataset, solution_functions)
     assert [r.check_id for r in report.results] == [c[0] for c in visible_checks()]
     failed = [(r.check_id, r.message) for r in report.results if not r.passed]
     assert not failed
-    assert report.passed and report.earned == report.points == 20
+    assert report.passed and report.points_earned == report.points == 20
     text = str(report)
     assert text.count("✓") == 4 and "✗" not in text
     n, m = dataset.lMT.shape
@@ -70,12 +70,29 @@ def test_stubs_say_not_implemented(dataset):
 
 
 def test_points_are_documented_and_total_20():
+    """The points the checks give are the points the package's docstring and the README say,
+    check by check, per function and in all (20)."""
+    import re
+    from pathlib import Path
+
+    doc = checks.__doc__
+    said = {kind: float(points) for kind, points in
+            re.findall(r"``F\.(\w+)`` \((\d+) points?\)", doc)}
+    per_function, in_all = map(float, re.search(
+        r"Total: (\d+) points per function, (\d+) in all", doc).groups())
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    readme_said = {kind: float(points) for kind, points in re.findall(
+        r"`(\w+)` \((\d+)(?: points)?\)", readme[readme.index("feed the\ngrader"):][:300])}
     catalogue = visible_checks()
-    assert len(catalogue) == 4 * len(CHECK_KINDS)
-    assert sum(points for _, _, points, _ in catalogue) == 20
+    assert set(said) == set(readme_said) == set(CHECK_KINDS)
+    by_function = {}
     for check_id, function, points, _ in catalogue:
-        assert check_id.startswith(function + ".") and points > 0
-        assert f"``{check_id.split('.')[1]}" in checks.__doc__.replace("F.", "")
+        kind = check_id.removeprefix(function + ".")
+        assert points == said[kind] == readme_said[kind], check_id
+        by_function[function] = by_function.get(function, 0.0) + points
+    assert set(by_function) == set(EXERCISE_NAMES)
+    assert set(by_function.values()) == {per_function}
+    assert sum(by_function.values()) == in_all == 20
 
 
 # --- planted mistakes: every one fails and the message names it --------------------------------
@@ -86,7 +103,7 @@ def test_planted_mistake_is_named(dataset, function_name, mistake, implementatio
     results = run_checks(function_name, implementation, dataset)
     assert [r.check_id for r in results] == [f"{function_name}.{k}" for k in CHECK_KINDS]
     assert not all(r.passed for r in results)
-    assert sum(r.earned for r in results) < sum(r.points for r in results)
+    assert sum(r.points_earned for r in results) < sum(r.points for r in results)
     named = [r.message for r in results if not r.passed and words in r.message]
     assert named, f"{mistake}: no message says {words!r}:\n{_report_text(results)}"
     text = _report_text(results)
@@ -327,7 +344,7 @@ def test_python_habits_from_matlab_get_their_own_hint(dataset, implementation, h
 
 def test_a_negative_envelope_in_an_example_is_explained(real_dataset):
     """The first sample of the workshop's flexor envelope is -0.003772: say why it can be."""
-    from workshop_lib.checks.exercise_checks import NEGATIVE_ENVELOPE
+    from workshop_lib.checks.full_dataset import NEGATIVE_ENVELOPE
 
     results = run_checks("activation_increment", mistakes.activation_returns_new_state,
                          real_dataset)
