@@ -150,11 +150,14 @@ def _roster_for_export(args: argparse.Namespace):
 
 def _export(out: Path, lms: str, roster, assignment: str, max_total: float) -> None:
     """Write one LMS file beside the gradebook and say whom it left out, in one line each."""
+    from .escaping import name_text
     from .gradebook import format_points
     from .lms_export import write_export
 
     path, unmapped, without = write_export(out, lms, roster, assignment,
                                            format_points(max_total))
+    unmapped = [name_text(name) for name in unmapped]     # submissions' names: student text
+    without = [name_text(name) for name in without]
     print(f"wrote:  {path} ({lms})")
     if unmapped:
         print(f"unmapped: {len(unmapped)} graded but not in the roster, left out of {path.name}: "

@@ -24,7 +24,8 @@ Formats (each file's name says which):
 A graded student missing from the roster is left out of the LMS file and listed in one line
 (``unmapped``); a roster student without a submission is listed too and left out, so an
 import never writes a 0 the instructor did not decide on. Every cell passes through
-:func:`csv_cell` (a spreadsheet must never read a student's text as a formula).
+:func:`.escaping.csv_cell`, the grader's one CSV escaping (a spreadsheet must never read a
+student's text as a formula).
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from .escaping import csv_cell
 from .hidden import GradingError
 
 #: The export formats and the file each writes beside gradebook.csv.
@@ -49,27 +51,6 @@ ROSTER_REQUIRED = ("student", "lms_id", "email")
 ROSTER_OPTIONAL = ("name", "sis_user_id", "sis_login_id", "section")
 #: Largest roster accepted (bytes): a class list, not a data file.
 MAX_ROSTER_BYTES = 5_000_000
-#: First characters a spreadsheet reads as a formula or a control (OWASP, CSV injection).
-FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
-
-
-def csv_cell(text: object) -> str:
-    """One CSV cell a spreadsheet shows as text: a leading ``'`` where the cell would begin a
-    formula (OWASP's CSV-injection rule), and no line breaks (one row stays one row)."""
-    value = str(text).replace("\r", " ").replace("\n", " ")
-    if value.startswith(FORMULA_STARTS) and not _is_number(value):
-        return "'" + value
-    return value
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
-
-
 @dataclass(frozen=True)
 class RosterEntry:
     """One student of the roster: the submission's name and the LMS's identity."""
