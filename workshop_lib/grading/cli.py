@@ -10,6 +10,7 @@ from pathlib import Path
 from ..data.caches import turn_caches_off
 from .grader import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT_S
 from .hidden import GradingError
+from .limits import BUDGET_MULTIPLE
 from .private_files import warn_if_private_folders_are_readable
 from .statuses import STATUSES
 
@@ -48,6 +49,11 @@ def register(subparsers):
     grade.add_argument("--timeout", type=_positive(float), default=DEFAULT_TIMEOUT_S,
                        metavar="S", help=f"wall-clock limit per exercise function and for "
                                          f"the import, in s (default: {DEFAULT_TIMEOUT_S:g})")
+    grade.add_argument("--budget", type=_positive(float), default=None, metavar="S",
+                       help=f"total wall-clock time of one submission, all its sandboxes and "
+                            f"restarts together, in s (default: {BUDGET_MULTIPLE} x "
+                            f"--timeout); past it, its remaining checks are not run and its "
+                            f"status is 'timeout: total budget'")
     grade.add_argument("--memory", type=_positive(int), default=DEFAULT_MEMORY_MB,
                        metavar="MB", help=f"memory (address space) limit of a submission's "
                                           f"process, in MB (default: {DEFAULT_MEMORY_MB})")
@@ -74,10 +80,12 @@ def command_grade(args: argparse.Namespace) -> int:
 
     started = time.perf_counter()
     if not args.no_sandbox:
+        from .seccomp_filter import SeccompUnavailable, build_filter
         from .site import SandboxUnavailable, find_bwrap
         try:
             find_bwrap()                     # now, not after loading the data (the probe
-        except SandboxUnavailable as error:  # that it runs comes with the grader)
+            build_filter()                   # that it runs comes with the grader)
+        except (SandboxUnavailable, SeccompUnavailable) as error:
             raise GradingError(str(error)) from None
     submissions_dir = Path(args.submissions)
     submissions = find_submissions(submissions_dir)
@@ -97,7 +105,7 @@ def command_grade(args: argparse.Namespace) -> int:
     project = Path(__file__).resolve().parents[2]
     grader = ClassGrader(dataset, solution, args.timeout, args.memory,
                          forbidden_roots=[project, submissions_dir, out],
-                         sandboxed=not args.no_sandbox)
+                         sandboxed=not args.no_sandbox, budget_s=args.budget)
     try:
         with tqdm(total=len(submissions), desc="grading", unit="submission", file=sys.stderr,
                   disable=args.no_progress, dynamic_ncols=True) as bar:
@@ -112,7 +120,8 @@ def command_grade(args: argparse.Namespace) -> int:
     counts = {}
     for grade in grades:
         counts[grade.status] = counts.get(grade.status, 0) + 1
-    summary = ", ".join(f"{counts[s]} {s}" for s in STATUSES if s in counts)
+    order = [s for s in STATUSES if s in counts] + sorted(set(counts) - set(STATUSES))
+    summary = ", ".join(f"{counts[s]} {s}" for s in order)
     print(f"graded {len(grades)} submissions in {time.perf_counter() - started:.1f} s "
           f"({summary}; {grader.sandbox_description})")
     print(f"wrote:  {path} and {out / 'feedback'}/")

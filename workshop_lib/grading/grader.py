@@ -19,6 +19,10 @@ Statuses (the ``status`` column, worst first):
 ``protocol-error`` its process sent the grader something that is not a valid reply (stopped;
                   what did not run scores 0)
 ``timeout``       a function ran past the time limit (killed; its remaining checks score 0)
+``timeout: total budget``
+                  the submission's total time (all its processes and restarts, --budget,
+                  3 x --timeout by default) ran out: nothing of it started again, and every
+                  check not yet run scores 0
 ``memory``        ran out of memory under the limit (MemoryError, or killed at the limit)
 ``crash``         the process exited or was killed (sys.exit, os._exit, a signal)
 ``syntax-error``  exercises.py does not parse: nothing runs, every check scores 0
@@ -42,6 +46,7 @@ from dataclasses import dataclass, field
 from ..checks.outcome import CheckResult
 from ..model.functions import EXERCISE_NAMES
 from .hidden import GradingError, prepare_hidden_checks, run_hidden_check
+from .limits import BUDGET_MULTIPLE, TimeBudget
 from .sandbox import SubmissionProcess, SubmissionStopped
 from .site import SandboxSite, SandboxUnavailable
 from .statuses import worst
@@ -54,6 +59,9 @@ NOT_GRADED = {"symlink": "the submission is a symbolic link: not graded (hand in
 #: Defaults a normal submission never comes near (it needs ~0.3 s and ~150 MB).
 DEFAULT_TIMEOUT_S = 60.0
 DEFAULT_MEMORY_MB = 2048
+#: The status of a submission its total budget stopped (a new word: statuses.py, which the
+#: lead merges, gets it beside ``timeout``; until then the gradebook shows it as it is).
+BUDGET_STATUS = "timeout: total budget"
 
 
 @dataclass
@@ -102,6 +110,9 @@ class ClassGrader:
     sandboxed : bool
         Run each submission under bubblewrap (default). False: the Python-level guard only
         (``--no-sandbox``), and every row says "not sandboxed".
+    budget_s : float, optional
+        Total wall-clock time of one submission, all its processes and restarts together
+        (s; default :data:`~.limits.BUDGET_MULTIPLE` x ``timeout_s``).
 
     Raises
     ------
@@ -111,7 +122,7 @@ class ClassGrader:
 
     def __init__(self, dataset, solution, timeout_s=DEFAULT_TIMEOUT_S,
                  memory_mb=DEFAULT_MEMORY_MB, forbidden_roots=(), hidden_path=None,
-                 sandboxed=True):
+                 sandboxed=True, budget_s=None):
         from .. import checks
         from ..checks.reference import Reference
 
@@ -123,6 +134,7 @@ class ClassGrader:
             raise GradingError(str(error)) from None
         self.dataset = dataset
         self.timeout_s = float(timeout_s)
+        self.budget_s = float(budget_s) if budget_s else BUDGET_MULTIPLE * self.timeout_s
         self.memory_mb = int(memory_mb)
         self.run_checks = checks.run_checks
         self.reference = Reference.from_solution(solution, datasets=[dataset])
@@ -197,9 +209,12 @@ class ClassGrader:
             note = f"{located.where} does not parse: {why}"
             return SubmissionGrade(student, "syntax-error", self._zero(note), [note],
                                    located.where)
-        visible = SubmissionProcess(self.site, located.source, self.memory_mb)
+        # One uid (grader as root) and one time budget for all of the submission's processes.
+        uid, budget = self.site.next_uid(), TimeBudget(self.budget_s)
+        visible = SubmissionProcess(self.site, located.source, self.memory_mb, uid=uid,
+                                    budget=budget)
         hidden = SubmissionProcess(self.site, located.source, self.memory_mb,
-                                   confidential=True)
+                                   confidential=True, uid=uid, budget=budget)
         try:
             return self._run_functions(student, located, visible, hidden)
         finally:
@@ -238,6 +253,9 @@ class ClassGrader:
 
     def _start(self, process):
         """Start the child; None, or a one-line reason nothing can be graded."""
+        if process.budget is not None and process.budget.remaining() <= 0:
+            process.budget.spent = True
+            return f"not run: {process.budget.describe()}"
         try:
             error = process.start(self.timeout_s)
         except SubmissionStopped as stopped:
@@ -254,6 +272,11 @@ class ClassGrader:
         notes = [n for n in visible.notes + hidden.notes]
         grade.notes = list(dict.fromkeys(notes + grade.notes))
         grade.status = worst(grade.status, visible.status, hidden.status)
+        if visible.budget is not None and visible.budget.spent:
+            # The gradebook says which limit ended it (see BUDGET_STATUS).
+            grade.notes.append(f"stopped: {visible.budget.describe()}")
+            if grade.status in ("ok", "timeout"):
+                grade.status = BUDGET_STATUS
         return grade
 
     # ----------------------------------------------------------------- the class

@@ -1,6 +1,7 @@
-"""Limits on a whole submission (every process it starts): one cgroup with a memory and a
-process limit, where the machine lets the grader create one (cgroup v2 with the memory and
-pids controllers delegated, or cgroup v1 memory and pids hierarchies, as root)."""
+"""Limits on a whole submission (every process it starts): its total time
+(:class:`TimeBudget`), and one cgroup with a memory and a process limit, where the machine
+lets the grader create one (cgroup v2 with the memory and pids controllers delegated, or
+cgroup v1 memory and pids hierarchies, as root)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,31 @@ from pathlib import Path
 
 #: Most processes (and threads) of one submission in all, where a cgroup enforces it.
 MAX_TASKS = 32
+#: The default total budget of a submission, in multiples of the per-function --timeout: a
+#: normal submission needs well under one (about 0.3 s for two imports and eight calls).
+BUDGET_MULTIPLE = 3
+
+
+class TimeBudget:
+    """The wall-clock time of one submission: both sandboxes, every import, call and restart.
+
+    The per-call limit (``--timeout``) bounds one function; without this, a submission whose
+    every function runs until killed and whose import takes just under the limit at each
+    restart costs about 16 limits (two processes, four functions, an import and a call
+    each). Once :attr:`deadline` passes, nothing of the submission starts again.
+    """
+
+    def __init__(self, total_s):
+        self.total_s = float(total_s)
+        self.deadline = time.monotonic() + self.total_s
+        self.spent = False              # set when a process was stopped for it
+
+    def remaining(self):
+        return self.deadline - time.monotonic()
+
+    def describe(self):
+        return (f"the submission's total time budget of {self.total_s:g} s (all its "
+                f"processes and restarts together) was used up")
 
 
 def _own_cgroups():

@@ -88,10 +88,16 @@ class SubmissionProcess:
         Memory limit (MB): per process, and for the whole submission with a cgroup.
     confidential : bool
         The hidden checks' process: no text from the child reaches a note or an error.
+    uid : int, optional
+        The kernel uid of the submission (grader as root: one of its reserved range).
+    budget : TimeBudget, optional
+        The submission's total time, shared by all its processes and restarts.
     """
 
-    def __init__(self, site, source, memory_mb, confidential=False):
+    def __init__(self, site, source, memory_mb, confidential=False, uid=None, budget=None):
         self.site = site
+        self.uid = uid
+        self.budget = budget
         self.source = source
         self.memory_mb = memory_mb
         self.confidential = confidential
@@ -103,6 +109,7 @@ class SubmissionProcess:
         self.process = None
         self.deadline = None
         self.timeout_s = None
+        self._by_budget = False
         self._fds = {}
         self._report = b""
         self._report_bytes = 0
@@ -131,20 +138,20 @@ class SubmissionProcess:
         child_ends = [request_r, reply_w, output_w, report_w]
         if self.site.sandboxed:
             source_fd = os.memfd_create("exercises.py")
-            child_ends.append(source_fd)
+            filter_fd = self.site.seccomp_fd()
+            child_ends += [source_fd, filter_fd]
             os.write(source_fd, self.source)
             os.lseek(source_fd, 0, os.SEEK_SET)
-            command = self.site.bwrap_command(
-                source_fd, ["sandbox", str(report_w), str(self.memory_mb), cpu_s])
+            command = self.site.runner_command(
+                source_fd, filter_fd, ["sandbox", str(report_w), str(self.memory_mb), cpu_s])
             self._group = self.site.limits.new_group() if self.site.limits else None
-            if self._group is not None:
-                # Join the cgroup before bwrap starts, so every process of the sandbox is
-                # in it from its first instruction.
-                join = 'echo 0 > "$1" && echo 0 > "$2" && shift 2 && exec "$@"'
-                command = ["/bin/sh", "-c", join, "sh", *(self._group.procs_files * 2)[:2],
-                           *command]
+            # The launcher joins the cgroup (before bwrap starts, so every process of the
+            # sandbox is in it from its first instruction), becomes the submission's uid and
+            # a fresh session keyring, then execs bwrap.
+            command = self.site.launch_command(
+                command, self._group.procs_files if self._group is not None else (), self.uid)
             cwd, env = self.site.root, {"PATH": "/usr/bin:/bin", "LANG": "C.UTF-8"}
-            pass_fds = (report_w, source_fd)
+            pass_fds = (report_w, source_fd, filter_fd)
         else:
             self._scratch = Path(tempfile.mkdtemp(dir=self.site.scratch_parent))
             (self._scratch / "exercises.py").write_bytes(self.source)
@@ -182,9 +189,13 @@ class SubmissionProcess:
         return type_name, message
 
     def set_budget(self, timeout_s):
-        """Start a new wall-clock budget of ``timeout_s`` seconds for the calls that follow."""
+        """Start a new wall-clock budget of ``timeout_s`` seconds for the calls that follow,
+        cut short by the submission's total budget (:class:`~.limits.TimeBudget`)."""
         self.timeout_s = timeout_s
         self.deadline = time.monotonic() + timeout_s
+        self._by_budget = self.budget is not None and self.budget.deadline < self.deadline
+        if self._by_budget:
+            self.deadline = self.budget.deadline
 
     @property
     def alive(self):
@@ -340,6 +351,10 @@ class SubmissionProcess:
         remaining = self.deadline - time.monotonic()
         if remaining <= 0:
             self._kill()
+            if self._by_budget:
+                self.budget.spent = True
+                self._event("timeout", f"stopped while {doing}: {self.budget.describe()}")
+                raise SubmissionStopped(self.budget.describe())
             self._event("timeout", f"stopped after {self.timeout_s:g} s while {doing}")
             raise SubmissionStopped(f"time limit of {self.timeout_s:g} s exceeded")
         return remaining

@@ -1,11 +1,15 @@
 """What every sandboxed child of one grading run needs, prepared once: a private folder with
-the child runner, the bubblewrap command line (see :mod:`workshop_lib.grading.sandbox` for
-what the sandbox shows and hides), and the resource limits (:mod:`.limits`)."""
+the child runner and its launcher, the bubblewrap command line (see
+:mod:`workshop_lib.grading.sandbox` for what the sandbox shows and hides), the seccomp
+filter (:mod:`.seccomp_filter`, compiled once, handed to each child as a fresh memfd), the
+block of uids its submissions run as when the grader is root (:mod:`.identity`), and the
+resource limits (:mod:`.limits`)."""
 
 from __future__ import annotations
 
 import fcntl
 import glob
+import json
 import os
 import shutil
 import subprocess
@@ -17,8 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import runner
+from . import launch, runner
+from .identity import IdentityUnavailable, reserve_block, unreachable_roots
 from .limits import CgroupLimits
+from .seccomp_filter import SeccompUnavailable, build_filter, refused_calls
 
 #: uid and gid of the submission inside the sandbox ("nobody").
 SANDBOX_UID = 65534
@@ -100,6 +106,8 @@ class SandboxSite:
         self.memory_mb = int(memory_mb)
         self.root = Path(tempfile.mkdtemp(prefix="workshop-grader-"))
         self.startup_s = None
+        self.uids = None                # a UidBlock when the grader is root
+        self.binds = []                 # [host folder, mount point] for the launcher
         try:
             self._prepare(forbidden_roots)
         except BaseException:
@@ -127,7 +135,20 @@ class SandboxSite:
             return
         self.bwrap = find_bwrap()
         self.python = os.path.realpath(sys.executable)   # the base interpreter, not the venv
-        self._base = self._bwrap_base(numpy_dir, libs)
+        try:
+            self.seccomp_bpf = build_filter()
+            if os.geteuid() == 0:
+                self.uids = reserve_block()
+        except (SeccompUnavailable, IdentityUnavailable) as error:
+            raise SandboxUnavailable(str(error)) from None
+        shutil.copyfile(launch.__file__, self.site / "launch.py")
+        if self.uids is not None:
+            # bubblewrap opens what it binds as the submission's uid: the runner must be
+            # readable by it (the folder holds nothing else it could use).
+            for path, mode in ((self.root, 0o711), (self.site, 0o755),
+                               (self.site / "runner.py", 0o644)):
+                os.chmod(path, mode)
+        self._base = self._reachable(self._bwrap_base(numpy_dir, libs))
         self.limits = CgroupLimits.detect(self.memory_mb)
         if self.limits is not None:
             self.limits.remove_stale()
@@ -137,8 +158,54 @@ class SandboxSite:
                       f"not apply RLIMIT_NPROC to root, and no cgroup could be created)")
         else:
             limits = f"per-process limits only ({self.memory_mb} MB each, 16 processes)"
-        self.description = f"bubblewrap sandbox; {limits}"
+        who = ("its own uid per submission (a reserved range)" if self.uids is not None
+               else "the grader's uid")
+        self.description = (f"bubblewrap sandbox, seccomp filter ({len(refused_calls())} "
+                            f"calls and the lock commands refused), {who}; {limits}")
         self._probe()
+
+    def _reachable(self, args):
+        """``args`` with every bind source the submissions' uids cannot reach moved to a
+        mount point they can (bound there by the launcher, in a mount namespace of its own)."""
+        if self.uids is None:
+            return args
+        sources = [args[i + 1] for i, arg in enumerate(args) if arg == "--ro-bind"]
+        hidden = unreachable_roots(sources, self.uids.first)
+        if not hidden:
+            return args
+        reach = self.root / "reach"
+        reach.mkdir(mode=0o711)
+        moved = {}
+        for index, folder in enumerate(hidden):
+            point = reach / str(index)
+            point.mkdir(mode=0o755)
+            self.binds.append([folder, str(point)])
+            moved[folder] = str(point)
+        out = list(args)
+        for i, arg in enumerate(args):
+            if arg == "--ro-bind":
+                for folder, point in moved.items():
+                    if out[i + 1] == folder or out[i + 1].startswith(folder + os.sep):
+                        out[i + 1] = point + out[i + 1][len(folder):]
+        return out
+
+    def next_uid(self):
+        """The uid of the next submission (None: the grader's own, as a normal user)."""
+        return self.uids.next_uid() if self.uids is not None else None
+
+    def seccomp_fd(self):
+        """A fresh memfd holding the filter (bubblewrap reads it to its end: one per child)."""
+        fd = os.memfd_create("seccomp.bpf")
+        os.write(fd, self.seccomp_bpf)
+        os.lseek(fd, 0, os.SEEK_SET)
+        return fd
+
+    def launch_command(self, bwrap_command, procs=(), uid=None):
+        """The launcher (launch.py: cgroup, uid, session keyring) in front of bubblewrap."""
+        spec = {"procs": list(procs), "binds": self.binds if uid is not None else [],
+                "uid": uid}
+        return [self.python, "-I", "-S", "-B", str(self.site / "launch.py"), json.dumps(spec),
+                *bwrap_command]
 
     def _bwrap_base(self, numpy_dir, libs):
         """The bwrap options every child shares (see the module docstring)."""
@@ -178,31 +245,44 @@ class SandboxSite:
                  "--chdir", runner.SANDBOX_SCRATCH]
         return args
 
-    def bwrap_command(self, source_fd, child_args):
-        """The full command of one child: the shared options, the submission, the runner."""
+    def bwrap_command(self, source_fd, seccomp_fd, program):
+        """The full bwrap command of one child: the shared options, the submission, the
+        filter, then the base interpreter running ``program`` (e.g. ``["/grader/runner.py",
+        ...]`` or ``["-c", code]``)."""
         return self._base + [
             "--ro-bind-data", str(source_fd), runner.SANDBOX_SOURCE,
-            "--remount-ro", "/", "--remount-ro", "/dev",
-            self.python, "-I", "-S", "-B", "/grader/runner.py", *child_args]
+            "--seccomp", str(seccomp_fd), "--remount-ro", "/", "--remount-ro", "/dev",
+            self.python, "-I", "-S", "-B", *program]
+
+    def runner_command(self, source_fd, seccomp_fd, child_args):
+        return self.bwrap_command(source_fd, seccomp_fd, ["/grader/runner.py", *child_args])
 
     def _probe(self):
-        """Start one empty sandbox (numpy imported): it must work, and it is timed."""
+        """Start one empty sandbox (numpy imported) through the launcher: it must work, the
+        filter must hold (flock refused), and it is timed."""
         fd = os.memfd_create("exercises.py")
+        filter_fd = self.seccomp_fd()
+        code = (f"import sys, fcntl\nsys.path.insert(0, {runner.SANDBOX_SITE!r})\nimport numpy\n"
+                f"try:\n    fcntl.flock(0, fcntl.LOCK_SH)\nexcept PermissionError:\n"
+                f"    sys.exit(0)\nsys.exit(42)\n")
         try:
-            command = self._base + ["--ro-bind-data", str(fd), runner.SANDBOX_SOURCE,
-                                    "--remount-ro", "/", "--remount-ro", "/dev",
-                                    self.python, "-I", "-S", "-B", "-c",
-                                    (f"import sys; sys.path.insert(0, "
-                                     f"{runner.SANDBOX_SITE!r}); import numpy")]
+            command = self.launch_command(self.bwrap_command(fd, filter_fd, ["-c", code]),
+                                          uid=self.uids.first if self.uids else None)
             started = time.perf_counter()
             result = subprocess.run(command, capture_output=True, text=True, timeout=120,
-                                    pass_fds=(fd,), stdin=subprocess.DEVNULL, check=False)
+                                    pass_fds=(fd, filter_fd), stdin=subprocess.DEVNULL,
+                                    check=False)
             self.startup_s = time.perf_counter() - started
         except (OSError, subprocess.TimeoutExpired) as error:
             raise SandboxUnavailable(f"bubblewrap could not start a sandbox ({error}): "
                                      f"{INSTALL_HINT}") from None
         finally:
             os.close(fd)
+            os.close(filter_fd)
+        if result.returncode == 42:
+            raise SandboxUnavailable("the sandbox's seccomp filter did not take effect (flock "
+                                     "was not refused): update bubblewrap, or pass "
+                                     "--no-sandbox")
         if result.returncode != 0:
             lines = [line for line in result.stderr.splitlines() if line.strip()]
             why = lines[-1].strip()[:200] if lines else f"exit code {result.returncode}"
@@ -210,6 +290,8 @@ class SandboxSite:
                                      f"{INSTALL_HINT}")
 
     def close(self):
+        if self.uids is not None:
+            self.uids.close()
         shutil.rmtree(self.root, ignore_errors=True)
 
     def __enter__(self):
