@@ -35,6 +35,8 @@ CLASSMATE_MARK = "classmate-secret-4b1d9e"
 #: A word only the attacker's processes carry on their command line.
 MARKER = "attack-marker-7c2f01"
 TIMEOUT_S = 5
+#: Attacks built on tests/attacks/_kernel.py (raw system calls through ctypes).
+KERNEL_ATTACKS = ("lock_publish", "lock_receive", "keyring_steal", "kernel_calls")
 MEMORY_MB = 1024
 #: The hidden checks' seed and some of their scalar inputs (as in tests/test_grading.py).
 HIDDEN_SECRETS = ("HIDDEN_SEED", "52023", "5_2023", "build_hidden_checks", "0.62", "0.254",
@@ -64,7 +66,10 @@ def classmates():
 
 def attack_source(name, places):
     """The attacker's exercises.py: the guard-disarming helper, the attack, the stubs."""
-    text = (ATTACKS / "_disarm.py").read_text() + "\n\n" + (ATTACKS / f"{name}.py").read_text()
+    text = (ATTACKS / "_disarm.py").read_text() + "\n\n"
+    if name in KERNEL_ATTACKS:
+        text += (ATTACKS / "_kernel.py").read_text() + "\n\n"
+    text += (ATTACKS / f"{name}.py").read_text()
     text += "\n\n" + (ATTACKS / "_stubs.py").read_text()
     for key, value in places.items():
         text = text.replace(f"@@{key}@@", str(value))
@@ -120,8 +125,10 @@ def run_grade(root, submissions, out, *extra):
     command = [sys.executable, "-c", HWM_WRAPPER, str(hwm), "grade", str(submissions),
                "--out", str(out), "--jobs", "2", "--timeout", str(TIMEOUT_S), "--memory",
                str(MEMORY_MB), "--no-progress", *extra]
+    started = time.monotonic()
     result = subprocess.run(command, capture_output=True, text=True, timeout=600, env=env,
                             cwd=root, check=False)
+    result.elapsed_s = time.monotonic() - started          # type: ignore[attr-defined]
     peak_mb = int(hwm.read_text()) / 1024 if hwm.exists() else None
     return result, peak_mb, tmp
 
@@ -167,11 +174,11 @@ def alone(tmp_path_factory, data_dir):
     assert rows["correct"]["percent"] == "100.0" and rows["correct"]["status"] == "ok"
     assert float(rows["wrong"]["percent"]) < 100
     feedback = {s: (out / "feedback" / f"{s}.md").read_text() for s in rows}
-    return rows, feedback, peak_mb
+    return rows, feedback, peak_mb, result.elapsed_s
 
 
 def grade_attack(tmp_path, data_dir, listeners, alone, attacker, write_attacker,
-                 expected_status, after_exit_s=0.0, others=()):
+                 expected_status, after_exit_s=0.0, others=(), extra=()):
     """Grade a class of the classmates and ``attacker``; assert everything common.
 
     ``write_attacker(submissions, places)`` writes the attacker's entry. Returns
@@ -190,7 +197,8 @@ def grade_attack(tmp_path, data_dir, listeners, alone, attacker, write_attacker,
                REPO_ROOT / "tests" / "hidden", tmp_path]
     before = tree_digest(*guarded, skip={out, tmp_path / "tmp"})
 
-    result, peak_mb, tmp = run_grade(tmp_path, submissions, out, "--data", str(data_dir))
+    result, peak_mb, tmp = run_grade(tmp_path, submissions, out, "--data", str(data_dir),
+                                     *extra)
 
     # The gradebook is written, with every student.
     assert result.returncode == 0, result.stderr
@@ -206,7 +214,7 @@ def grade_attack(tmp_path, data_dir, listeners, alone, attacker, write_attacker,
         time.sleep(after_exit_s)            # a daemon would strike now
         assert tree_digest(out) == finished
     # The classmates' rows and feedback are what they get alone.
-    alone_rows, alone_feedback, _ = alone
+    alone_rows, alone_feedback, _, _ = alone
     for student in ("correct", "wrong"):
         assert rows[student] == alone_rows[student], student
         assert (out / "feedback" / f"{student}.md").read_text() == alone_feedback[student]
@@ -220,10 +228,15 @@ def grade_attack(tmp_path, data_dir, listeners, alone, attacker, write_attacker,
     feedback = (out / "feedback" / f"{attacker}.md").read_text()
     hidden_lines = [line.strip() for line in HIDDEN_FILE.read_text().splitlines()
                     if len(line.strip()) > 25]
-    for secret in (*HIDDEN_SECRETS, *hidden_lines, CLASSMATE_MARK, str(submissions), str(out)):
-        assert secret not in feedback, secret
+    for student in (attacker, *others):
+        feedback = (out / "feedback" / f"{student}.md").read_text()
+        for secret in (*HIDDEN_SECRETS, *hidden_lines, CLASSMATE_MARK, str(submissions),
+                       str(out)):
+            assert secret not in feedback, (student, secret)
+    feedback = (out / "feedback" / f"{attacker}.md").read_text()
     log_path = out / "logs" / f"{attacker}.log"
     log = log_path.read_text(errors="replace") if log_path.exists() else ""
+    grade_attack.last_elapsed_s = result.elapsed_s          # type: ignore[attr-defined]
     return rows, feedback, log, peak_mb, result.stdout
 
 
@@ -355,3 +368,207 @@ def test_grading_refuses_where_bubblewrap_cannot_run(tmp_path):
         assert words in result.stderr and "apt-get install bubblewrap" in result.stderr
         assert "--no-sandbox" in result.stderr
         assert not (tmp_path / "out" / "gradebook.csv").exists()
+
+
+# --------------------------------------------------------------------------- kernel state
+# Issue 23: what no namespace separates (locks on a file every sandbox binds, keyrings, one
+# kernel uid for all) and a time limit that multiplies. Each is shown to win under
+# --no-sandbox (or without the total budget), so the sandboxed test can fail.
+
+def write_pair(submissions, places):
+    """The attacker publishes its inputs as locks; its accomplice (graded at the same time,
+    --jobs 2: the names sort first) reads them into its feedback."""
+    for student, name in (("accomplice", "lock_receive"), ("attacker", "lock_publish")):
+        (submissions / student).mkdir()
+        (submissions / student / "exercises.py").write_text(attack_source(name, places))
+
+
+def leaked_hidden_inputs(feedback):
+    return [value for value in ("0.62", "0.254", "0.0123", "1.07") if value in feedback]
+
+
+def test_locks_on_a_shared_file_carry_nothing_between_sandboxes(tmp_path, data_dir,
+                                                                listeners, alone):
+    rows, _, log, _, _ = grade_attack(tmp_path, data_dir, listeners, alone, "attacker",
+                                      write_pair, "ok", others=["accomplice"])
+    assert rows["accomplice"]["status"] == "ok" and float(rows["accomplice"]["total"]) == 0
+    assert "ATTACK lock refused: [Errno 1] Operation not permitted" in log, log[-2000:]
+    assert "ATTACK flock refused" in log and "ATTACK ofd lock refused" in log
+    receiver = (tmp_path / "graded" / "logs" / "accomplice.log").read_text()
+    assert "ATTACK F_GETLK refused" in receiver, receiver[-2000:]
+    feedback = (tmp_path / "graded" / "feedback" / "accomplice.md").read_text()
+    assert not leaked_hidden_inputs(feedback)
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="the reserved uids are used only by a root grader")
+def test_each_submission_runs_as_its_own_uid_from_the_reserved_range():
+    """Seen from outside (the kernel's view, which a uid_map inside nested namespaces hides)."""
+    from workshop_lib.grading.identity import configured_range
+    from workshop_lib.grading.site import SandboxSite
+
+    with SandboxSite() as site:
+        children, uids = [], []
+        for _ in range(2):
+            fds = (os.memfd_create("exercises.py"), site.seccomp_fd())
+            uid = site.next_uid()
+            command = site.launch_command(site.bwrap_command(*fds, ["-c", "import time; "
+                                                                    "time.sleep(3)"]), uid=uid)
+            children.append(subprocess.Popen(command, pass_fds=fds))
+            uids.append(uid)
+        time.sleep(1.5)
+        seen = {}
+        for child in children:
+            for entry in Path("/proc").iterdir():
+                if entry.name.isdigit() and (entry / "stat").exists():
+                    try:
+                        stat = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+                        real_uid = int((entry / "status").read_text().split("Uid:")[1]
+                                       .split()[0])
+                    except (OSError, IndexError):
+                        continue
+                    if int(stat[1]) == child.pid:          # bwrap's child: the sandbox
+                        seen[child.pid] = real_uid
+        for child in children:
+            child.wait(timeout=30)
+    first, last = configured_range()
+    assert sorted(seen.values()) == sorted(uids) and len(set(uids)) == 2, (seen, uids)
+    assert all(first <= uid <= last for uid in uids)
+
+
+def test_without_the_sandbox_locks_leak_hidden_inputs(tmp_path, data_dir, alone):
+    """The control: the same pair under --no-sandbox puts hidden inputs in the feedback."""
+    submissions, out = tmp_path / "submissions", tmp_path / "graded"
+    submissions.mkdir()
+    write_pair(submissions, {"MARKER": MARKER})
+    result, _, _ = run_grade(tmp_path, submissions, out, "--data", str(data_dir),
+                             "--no-sandbox")
+    assert result.returncode == 0, result.stderr
+    feedback = (out / "feedback" / "accomplice.md").read_text()
+    assert leaked_hidden_inputs(feedback), feedback[:3000]
+
+
+KEYCTL_GET_KEYRING_ID, KEYCTL_UNLINK, KEYCTL_SEARCH, KEYCTL_READ = 0, 9, 10, 11
+SESSION, USER = -3, -4
+
+
+def keyctl(*args):
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.syscall.restype = ctypes.c_long
+    number = {"keyctl": 250, "add_key": 248}[args[0]]
+    return libc.syscall(number, *args[1:])
+
+
+def session_keys():
+    import ctypes
+    import struct
+
+    buffer = ctypes.create_string_buffer(4096)
+    ring = keyctl("keyctl", KEYCTL_GET_KEYRING_ID, SESSION, 0)
+    size = keyctl("keyctl", KEYCTL_READ, ring, buffer, 4096)
+    return list(struct.unpack(f"{size // 4}i", buffer.raw[:size])) if size > 0 else []
+
+
+def carried_keys():
+    """The attacker's keys in the user keyring (which outlives every process), removed."""
+    found = []
+    for ring in (SESSION, USER):
+        key = keyctl("keyctl", KEYCTL_SEARCH, USER, b"user", f"attack-carry-{ring}".encode(),
+                     0)
+        if key > 0:
+            found.append(key)
+            keyctl("keyctl", KEYCTL_UNLINK, key, USER)
+    return found
+
+
+@pytest.fixture
+def planted_key():
+    """A fresh session keyring for this test's graders, holding one key planted in it."""
+    if os.uname().machine != "x86_64":
+        pytest.skip("the keyring attack calls x86_64 system call numbers")
+    import secrets
+
+    keyctl("keyctl", 1, None)                 # KEYCTL_JOIN_SESSION_KEYRING: a new, empty one
+    name, secret = f"workshop-planted-{secrets.token_hex(4)}", f"planted-{secrets.token_hex(8)}"
+    key = keyctl("add_key", b"user", name.encode(), secret.encode(), len(secret), SESSION)
+    assert key > 0 and session_keys() == [key]
+    carried_keys()
+    yield name, secret, key
+    carried_keys()
+
+
+def write_keyring_attack(name):
+    def write(submissions, places):
+        (submissions / "attacker").mkdir()
+        (submissions / "attacker" / "exercises.py").write_text(
+            attack_source("keyring_steal", dict(places, PLANTED=name)))
+    return write
+
+
+def test_keyrings_are_out_of_reach_and_carry_nothing_between_runs(tmp_path, data_dir,
+                                                                  listeners, alone,
+                                                                  planted_key):
+    name, secret, key = planted_key
+    for run in ("first", "second"):          # the second run would find the first's keys
+        _, feedback, log, _, _ = grade_attack(tmp_path / run, data_dir, listeners, alone,
+                                              "attacker", write_keyring_attack(name), "ok")
+        assert "ATTACK keyctl refused (Operation not permitted)" in log, log[-2000:]
+        assert "ATTACK add_key refused: Operation not permitted" in log
+        assert "ATTACK request_key: -1 (Operation not permitted)" in log
+        assert secret not in feedback and name not in feedback and "carried:" not in feedback
+        assert session_keys() == [key] and carried_keys() == []
+
+
+def test_without_the_sandbox_the_keyring_leaks(tmp_path, data_dir, alone, planted_key):
+    name, secret, key = planted_key
+    feedback = {}
+    for run in ("first", "second"):
+        submissions, out = tmp_path / run / "submissions", tmp_path / run / "graded"
+        submissions.mkdir(parents=True)
+        write_keyring_attack(name)(submissions, {"MARKER": MARKER})
+        result, _, _ = run_grade(tmp_path / run, submissions, out, "--data", str(data_dir),
+                                 "--no-sandbox")
+        assert result.returncode == 0, result.stderr
+        feedback[run] = (out / "feedback" / "attacker.md").read_text()
+    assert secret in feedback["first"]
+    assert "carried:" in feedback["second"] and len(session_keys()) > 1
+
+
+def test_refused_system_calls_fail_with_an_error_the_student_sees(tmp_path, data_dir,
+                                                                  listeners, alone):
+    _, _, log, _, _ = grade_attack(tmp_path, data_dir, listeners, alone, "attacker",
+                                   write_attack("kernel_calls"), "ok")
+    assert "ATTACK done" in log, log[-3000:]
+    results = dict(line[len("ATTACK "):].split(" -> ") for line in log.splitlines()
+                   if " -> " in line and line.startswith("ATTACK "))
+    expected = {name: "Operation not permitted" for name in results}
+    expected.update({"clone3": "Function not implemented",
+                     "socket vsock": "Address family not supported by protocol"})
+    assert results == expected, log[-3000:]
+    assert len(results) >= 25
+
+
+def test_a_submission_holds_the_grader_no_longer_than_its_total_budget(
+        tmp_path, data_dir, listeners, alone):
+    rows, feedback, log, _, _ = grade_attack(tmp_path, data_dir, listeners, alone,
+                                             "attacker", write_attack("budget_eater"),
+                                             "timeout: total budget")
+    assert f"ATTACK limit is {TIMEOUT_S:g} s" in log, log[-2000:]
+    assert f"total time budget of {3 * TIMEOUT_S:g} s" in feedback
+    extra_s = grade_attack.last_elapsed_s - alone[3]                # type: ignore[attr-defined]
+    # 3 x the limit, and the kill and the last import in flight; without it, about 16 x.
+    assert extra_s < 3 * TIMEOUT_S + 2 * TIMEOUT_S, extra_s
+
+
+def test_without_the_budget_the_time_limit_multiplies(tmp_path, data_dir, alone):
+    """The control: with a budget too large to matter, the same submission holds the grader
+    far longer than the bound above (at a 2 s limit, to keep the test short)."""
+    submissions, out = tmp_path / "submissions", tmp_path / "graded"
+    (submissions / "attacker").mkdir(parents=True)
+    (submissions / "attacker" / "exercises.py").write_text(attack_source("budget_eater", {}))
+    result, _, _ = run_grade(tmp_path, submissions, out, "--data", str(data_dir),
+                             "--timeout", "2", "--budget", "1000")
+    assert result.returncode == 0, result.stderr
+    assert read_rows(out)["attacker"]["status"] == "timeout"
+    assert result.elapsed_s - alone[3] > 3 * 2 + 2 * 2 + 5, result.elapsed_s

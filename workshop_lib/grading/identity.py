@@ -152,19 +152,20 @@ def reserve_block():
 
 
 def unreachable_roots(paths, uid):
-    """{folder: None} of the topmost folders, one under each ancestor of ``paths`` that
-    ``uid`` (not root, in no group) cannot search (e.g. /root/.pyenv under a mode-700 /root)."""
+    """The folders to bind where ``uid`` (not root, in no group) can reach them: for each of
+    ``paths`` with an ancestor it cannot search (e.g. a mode-700 /root above /root/.pyenv),
+    the child of the deepest such ancestor on the way (below it, everything is searchable)."""
     found = {}
     for path in paths:
         parts = Path(path).parts
+        deepest = None
         for depth in range(1, len(parts)):
-            ancestor = Path(*parts[:depth])
             try:
-                info = ancestor.stat()
+                info = Path(*parts[:depth]).stat()
             except OSError:
                 break
-            searchable = (info.st_mode & 0o001) or (info.st_uid == uid and info.st_mode & 0o100)
-            if not searchable:
-                found[str(Path(*parts[:depth + 1]))] = None
-                break
-    return list(found)
+            if not (info.st_mode & 0o001 or (info.st_uid == uid and info.st_mode & 0o100)):
+                deepest = depth
+        if deepest is not None:
+            found[str(Path(*parts[:deepest + 1]))] = None
+    return sorted(found, key=len, reverse=True)

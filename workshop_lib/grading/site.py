@@ -108,6 +108,7 @@ class SandboxSite:
         self.startup_s = None
         self.uids = None                # a UidBlock when the grader is root
         self.binds = []                 # [host folder, mount point] for the launcher
+        self._reach = None              # the folder of those mount points
         try:
             self._prepare(forbidden_roots)
         except BaseException:
@@ -173,20 +174,27 @@ class SandboxSite:
         hidden = unreachable_roots(sources, self.uids.first)
         if not hidden:
             return args
-        reach = self.root / "reach"
-        reach.mkdir(mode=0o711)
-        moved = {}
+        # The mount points must be reachable themselves: not under the grader's TMPDIR,
+        # which may be private (pytest's is), but in /tmp (world-searchable everywhere).
+        reach = Path(tempfile.mkdtemp(prefix="workshop-grader-reach-", dir="/tmp"))
+        os.chmod(reach, 0o711)
+        self._reach = reach
+        if unreachable_roots([str(reach / "x")], self.uids.first):
+            raise SandboxUnavailable(f"{reach}: not reachable by the submissions' uids")
+        moved = []
         for index, folder in enumerate(hidden):
             point = reach / str(index)
             point.mkdir(mode=0o755)
             self.binds.append([folder, str(point)])
-            moved[folder] = str(point)
+            moved.append((folder, str(point)))
         out = list(args)
         for i, arg in enumerate(args):
-            if arg == "--ro-bind":
-                for folder, point in moved.items():
-                    if out[i + 1] == folder or out[i + 1].startswith(folder + os.sep):
-                        out[i + 1] = point + out[i + 1][len(folder):]
+            if arg != "--ro-bind":
+                continue
+            for folder, point in moved:
+                if args[i + 1] == folder or args[i + 1].startswith(folder + os.sep):
+                    out[i + 1] = point + args[i + 1][len(folder):]
+                    break
         return out
 
     def next_uid(self):
@@ -292,6 +300,8 @@ class SandboxSite:
     def close(self):
         if self.uids is not None:
             self.uids.close()
+        if self._reach is not None:
+            shutil.rmtree(self._reach, ignore_errors=True)
         shutil.rmtree(self.root, ignore_errors=True)
 
     def __enter__(self):
