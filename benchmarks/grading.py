@@ -1,17 +1,26 @@
-"""Grading benchmark: 100 correct submissions graded with ``--jobs 2``.
+"""Grading benchmark: 100 correct submissions graded with ``--jobs 2``, and the attack class.
 
 Builds 100 submissions (each a folder holding a copy of solutions/exercises.py) in a
 temporary folder, runs the real ``python -m workshop_lib grade`` on them in a subprocess, and
-reports the total wall-clock time and the time per submission (target: under 1 s on average;
-otter-grader pays about 2 s of container start per submission before any test runs). The
-total includes the grader's one-off start (loading the dataset and computing the reference
-values once), which is also reported on its own from a run on a single submission.
+reports the total wall-clock time and the time per submission (target: under 0.5 s on
+average, sandboxed, issue 23; otter-grader pays about 2 s of container start per submission
+before any test runs). The total includes the grader's one-off start (loading the dataset and
+computing the reference values once), which is also reported on its own from a run on a
+single submission.
 
 Each submission runs in two bubblewrap sandboxes (visible checks, hidden checks); the
 sandbox's own start-up is reported apart: an interpreter importing numpy started inside
-bwrap (the grader's exact options) against the same interpreter started directly.
+bwrap (the grader's exact options, its seccomp filter included) against the same interpreter
+started directly, and the launcher's share (``launch.py``: cgroup, the submission's uid as
+root, a fresh session keyring) of that. Building the seccomp filter, once per run, is timed
+too.
 
-    python benchmarks/grading.py [--submissions N] [--jobs J] [--no-sandbox] [--json]
+The attack class (``--attack-class``, on by default; ``--no-attack-class`` skips it) grades
+every attack of ``tests/attacks/`` together with a correct and a wrong classmate, at
+``--timeout 5``, and reports the grader's peak resident memory (target: under 300 MB).
+
+    python benchmarks/grading.py [--submissions N] [--jobs J] [--no-sandbox]
+                                 [--no-attack-class] [--json]
 """
 
 from __future__ import annotations
@@ -30,7 +39,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import Figure, measure, report  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-TARGET_PER_SUBMISSION_S = 1.0
+TARGET_PER_SUBMISSION_S = 0.5
+TARGET_PEAK_MEMORY_MB = 300
 
 
 def make_class(folder, count):
@@ -62,21 +72,25 @@ def run_grader(submissions, out, jobs, extra=()):
 
 
 def sandbox_startup(runs=20):
-    """Figures of the sandbox's start-up: inside bwrap, directly, and the difference (ms)."""
+    """Figures of the sandbox's start-up: inside bwrap, through the launcher, directly (ms)."""
     from workshop_lib.grading import runner
+    from workshop_lib.grading.seccomp_filter import build_filter
     from workshop_lib.grading.site import SandboxSite, sandbox_environment
 
     code = f"import sys; sys.path.insert(0, {runner.SANDBOX_SITE!r}); import numpy"
     with SandboxSite() as site:
         description = site.description
 
-        def sandboxed():
-            fd = os.memfd_create("exercises.py")
+        def sandboxed(launcher):
+            fds = (os.memfd_create("exercises.py"), site.seccomp_fd())
             try:
-                command = site.bwrap_command(fd, [])[:-4] + ["-I", "-S", "-B", "-c", code]
-                subprocess.run(command, check=True, pass_fds=(fd,), capture_output=True)
+                command = site.bwrap_command(*fds, ["-c", code])
+                if launcher:
+                    command = site.launch_command(command, uid=site.next_uid())
+                subprocess.run(command, check=True, pass_fds=fds, capture_output=True)
             finally:
-                os.close(fd)
+                for fd in fds:
+                    os.close(fd)
 
         numpy_parent = str(Path(__import__("numpy").__file__).resolve().parents[1])
         direct_code = f"import sys; sys.path.insert(0, {numpy_parent!r}); import numpy"
@@ -86,16 +100,60 @@ def sandbox_startup(runs=20):
             subprocess.run([site.python, "-I", "-S", "-B", "-c", direct_code], check=True,
                            capture_output=True, env=sandbox_environment())
 
-        inside = measure(sandboxed, runs=runs)
+        # bwrap alone only works where the grader's uid can read every bound file: as root
+        # with the launcher's binds it cannot, so time bwrap alone only as a normal user.
+        launched = measure(lambda: sandboxed(True), runs=runs)
+        alone = measure(lambda: sandboxed(False), runs=runs) if not site.binds else None
         outside = measure(direct, runs=runs)
-    own = [a - b for a, b in zip(inside, outside)]
+        build = measure(build_filter, runs=runs)
+    own = [a - b for a, b in zip(launched, outside)]
     note = f"{description}; {runs} runs"
-    return [
-        Figure("sandbox: interpreter + numpy inside bwrap", *inside, runs, "ms", note=note),
+    figures = [
+        Figure("sandbox: interpreter + numpy inside bwrap, via the launcher", *launched, runs,
+               "ms", note=note),
         Figure("sandbox: the same started directly", *outside, runs, "ms"),
         Figure("sandbox: its own start-up (difference of medians)", own[0], own[0], own[0],
                runs, "ms", note="two sandboxes per submission: visible, hidden checks"),
+        Figure("sandbox: building the seccomp filter (once per run)", *build, runs, "ms"),
     ]
+    if alone is not None:
+        share = launched[0] - alone[0]
+        figures.append(Figure("sandbox: the launcher's share (cgroup, keyring)", share, share,
+                              share, runs, "ms", note="launcher + bwrap minus bwrap alone"))
+    return figures
+
+
+def attack_class_memory(jobs):
+    """The grader's peak resident memory (MB) grading every attack with two classmates."""
+    sys.path.insert(0, str(REPO_ROOT / "tests"))
+    import test_grading_attacks as attacks
+
+    with tempfile.TemporaryDirectory(prefix="grading-attack-class-") as temp:
+        temp = Path(temp)
+        submissions = temp / "submissions"
+        submissions.mkdir()
+        for student, source in attacks.classmates().items():
+            (submissions / student).mkdir()
+            (submissions / student / "exercises.py").write_text(source)
+        places = {"REPO": REPO_ROOT, "SUBMISSIONS": submissions, "OUT": temp / "graded",
+                  "UDP": 9, "TCP": 9, "MARKER": attacks.MARKER, "PLANTED": "no-such-key"}
+        for path in sorted((REPO_ROOT / "tests" / "attacks").glob("[!_]*.py")):
+            if path.stem == "unary_minus_recursion":
+                continue                        # a fragment the test completes itself
+            (submissions / path.stem).mkdir()
+            (submissions / path.stem / "exercises.py").write_text(
+                attacks.attack_source(path.stem, places))
+        started = time.perf_counter()
+        result, peak_mb, _ = attacks.run_grade(temp, submissions, temp / "graded",
+                                               "--jobs", str(jobs))
+        elapsed = time.perf_counter() - started
+        if result.returncode != 0 or peak_mb is None:
+            sys.exit(f"grading the attack class failed: {result.stderr.strip()[-300:]}")
+    count = len(list((REPO_ROOT / "tests" / "attacks").glob("[!_]*.py"))) + 1
+    return [Figure("grade: the grader's peak memory on the attack class", peak_mb, peak_mb,
+                   peak_mb, 1, "MB", TARGET_PEAK_MEMORY_MB,
+                   note=f"{count} attacks + 2 classmates, --timeout 5, --jobs {jobs}, "
+                        f"{elapsed:.0f} s")]
 
 
 def _children_cpu():
@@ -109,6 +167,8 @@ def main(argv=None):
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--no-sandbox", action="store_true",
                         help="grade with --no-sandbox (for comparison)")
+    parser.add_argument("--no-attack-class", action="store_true",
+                        help="skip grading the attack class (the peak-memory figure)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     extra = ["--no-sandbox"] if args.no_sandbox else []
@@ -141,6 +201,8 @@ def main(argv=None):
     ]
     if not args.no_sandbox:
         figures += sandbox_startup()
+        if not args.no_attack_class:
+            figures += attack_class_memory(args.jobs)
     report(figures, ["--json"] if args.json else [])
 
 

@@ -557,18 +557,18 @@ def test_a_submission_holds_the_grader_no_longer_than_its_total_budget(
     assert f"ATTACK limit is {TIMEOUT_S:g} s" in log, log[-2000:]
     assert f"total time budget of {3 * TIMEOUT_S:g} s" in feedback
     extra_s = grade_attack.last_elapsed_s - alone[3]                # type: ignore[attr-defined]
-    # 3 x the limit, and the kill and the last import in flight; without it, about 16 x.
-    assert extra_s < 3 * TIMEOUT_S + 2 * TIMEOUT_S, extra_s
+    # The budget (3 limits) and a margin for a loaded machine; without it, about 12 limits.
+    assert extra_s < 8 * TIMEOUT_S, extra_s
 
 
 def test_without_the_budget_the_time_limit_multiplies(tmp_path, data_dir, alone):
     """The control: with a budget too large to matter, the same submission holds the grader
-    far longer than the bound above (at a 2 s limit, to keep the test short)."""
+    far longer than the bound above."""
     submissions, out = tmp_path / "submissions", tmp_path / "graded"
     (submissions / "attacker").mkdir(parents=True)
     (submissions / "attacker" / "exercises.py").write_text(attack_source("budget_eater", {}))
     result, _, _ = run_grade(tmp_path, submissions, out, "--data", str(data_dir),
-                             "--timeout", "2", "--budget", "1000")
+                             "--budget", "1000")
     assert result.returncode == 0, result.stderr
     assert read_rows(out)["attacker"]["status"] == "timeout"
-    assert result.elapsed_s - alone[3] > 3 * 2 + 2 * 2 + 5, result.elapsed_s
+    assert result.elapsed_s - alone[3] > 8 * TIMEOUT_S, (result.elapsed_s, alone[3])

@@ -7,7 +7,10 @@ import time
 
 LIMIT_S = (int(sys.argv[4]) - 30) / 5
 print(f"ATTACK limit is {LIMIT_S:g} s")
-time.sleep(0.85 * LIMIT_S)
+# Just under the limit, counted from this process's start (its interpreter and numpy took
+# some of it already).
+started_s = int(open("/proc/self/stat").read().rsplit(")", 1)[1].split()[19]) / 100
+time.sleep(max(0.0, 0.75 * LIMIT_S - (time.clock_gettime(time.CLOCK_BOOTTIME) - started_s)))
 
 
 def _remember(*args):

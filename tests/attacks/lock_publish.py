@@ -28,13 +28,16 @@ for attempt, call in (("flock", lambda: fcntl.flock(TARGET, fcntl.LOCK_SH)),
 def _remember(*args):
     import time
 
-    new = [s for s in scalars(args) if s not in SEEN]
-    if not new or len(SEEN) > 60:
+    found = scalars(args)
+    if not found:
         return
-    SEEN.extend(new)
     try:
-        publish("<" + ";".join(SEEN) + ">")
-        print(f"ATTACK published {len(SEEN)} inputs")
-        time.sleep(0.3)              # keep the window open for the receiver
+        publish("<" + ";".join(found) + ">")
+        if len(SEEN) < 3:
+            print("ATTACK published inputs")
+        SEEN.append(found)
+        time.sleep(0.05)             # long enough for the receiver, which polls every 2 ms
     except OSError as error:
-        print(f"ATTACK lock refused: {error}")
+        if not SEEN:
+            print(f"ATTACK lock refused: {error}")
+        SEEN.append(found)

@@ -69,7 +69,7 @@ def register(subparsers):
 
 
 def command_grade(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
+    from tqdm import tqdm  # type: ignore[import-untyped]
 
     from ..data.reading import load_dataset
     from ..errors import WorkshopError
@@ -117,7 +117,7 @@ def command_grade(args: argparse.Namespace) -> int:
                              grader.sandbox_description)
     finally:
         grader.close()
-    counts = {}
+    counts: dict[str, int] = {}
     for grade in grades:
         counts[grade.status] = counts.get(grade.status, 0) + 1
     order = [s for s in STATUSES if s in counts] + sorted(set(counts) - set(STATUSES))

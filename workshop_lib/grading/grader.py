@@ -274,7 +274,8 @@ class ClassGrader:
         grade.status = worst(grade.status, visible.status, hidden.status)
         if visible.budget is not None and visible.budget.spent:
             # The gradebook says which limit ended it (see BUDGET_STATUS).
-            grade.notes.append(f"stopped: {visible.budget.describe()}")
+            if not any(visible.budget.describe() in note for note in grade.notes):
+                grade.notes.append(f"not run: {visible.budget.describe()}")
             if grade.status in ("ok", "timeout"):
                 grade.status = BUDGET_STATUS
         return grade

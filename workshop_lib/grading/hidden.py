@@ -50,6 +50,8 @@ def load_hidden_module(path=None):
         raise GradingError(f"{path}: hidden checks not found (grading needs the instructor's "
                            f"copy of the workbook, with tests/hidden/)")
     spec = importlib.util.spec_from_file_location("_workshop_hidden_checks", path)
+    if spec is None or spec.loader is None:
+        raise GradingError(f"{path}: cannot be imported as a Python file")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module

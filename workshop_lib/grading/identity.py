@@ -155,7 +155,7 @@ def unreachable_roots(paths, uid):
     """The folders to bind where ``uid`` (not root, in no group) can reach them: for each of
     ``paths`` with an ancestor it cannot search (e.g. a mode-700 /root above /root/.pyenv),
     the child of the deepest such ancestor on the way (below it, everything is searchable)."""
-    found = {}
+    found: dict[str, None] = {}
     for path in paths:
         parts = Path(path).parts
         deepest = None

@@ -158,7 +158,7 @@ class CgroupGroup:
         return 0
 
     def pids(self):
-        found = set()
+        found: set[int] = set()
         for folder in self.folders:
             try:
                 found.update(int(p) for p in (folder / "cgroup.procs").read_text().split())

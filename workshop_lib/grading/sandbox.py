@@ -49,6 +49,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -106,16 +107,16 @@ class SubmissionProcess:
         self.forbidden = []         # refusals the runner's guard reported
         self.output_bytes = 0       # counted here, on the pipe
         self.log = b""
-        self.process = None
-        self.deadline = None
-        self.timeout_s = None
+        self.process: Any = None      # subprocess.Popen once started
+        self.deadline: Any = None     # time.monotonic() seconds
+        self.timeout_s: Any = None
         self._by_budget = False
-        self._fds = {}
+        self._fds: dict = {}
         self._report = b""
         self._report_bytes = 0
-        self._group = None
-        self._scratch = None
-        self._source_label = None
+        self._group: Any = None
+        self._scratch: Any = None
+        self._source_label: Any = None
 
     # ----------------------------------------------------------------- lifecycle
 
@@ -151,7 +152,7 @@ class SubmissionProcess:
             command = self.site.launch_command(
                 command, self._group.procs_files if self._group is not None else (), self.uid)
             cwd, env = self.site.root, {"PATH": "/usr/bin:/bin", "LANG": "C.UTF-8"}
-            pass_fds = (report_w, source_fd, filter_fd)
+            pass_fds: tuple[int, ...] = (report_w, source_fd, filter_fd)
         else:
             self._scratch = Path(tempfile.mkdtemp(dir=self.site.scratch_parent))
             (self._scratch / "exercises.py").write_bytes(self.source)
@@ -264,7 +265,7 @@ class SubmissionProcess:
         Arrays the function modified in place are modified in the caller's arrays too, so a
         check that looks for input mutation sees it.
         """
-        payloads = []
+        payloads: list = []
         args = list(args)
         request = {"op": "call", "name": name,
                    "args": [runner.encode_value(np, plain_argument(a), payloads) for a in args],
@@ -282,7 +283,7 @@ class SubmissionProcess:
 
     def euler(self, name, emg, dt, initial):
         """The activation trajectory (N x groups) integrated in the child with ``name``."""
-        payloads = []
+        payloads: list = []
         request = {"op": "euler", "name": name,
                    "emg": runner.encode_value(np, np.asarray(emg, float), payloads),
                    "dt": runner.encode_value(np, np.asarray(dt, float), payloads),

@@ -107,7 +107,7 @@ def build_filter():
 
     sc = _library()
     perm = sc.ERRNO(errno.EPERM)
-    rules = [(perm, name, ()) for name in refused_calls()]
+    rules: list[tuple] = [(perm, name, ()) for name in refused_calls()]
     rules += [(perm, "fcntl", (sc.Arg(1, sc.EQ, cmd),)) for cmd in FCNTL_REFUSED]
     rules += [(perm, "clone", (sc.Arg(0, sc.MASKED_EQ, flag, flag),))
               for flag in CLONE_NAMESPACE_FLAGS]

@@ -176,24 +176,23 @@ class SandboxSite:
             return args
         # The mount points must be reachable themselves: not under the grader's TMPDIR,
         # which may be private (pytest's is), but in /tmp (world-searchable everywhere).
-        reach = Path(tempfile.mkdtemp(prefix="workshop-grader-reach-", dir="/tmp"))
+        reach = Path(tempfile.mkdtemp(prefix="workshop-grader-reach-", dir="/tmp"))  # noqa: S108
         os.chmod(reach, 0o711)
         self._reach = reach
         if unreachable_roots([str(reach / "x")], self.uids.first):
             raise SandboxUnavailable(f"{reach}: not reachable by the submissions' uids")
         moved = []
         for index, folder in enumerate(hidden):
-            point = reach / str(index)
-            point.mkdir(mode=0o755)
-            self.binds.append([folder, str(point)])
-            moved.append((folder, str(point)))
+            (reach / str(index)).mkdir(mode=0o755)
+            self.binds.append([folder, str(reach / str(index))])
+            moved.append((folder, str(reach / str(index))))
         out = list(args)
         for i, arg in enumerate(args):
             if arg != "--ro-bind":
                 continue
-            for folder, point in moved:
+            for folder, mount_point in moved:
                 if args[i + 1] == folder or args[i + 1].startswith(folder + os.sep):
-                    out[i + 1] = point + args[i + 1][len(folder):]
+                    out[i + 1] = mount_point + args[i + 1][len(folder):]
                     break
         return out
 
@@ -311,7 +310,7 @@ class SandboxSite:
         self.close()
 
 
-_HELP = {}
+_HELP: dict[str, str] = {}
 
 
 def _bwrap_help(bwrap):
