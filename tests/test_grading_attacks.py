@@ -572,3 +572,25 @@ def test_without_the_budget_the_time_limit_multiplies(tmp_path, data_dir, alone)
     assert result.returncode == 0, result.stderr
     assert read_rows(out)["attacker"]["status"] == "timeout"
     assert result.elapsed_s - alone[3] > 8 * TIMEOUT_S, (result.elapsed_s, alone[3])
+
+
+def test_grading_refuses_where_the_seccomp_filter_cannot_be_built(tmp_path):
+    """libseccomp missing: pyseccomp raises this RuntimeError at import (its own words)."""
+    shadow = tmp_path / "shadow"
+    shadow.mkdir()
+    (shadow / "pyseccomp.py").write_text('raise RuntimeError("Unable to find libseccomp")\n')
+    (shadow / "seccomp.py").write_text('raise ImportError("no libseccomp bindings")\n')
+    submissions = tmp_path / "submissions"
+    (submissions / "someone").mkdir(parents=True)
+    (submissions / "someone" / "exercises.py").write_text(SOLUTION)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(shadow), str(REPO_ROOT), os.environ.get("PYTHONPATH", "")]))
+    result = subprocess.run(
+        [sys.executable, "-m", "workshop_lib", "grade", str(submissions), "--out",
+         str(tmp_path / "out"), "--no-progress"], capture_output=True, text=True, env=env,
+        cwd=tmp_path, timeout=300, check=False)
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip().count("\n") == 0, result.stderr
+    assert "seccomp filter" in result.stderr and "Unable to find libseccomp" in result.stderr
+    assert "pip install pyseccomp" in result.stderr and "--no-sandbox" in result.stderr
+    assert not (tmp_path / "out" / "gradebook.csv").exists()
