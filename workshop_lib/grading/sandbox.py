@@ -7,7 +7,9 @@ child for one submission:
 
 - **sandboxed** (the default): ``bwrap`` with new user, PID, IPC, UTS, cgroup and network
   namespaces (no network at all), ``--die-with-parent``, ``--new-session``, every capability
-  dropped, uid/gid 65534 inside, no further user namespaces, and a read-only view of only
+  dropped, uid/gid 65534 inside (outside: a uid of its own, grader as root, :mod:`.identity`),
+  a seccomp filter (:mod:`.seccomp_filter`), a fresh session keyring (``launch.py``), no
+  further user namespaces, and a read-only view of only
   the base interpreter, its standard library, the shared libraries they and numpy load
   (found with ``ldd`` once per run), numpy's installed files, ``/grader/runner.py`` and this
   one submission's ``exercises.py`` (copied in from memory, at ``/submission``); a private
