@@ -246,8 +246,13 @@ class SandboxSite:
         args += ["--ro-bind", str(numpy_dir), f"{runner.SANDBOX_SITE}/numpy"]
         if libs.is_dir():
             args += ["--ro-bind", str(libs), f"{runner.SANDBOX_SITE}/numpy.libs"]
+        # /proc/keys and /proc/key-users list the keys (and key counts) of every uid the
+        # sandbox can view: as a normal user, the grader's own. An empty file hides them.
+        (self.site / "empty").touch()
+        os.chmod(self.site / "empty", 0o644)
         args += ["--ro-bind", str(self.site / "runner.py"), "/grader/runner.py",
-                 "--proc", "/proc", "--dev", "/dev",
+                 "--proc", "/proc", "--ro-bind", str(self.site / "empty"), "/proc/keys",
+                 "--ro-bind", str(self.site / "empty"), "/proc/key-users", "--dev", "/dev",
                  "--size", str(SCRATCH_BYTES), "--tmpfs", runner.SANDBOX_SCRATCH,
                  "--chdir", runner.SANDBOX_SCRATCH]
         return args
