@@ -555,9 +555,9 @@ def test_a_submission_holds_the_grader_no_longer_than_its_total_budget(
                                              "attacker", write_attack("budget_eater"),
                                              "timeout: total budget")
     assert f"ATTACK limit is {TIMEOUT_S:g} s" in log, log[-2000:]
-    assert f"total time budget of {3 * TIMEOUT_S:g} s" in feedback
+    assert f"total time budget of {4 * TIMEOUT_S:g} s" in feedback
     extra_s = grade_attack.last_elapsed_s - alone[3]                # type: ignore[attr-defined]
-    # The budget (3 limits) and a margin for a loaded machine; without it, about 12 limits.
+    # The budget (4 limits) and a margin for a loaded machine; without it, about 14 limits.
     assert extra_s < 8 * TIMEOUT_S, extra_s
 
 

@@ -21,7 +21,7 @@ Statuses (the ``status`` column, worst first):
 ``timeout``       a function ran past the time limit (killed; its remaining checks score 0)
 ``timeout: total budget``
                   the submission's total time (all its processes and restarts, --budget,
-                  3 x --timeout by default) ran out: nothing of it started again, and every
+                  4 x --timeout by default) ran out: nothing of it started again, and every
                   check not yet run scores 0
 ``memory``        ran out of memory under the limit (MemoryError, or killed at the limit)
 ``crash``         the process exited or was killed (sys.exit, os._exit, a signal)

@@ -13,8 +13,11 @@ from pathlib import Path
 #: Most processes (and threads) of one submission in all, where a cgroup enforces it.
 MAX_TASKS = 32
 #: The default total budget of a submission, in multiples of the per-function --timeout: a
-#: normal submission needs well under one (about 0.3 s for two imports and eight calls).
-BUDGET_MULTIPLE = 3
+#: normal submission needs well under one (about 0.3 s for two imports and eight calls); one
+#: function that loops costs two (it loops in both sandboxes), so a student with one such
+#: bug keeps the points of the rest whatever the machine's load, and the rows of a rerun
+#: stay byte-identical.
+BUDGET_MULTIPLE = 4
 
 
 class TimeBudget:
