@@ -183,9 +183,15 @@ class SandboxSite:
             raise SandboxUnavailable(f"{reach}: not reachable by the submissions' uids")
         moved = []
         for index, folder in enumerate(hidden):
-            (reach / str(index)).mkdir(mode=0o755)
-            self.binds.append([folder, str(reach / str(index))])
-            moved.append((folder, str(reach / str(index))))
+            # The mount point ends with the folder's own path, so a process's command line
+            # still says where its files come from (tests find a run's processes by it).
+            point = reach / str(index)
+            for part in ("", *Path(folder).parts[1:]):
+                point = point / part if part else point
+                point.mkdir(exist_ok=True)
+                os.chmod(point, 0o755)
+            self.binds.append([folder, str(point)])
+            moved.append((folder, str(point)))
         out = list(args)
         for i, arg in enumerate(args):
             if arg != "--ro-bind":
