@@ -176,7 +176,12 @@ class SandboxSite:
             return args
         # The mount points must be reachable themselves: not under the grader's TMPDIR,
         # which may be private (pytest's is), but in /tmp (world-searchable everywhere).
-        reach = Path(tempfile.mkdtemp(prefix="workshop-grader-reach-", dir="/tmp"))  # noqa: S108
+        for stale in glob.glob("/tmp/workshop-grader-reach-*-*"):       # killed graders'
+            pid = stale.rsplit("/", 1)[1].split("-")[3]
+            if pid.isdigit() and not os.path.exists(f"/proc/{pid}"):
+                shutil.rmtree(stale, ignore_errors=True)
+        reach = Path(tempfile.mkdtemp(prefix=f"workshop-grader-reach-{os.getpid()}-",
+                                      dir="/tmp"))  # noqa: S108
         os.chmod(reach, 0o711)
         self._reach = reach
         if unreachable_roots([str(reach / "x")], self.uids.first):
