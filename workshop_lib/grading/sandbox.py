@@ -7,7 +7,9 @@ child for one submission:
 
 - **sandboxed** (the default): ``bwrap`` with new user, PID, IPC, UTS, cgroup and network
   namespaces (no network at all), ``--die-with-parent``, ``--new-session``, every capability
-  dropped, uid/gid 65534 inside, no further user namespaces, and a read-only view of only
+  dropped, uid/gid 65534 inside (outside: a uid of its own, grader as root, :mod:`.identity`),
+  a seccomp filter (:mod:`.seccomp_filter`), a fresh session keyring (``launch.py``), no
+  further user namespaces, and a read-only view of only
   the base interpreter, its standard library, the shared libraries they and numpy load
   (found with ``ldd`` once per run), numpy's installed files, ``/grader/runner.py`` and this
   one submission's ``exercises.py`` (copied in from memory, at ``/submission``); a private
@@ -49,6 +51,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -89,10 +92,16 @@ class SubmissionProcess:
         Memory limit (MB): per process, and for the whole submission with a cgroup.
     confidential : bool
         The hidden checks' process: no text from the child reaches a note or an error.
+    uid : int, optional
+        The kernel uid of the submission (grader as root: one of its reserved range).
+    budget : TimeBudget, optional
+        The submission's total time, shared by all its processes and restarts.
     """
 
-    def __init__(self, site, source, memory_mb, confidential=False):
+    def __init__(self, site, source, memory_mb, confidential=False, uid=None, budget=None):
         self.site = site
+        self.uid = uid
+        self.budget = budget
         self.source = source
         self.memory_mb = memory_mb
         self.confidential = confidential
@@ -101,15 +110,16 @@ class SubmissionProcess:
         self.forbidden = []         # refusals the runner's guard reported
         self.output_bytes = 0       # counted here, on the pipe
         self.log = b""
-        self.process = None
-        self.deadline = None
-        self.timeout_s = None
-        self._fds = {}
+        self.process: Any = None      # subprocess.Popen once started
+        self.deadline: Any = None     # time.monotonic() seconds
+        self.timeout_s: Any = None
+        self._by_budget = False
+        self._fds: dict = {}
         self._report = b""
         self._report_bytes = 0
-        self._group = None
-        self._scratch = None
-        self._source_label = None
+        self._group: Any = None
+        self._scratch: Any = None
+        self._source_label: Any = None
 
     # ----------------------------------------------------------------- lifecycle
 
@@ -132,20 +142,20 @@ class SubmissionProcess:
         child_ends = [request_r, reply_w, output_w, report_w]
         if self.site.sandboxed:
             source_fd = os.memfd_create("exercises.py")
-            child_ends.append(source_fd)
+            filter_fd = self.site.seccomp_fd()
+            child_ends += [source_fd, filter_fd]
             os.write(source_fd, self.source)
             os.lseek(source_fd, 0, os.SEEK_SET)
-            command = self.site.bwrap_command(
-                source_fd, ["sandbox", str(report_w), str(self.memory_mb), cpu_s])
+            command = self.site.runner_command(
+                source_fd, filter_fd, ["sandbox", str(report_w), str(self.memory_mb), cpu_s])
             self._group = self.site.limits.new_group() if self.site.limits else None
-            if self._group is not None:
-                # Join the cgroup before bwrap starts, so every process of the sandbox is
-                # in it from its first instruction.
-                join = 'echo 0 > "$1" && echo 0 > "$2" && shift 2 && exec "$@"'
-                command = ["/bin/sh", "-c", join, "sh", *(self._group.procs_files * 2)[:2],
-                           *command]
+            # The launcher joins the cgroup (before bwrap starts, so every process of the
+            # sandbox is in it from its first instruction), becomes the submission's uid and
+            # a fresh session keyring, then execs bwrap.
+            command = self.site.launch_command(
+                command, self._group.procs_files if self._group is not None else (), self.uid)
             cwd, env = self.site.root, {"PATH": "/usr/bin:/bin", "LANG": "C.UTF-8"}
-            pass_fds = (report_w, source_fd)
+            pass_fds: tuple[int, ...] = (report_w, source_fd, filter_fd)
         else:
             self._scratch = Path(tempfile.mkdtemp(dir=self.site.scratch_parent))
             (self._scratch / "exercises.py").write_bytes(self.source)
@@ -183,9 +193,13 @@ class SubmissionProcess:
         return type_name, message
 
     def set_budget(self, timeout_s):
-        """Start a new wall-clock budget of ``timeout_s`` seconds for the calls that follow."""
+        """Start a new wall-clock budget of ``timeout_s`` seconds for the calls that follow,
+        cut short by the submission's total budget (:class:`~.limits.TimeBudget`)."""
         self.timeout_s = timeout_s
         self.deadline = time.monotonic() + timeout_s
+        self._by_budget = self.budget is not None and self.budget.deadline < self.deadline
+        if self._by_budget:
+            self.deadline = self.budget.deadline
 
     @property
     def alive(self):
@@ -254,7 +268,7 @@ class SubmissionProcess:
         Arrays the function modified in place are modified in the caller's arrays too, so a
         check that looks for input mutation sees it.
         """
-        payloads = []
+        payloads: list = []
         args = list(args)
         request = {"op": "call", "name": name,
                    "args": [runner.encode_value(np, plain_argument(a), payloads) for a in args],
@@ -272,7 +286,7 @@ class SubmissionProcess:
 
     def euler(self, name, emg, dt, initial):
         """The activation trajectory (N x groups) integrated in the child with ``name``."""
-        payloads = []
+        payloads: list = []
         request = {"op": "euler", "name": name,
                    "emg": runner.encode_value(np, np.asarray(emg, float), payloads),
                    "dt": runner.encode_value(np, np.asarray(dt, float), payloads),
@@ -341,6 +355,10 @@ class SubmissionProcess:
         remaining = self.deadline - time.monotonic()
         if remaining <= 0:
             self._kill()
+            if self._by_budget:
+                self.budget.spent = True
+                self._event("timeout", f"stopped while {doing}: {self.budget.describe()}")
+                raise SubmissionStopped(self.budget.describe())
             self._event("timeout", f"stopped after {self.timeout_s:g} s while {doing}")
             raise SubmissionStopped(f"time limit of {self.timeout_s:g} s exceeded")
         return remaining
