@@ -4,7 +4,7 @@
 # RELEASE_DIR: a student release (python -m workshop_lib release --out RELEASE_DIR).
 # DATA_DIR: the subject's nine files. Environment (defaults for a real class):
 #   WORKBOOK_ENV=/opt/workbook-venv  the shared environment (outside every home)
-#   WORKBOOK_CLASS_DIR=/srv/workbook the class: data, release, workbook.git, password, state
+#   WORKBOOK_CLASS_DIR=/srv/workbook the class: data, release, workbook.git, roster, state
 set -euo pipefail
 [ "$(id -u)" = 0 ] || { echo "error: run hub/install.sh as root (it installs into /opt and /srv)" >&2; exit 2; }
 if [ $# -ne 2 ]; then
@@ -42,13 +42,14 @@ chmod 700 "$CLASS/state"
 cp "$DATA"/*.mat "$CLASS/data/"
 chown -R root:root "$CLASS/data"
 chmod 755 "$CLASS/data" && chmod 444 "$CLASS/data"/*
-cp "$HUB/jupyterhub_config.py" "$CLASS/jupyterhub_config.py"
+# The hub's config, its spawner and the grader's cgroup code that the spawner uses (the
+# shared environment holds the student release, which leaves the grader out).
+cp "$HUB/jupyterhub_config.py" "$HUB/workbook_spawner.py" "$CLASS/"
+cp "$HUB/../workshop_lib/grading/limits.py" "$CLASS/workbook_limits.py"
 touch "$CLASS/students.txt"
-if [ ! -s "$CLASS/password" ]; then
-    (umask 077; "$PYTHON" -c "import secrets; print(secrets.token_urlsafe(9))" > "$CLASS/password")
-fi
-chmod 600 "$CLASS/password"
+# An older class's shared password is no use to the PAM login: gone, so nobody relies on it.
+rm -f "$CLASS/password"
 printf '[safe]\n\tdirectory = %s/workbook.git\n' "$CLASS" > "$CLASS/gitconfig"
 chmod 644 "$CLASS/gitconfig"
 WORKBOOK_ENV="$ENV" WORKBOOK_CLASS_DIR="$CLASS" "$HUB/publish.sh" "$RELEASE"
-echo "installed: $ENV and $CLASS (class password in $CLASS/password)"
+echo "installed: $ENV and $CLASS (next: hub/add_students.sh NAMES.txt; passwords in $CLASS/roster.txt)"

@@ -1,9 +1,19 @@
 """JupyterHub for one class on one machine (README, "Teaching a class on JupyterHub").
 
 One system user per student (created by ``hub/add_students.sh``: ``useradd -K UMASK=077``, so
-no student can read another's home), one class password, one shared environment holding the
-student release only (``hub/install.sh``: ``/opt/workbook-venv``, outside every home, since
-other uids cannot run a python under a mode-700 home), one read-only copy of the data.
+no student can read another's home), each logging in with their own password (JupyterHub's
+PAM authenticator over those users; the passwords are random, in the roster file only root
+reads), one shared environment holding the student release only (``hub/install.sh``:
+``/opt/workbook-venv``, outside every home, since other uids cannot run a python under a
+mode-700 home), one read-only copy of the data.
+
+What a student controls is their own home and the processes of their uid; nothing of it may
+reach the hub, a classmate or the machine. So: the server ignores every configuration file
+and package in the home (``disable_user_config``, no user site-packages), each server and
+everything it starts runs in a cgroup of its own with a memory, CPU and process limit, and
+every process of the student ends when the server stops (``hub/workbook_spawner.py``); logout
+stops the server. All servers share the hub's origin unless ``WORKBOOK_SUBDOMAIN_HOST`` gives
+each student a subdomain of their own (README: what the shared origin still risks).
 
 Each student's copy of the workbook is ``~/workbook``: cloned and later updated by nbgitpuller
 from a bare git clone of the release (``WORKBOOK_HANDOUT=git``, the default: the hub's default
@@ -12,7 +22,7 @@ release at their first spawn (``WORKBOOK_HANDOUT=copy``: no updates). The kernel
 copy (``PYTHONPATH``), so ``check()`` reads the student's own ``workshop_lib/exercises.py``.
 
 Every setting comes from an environment variable with a default for a real class; the load
-benchmark and the slow test use the same file with temporary folders and ports.
+benchmark and the slow tests use the same file with temporary folders and ports.
 """
 
 import os
@@ -30,7 +40,6 @@ DATA = os.environ.get("WORKSHOP_DATA", str(CLASS_DIR / "data"))
 RELEASE = Path(os.environ.get("WORKBOOK_RELEASE", str(CLASS_DIR / "release")))
 REPO = Path(os.environ.get("WORKBOOK_REPO", str(CLASS_DIR / "workbook.git")))
 HANDOUT = os.environ.get("WORKBOOK_HANDOUT", "git")
-PASSWORD_FILE = Path(os.environ.get("WORKBOOK_PASSWORD_FILE", str(CLASS_DIR / "password")))
 STUDENTS_FILE = Path(os.environ.get("WORKBOOK_STUDENTS_FILE", str(CLASS_DIR / "students.txt")))
 #: The student's copy inside their home (collect --copy reads the same folder).
 COPY = "workbook"
@@ -47,9 +56,6 @@ def _fail(message):
 
 if HANDOUT not in ("copy", "git"):
     _fail(f"WORKBOOK_HANDOUT must be 'copy' or 'git', got {HANDOUT!r}")
-if not PASSWORD_FILE.is_file():
-    _fail(f"{PASSWORD_FILE}: the class password file is missing (write the password into it, "
-          f"mode 600, or set WORKBOOK_PASSWORD_FILE)")
 if not STUDENTS_FILE.is_file():
     _fail(f"{STUDENTS_FILE}: the list of students is missing (one user name a line, as "
           f"hub/add_students.sh creates them; or set WORKBOOK_STUDENTS_FILE)")
@@ -61,7 +67,16 @@ if HANDOUT == "git" and not (REPO / "HEAD").is_file():
     _fail(f"{REPO}: not a bare git repository of the release (hub/install.sh makes one)")
 
 # --- where the hub listens, and its state -------------------------------------------------
-c.JupyterHub.bind_url = os.environ.get("WORKBOOK_HUB_URL", "http://:8000")
+# Only this machine by default: students reach it through an HTTPS proxy in front (README), or
+# WORKBOOK_HUB_URL=https://... with WORKBOOK_SSL_CERT and WORKBOOK_SSL_KEY.
+c.JupyterHub.bind_url = os.environ.get("WORKBOOK_HUB_URL", "http://127.0.0.1:8000")
+if os.environ.get("WORKBOOK_SSL_CERT"):
+    c.JupyterHub.ssl_cert = os.environ["WORKBOOK_SSL_CERT"]
+    c.JupyterHub.ssl_key = os.environ.get("WORKBOOK_SSL_KEY", "")
+# One origin per student (https://NAME.hub.example.edu, a wildcard DNS name and certificate):
+# a page one student's server serves cannot script a classmate's JupyterLab.
+if os.environ.get("WORKBOOK_SUBDOMAIN_HOST"):
+    c.JupyterHub.subdomain_host = os.environ["WORKBOOK_SUBDOMAIN_HOST"]
 c.JupyterHub.hub_bind_url = os.environ.get("WORKBOOK_HUB_API_URL", "http://127.0.0.1:8081")
 c.ConfigurableHTTPProxy.api_url = os.environ.get("WORKBOOK_PROXY_API_URL",
                                                  "http://127.0.0.1:8001")
@@ -76,17 +91,32 @@ c.Spawner.http_timeout = 300
 c.JupyterHub.concurrent_spawn_limit = 0
 c.JupyterHub.active_server_limit = 0
 
-# --- one class password, the listed students --------------------------------------------
-c.JupyterHub.authenticator_class = "dummy"
-c.DummyAuthenticator.password = PASSWORD_FILE.read_text(encoding="utf-8").strip()
+# --- each student's own password, the listed students ---------------------------------
+# PAM checks the system password hub/add_students.sh set (its roster: root's only); the
+# instructors are system users of their own, with their own passwords (WORKBOOK_ADMINS).
+c.JupyterHub.authenticator_class = "pam"
+c.PAMAuthenticator.check_account = True
+ADMINS = set(os.environ.get("WORKBOOK_ADMINS", "").split()) - {""}
 c.Authenticator.allowed_users = {
     line.strip() for line in STUDENTS_FILE.read_text(encoding="utf-8").splitlines()
-    if line.strip() and not line.startswith("#")}
-c.Authenticator.admin_users = set(os.environ.get("WORKBOOK_ADMINS", "").split()) - {""}
+    if line.strip() and not line.startswith("#")} | ADMINS
+c.Authenticator.admin_users = ADMINS
+c.Authenticator.blocked_users = {"root"}
+# Logging out stops the server (and so every process of the student, below); its token goes.
+c.JupyterHub.shutdown_on_logout = True
 
 # --- one system user per student, the shared environment --------------------------------
-c.JupyterHub.spawner_class = "jupyterhub.spawner.LocalProcessSpawner"
+# The spawner and the grader's cgroup code sit beside this file (hub/install.sh copies them).
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+c.JupyterHub.spawner_class = "workbook_spawner.WorkbookSpawner"
 c.Spawner.cmd = [str(ENV_BIN / "jupyterhub-singleuser")]
+# The server reads no configuration from the student's home (~/.jupyter: extra static paths,
+# server extensions, a different kernel manager): it is the hub's, not the student's.
+c.Spawner.disable_user_config = True
+# Limits per student: the server and all its kernels together (one cgroup, workbook_spawner).
+c.Spawner.mem_limit = os.environ.get("WORKBOOK_MEM_LIMIT", "2G")
+c.Spawner.cpu_limit = float(os.environ.get("WORKBOOK_CPU_LIMIT", "1"))
+c.WorkbookSpawner.pids_limit = int(os.environ.get("WORKBOOK_PIDS_LIMIT", "512"))
 c.Spawner.notebook_dir = "~"
 if HANDOUT == "copy":
     c.Spawner.default_url = f"/lab/tree/{FIRST_NOTEBOOK}"
@@ -115,6 +145,9 @@ def _home(spawner):
 
 c.Spawner.environment = {
     "PATH": f"{ENV_BIN}:/usr/local/bin:/usr/bin:/bin",
+    # No package from ~/.local reaches the server or a kernel (a student's own jupyter_server
+    # or extension would run in the server that serves their pages).
+    "PYTHONNOUSERSITE": "1",
     "WORKSHOP_DATA": DATA,
     # git refuses a repository owned by another user unless it is a safe.directory.
     "GIT_CONFIG_GLOBAL": str(CLASS_DIR / "gitconfig"),

@@ -83,8 +83,10 @@ class ClassHub:
     else one is built in the temporary folder (about 40 s with pip's cache).
     """
 
-    def __init__(self, students, handout="git", env=None, data=None):
+    def __init__(self, students, handout="git", env=None, data=None, extra_env=None):
         self.count, self.handout = students, handout
+        #: More of the hub's environment variables (WORKBOOK_MEM_LIMIT, ...), for a test.
+        self.extra_env = dict(extra_env or {})
         self.data = Path(data or os.environ.get("WORKSHOP_DATA") or ROOT / "Input_data")
         self.root = Path(tempfile.mkdtemp(prefix="wtb-hub-", dir="/tmp"))
         os.chmod(self.root, 0o755)
@@ -92,7 +94,8 @@ class ClassHub:
         self.class_dir, self.homes = self.root / "class", self.root / "homes"
         self.tag = secrets.token_hex(2)
         self.names = [f"wtb{self.tag}s{i:02d}" for i in range(students)]
-        self.password = secrets.token_urlsafe(9)
+        #: {name: password}, read from the roster hub/add_students.sh writes (install()).
+        self.passwords = {}
         self.port = _free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.process = None
@@ -112,6 +115,7 @@ class ClassHub:
                "WORKBOOK_PROXY_API_URL": f"http://127.0.0.1:{_free_port()}"}
         if "PIP_INDEX_URL" in os.environ:
             env["PIP_INDEX_URL"] = os.environ["PIP_INDEX_URL"]
+        env.update(self.extra_env)
         return env
 
     def build_release(self, out, note=None):
@@ -128,13 +132,24 @@ class ClassHub:
     def install(self):
         release = self.build_release(self.root / "release-1")
         _run([str(HUB_DIR / "install.sh"), str(release), str(self.data)], 600, self.environ())
-        (self.class_dir / "password").write_text(self.password + "\n", encoding="utf-8")
         self.homes.mkdir(mode=0o755)
         names = self.root / "students.txt"
         names.write_text("\n".join(self.names) + "\n", encoding="utf-8")
         # Users first recorded, then created: close() deletes whatever exists of them.
         self.created_users = list(self.names)
         _run([str(HUB_DIR / "add_students.sh"), str(names)], 120, self.environ())
+        self.read_roster()
+
+    @property
+    def roster(self):
+        return self.class_dir / "roster.txt"
+
+    def read_roster(self):
+        """Each student's password, as the instructor reads them from the roster."""
+        for line in self.roster.read_text(encoding="utf-8").splitlines():
+            name, _, password = line.partition(" ")
+            self.passwords[name] = password
+        return self.passwords
 
     def publish(self, release):
         _run([str(HUB_DIR / "publish.sh"), str(release)], 120, self.environ())
@@ -259,14 +274,28 @@ class Student:
                                f"{response.text[:120]!r}")
         return response
 
-    def login(self, timeout=120):
-        """The login form; returns when the server is ready (the spawn's progress says so)."""
+    def login(self, timeout=120, password=None):
+        """The login form with their own password (from the roster, or ``password``); returns
+        when the server is ready (the spawn's progress says so)."""
+        if not self.submit_login(password, timeout):
+            raise StudentError(f"{self.name}: the hub refused the login")
+        self.start_server(timeout)
+
+    def submit_login(self, password=None, timeout=120):
+        """The login form alone: True when the hub let the student in."""
         url = f"{self.hub.url}/hub/login"
         self._check(self.http.get(url, timeout=timeout), "login page")
-        self._check(self.http.post(url, data={"username": self.name,
-                                              "password": self.hub.password,
-                                              "_xsrf": self._xsrf("/hub/")},
-                                   timeout=timeout, allow_redirects=False), "login")
+        password = self.hub.passwords[self.name] if password is None else password
+        response = self.http.post(url, data={"username": self.name, "password": password,
+                                             "_xsrf": self._xsrf("/hub/")},
+                                  timeout=timeout, allow_redirects=False)
+        if response.status_code == 403:
+            return False
+        self._check(response, "login")
+        return response.is_redirect        # in: to the next page; refused: the form again
+
+    def start_server(self, timeout=120):
+        """The hub's spawn page and its progress stream, until the server is ready."""
         # The hub's spawn page starts the server and follows its progress, as a browser does.
         self.http.get(f"{self.hub.url}/hub/spawn/{self.name}", timeout=timeout,
                       allow_redirects=False)

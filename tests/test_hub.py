@@ -2,8 +2,8 @@
 
 The class is installed with the README's scripts in a temporary folder (temporary system
 users, homes under it), the hub runs on 127.0.0.1 with the real proxy; each student logs in
-with the class password, lands on nbgitpuller's link to notebook 00, pulls the release, runs
-notebook 01's stub check in a kernel of their own and saves their work; the instructor
+with their own password (the roster), lands on nbgitpuller's link to notebook 00, pulls the
+release, runs notebook 01's stub check in a kernel of their own and saves their work; the instructor
 publishes an update mid-course and the students' re-pull brings it in without losing their
 edited exercises.py; ``collect`` gathers the homes into a class that ``grade`` grades. Users,
 processes and folders are removed whatever happens (tests/hub_support.py, ClassHub.close).
@@ -203,7 +203,7 @@ def test_a_student_in_chromium_lands_on_notebook_00_and_a_closed_tab_shuts_its_k
             page = browser.new_page(viewport={"width": 1400, "height": 900})
             page.goto(f"{hub.url}/")
             page.fill("#username_input", hub.names[0])
-            page.fill("#password_input", hub.password)
+            page.fill("#password_input", hub.passwords[hub.names[0]])
             page.click("#login_submit")
             page.wait_for_selector(".jp-Notebook .jp-Cell", timeout=120_000)
             assert page.url.endswith(f"/lab/tree/{FIRST_NOTEBOOK}")
