@@ -3,10 +3,13 @@
 Each student's ``workbook/workshop_lib/exercises.py`` lands in ``OUT/<student>/``, the layout
 ``grade`` reads; a home without one gets an empty folder and a line; a symbolic link anywhere
 on the way (to another student's file, to /etc/shadow), a FIFO, a file of another owner or
-one over the size limit is refused, saying so; the output is replaced whole or not at all.
+one over the size limit is refused, saying so (and the reason reaches that student's
+feedback); the output is replaced whole or not at all, and is the instructor's only (0700,
+0600); only the students of a students.txt are collected when one is given.
 """
 
 import os
+import stat
 import subprocess
 import sys
 from pathlib import Path
@@ -112,7 +115,7 @@ def test_output_is_replaced_whole_or_not_at_all(tmp_path, monkeypatch):
 
     def broken(*args, **kwargs):
         raise OSError("disk full")
-    monkeypatch.setattr(collect_module.Path, "write_bytes", broken)
+    monkeypatch.setattr(collect_module, "_write_private", broken)
     with pytest.raises(OSError):
         collect(homes, out)
     assert (out / "ada" / "exercises.py").read_text() == "# second\n"
@@ -130,3 +133,46 @@ def test_one_line_errors(tmp_path):
         collect(tmp_path, tmp_path / "notes")
     with pytest.raises(GradingError, match="must be a folder inside each home"):
         read_home(tmp_path / "notes", copy="../elsewhere")
+
+
+def test_the_output_is_the_instructors_only_and_a_refusal_reaches_the_feedback(tmp_path):
+    homes = tmp_path / "homes"
+    make_home(homes, "ada", "# ada's work\n")
+    peggy = make_home(homes, "peggy")
+    os.mkfifo(peggy / "workbook" / "workshop_lib" / "exercises.py")
+    mallory = make_home(homes, "mallory")
+    (mallory / "workbook" / "workshop_lib" / "exercises.py").symlink_to(
+        homes / "ada" / "workbook" / "workshop_lib" / "exercises.py")
+    make_home(homes, "grace")                                  # never saved anything
+    out = tmp_path / "class"
+    collect(homes, out)
+    modes = {p.relative_to(out).as_posix(): stat.S_IMODE(p.lstat().st_mode)
+             for p in [out, *out.rglob("*")]}
+    assert modes["."] == 0o700
+    assert {mode for name, mode in modes.items() if (out / name).is_dir()} == {0o700}
+    assert {mode for name, mode in modes.items() if (out / name).is_file()} == {0o600}
+    problems = {s.student: locate_source(s).problem for s in find_submissions(out)}
+    assert problems["peggy"] == (f"not collected from your home: {peggy}/workbook/workshop_lib/"
+                                 f"exercises.py is not a regular file: refused")
+    assert problems["mallory"].startswith("not collected from your home: ") and \
+        "is a symbolic link: refused, not followed" in problems["mallory"]
+    assert problems["grace"] == "no exercises.py found in the submission"
+    assert problems["ada"] == ""
+
+
+def test_only_the_students_of_students_txt_are_collected(tmp_path):
+    homes = tmp_path / "homes"
+    for name in ("ada", "alan", "instructor", "backup"):
+        make_home(homes, name, f"# {name}\n")
+    listed = tmp_path / "students.txt"
+    listed.write_text("# the class\nada\nalan\n\n")
+    out = tmp_path / "class"
+    result = run_cli("--homes", str(homes), "--students-file", str(listed), "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.splitlines()[0] == f"students: the 2 of {listed}"
+    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == ["ada", "alan"]
+    listed.write_text("# nobody yet\n")
+    result = run_cli("--homes", str(homes), "--students-file", str(listed), "--out", str(out))
+    assert result.returncode == 2
+    assert result.stderr.strip() == (f"error: {listed}: --students-file lists no students "
+                                     f"(one user name a line)")

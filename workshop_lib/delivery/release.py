@@ -34,7 +34,7 @@ import time
 from pathlib import Path
 
 from ..grading.hidden import GradingError
-from ..grading.private_files import warn_if_private_folders_are_readable
+from ..grading.private_files import refuse_if_private_files_are_readable
 from ..model.functions import EXERCISE_NAMES
 from ..teaching.notebook_files import strip_notebook
 
@@ -237,8 +237,8 @@ def register(subparsers):
 
 def command_release(args: argparse.Namespace) -> int:
     started = time.perf_counter()
+    refuse_if_private_files_are_readable(PROJECT_ROOT, command="release")
     out, contents = build_release(args.out, data_dir=args.data)
     print(f"wrote:  student release in {out} ({len(contents)} files) in "
           f"{time.perf_counter() - started:.1f} s")
-    warn_if_private_folders_are_readable(Path(__file__).resolve().parents[2])
     return 0

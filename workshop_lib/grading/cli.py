@@ -10,7 +10,7 @@ from pathlib import Path
 from ..data.caches import turn_caches_off
 from .grader import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT_S
 from .hidden import GradingError
-from .private_files import warn_if_private_folders_are_readable
+from .private_files import make_private_folder, refuse_if_private_files_are_readable
 from .statuses import STATUSES
 
 
@@ -73,6 +73,11 @@ def command_grade(args: argparse.Namespace) -> int:
     from .submissions import find_submissions
 
     started = time.perf_counter()
+    project = Path(__file__).resolve().parents[2]
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise GradingError(f"{out}: --out must be a folder")
+    refuse_if_private_files_are_readable(project, [out], command="grade")
     if not args.no_sandbox:
         from .site import SandboxUnavailable, find_bwrap
         try:
@@ -81,9 +86,6 @@ def command_grade(args: argparse.Namespace) -> int:
             raise GradingError(str(error)) from None
     submissions_dir = Path(args.submissions)
     submissions = find_submissions(submissions_dir)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise GradingError(f"{out}: --out must be a folder")
     try:
         solution = get_model_functions("solution")
     except WorkshopError as error:
@@ -94,7 +96,6 @@ def command_grade(args: argparse.Namespace) -> int:
     # and filtering again cost about a second, once per class.
     turn_caches_off()
     dataset = load_dataset(args.data)
-    project = Path(__file__).resolve().parents[2]
     grader = ClassGrader(dataset, solution, args.timeout, args.memory,
                          forbidden_roots=[project, submissions_dir, out],
                          sandboxed=not args.no_sandbox)
@@ -105,7 +106,8 @@ def command_grade(args: argparse.Namespace) -> int:
                 bar.set_postfix_str(f"{grade.student}: {grade.status}", refresh=False)
                 bar.update(1)
             grades = grader.grade_all(submissions, jobs=args.jobs, progress=progress)
-        path = write_outputs(out, grader.columns, grades, grader.max_total,
+        # 0700: the gradebook, every student's feedback and log are the instructor's only.
+        path = write_outputs(make_private_folder(out), grader.columns, grades, grader.max_total,
                              grader.sandbox_description)
     finally:
         grader.close()
@@ -116,5 +118,4 @@ def command_grade(args: argparse.Namespace) -> int:
     print(f"graded {len(grades)} submissions in {time.perf_counter() - started:.1f} s "
           f"({summary}; {grader.sandbox_description})")
     print(f"wrote:  {path} and {out / 'feedback'}/")
-    warn_if_private_folders_are_readable(project)      # after the work: errors stay one line
     return 0

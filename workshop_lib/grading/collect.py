@@ -11,8 +11,16 @@ relative to the one before with ``O_NOFOLLOW`` (a symbolic link anywhere, at the
 the copy, ``workshop_lib/`` or ``exercises.py``, could point at someone else's file or at
 ``/etc/shadow``: it is refused, and said so), the file must be a regular file owned by the
 home's owner (a hard link to another user's file is refused too), and at most
-MAX_SOURCE_BYTES are read. The output is written into a temporary folder beside ``--out`` and
-renamed into place: an error leaves no half-collected class behind.
+MAX_SOURCE_BYTES are read. A home whose file is refused gets, instead of the file, a note
+(submissions.COLLECT_NOTE_NAME) that ``grade`` puts in that student's feedback: they see why
+(a link, a FIFO, too large), not only that no exercises.py was found.
+
+Only the class's students are collected: ``--students``, else the names in ``--students-file``
+(default: the hub's ``$WORKBOOK_CLASS_DIR/students.txt`` when it exists), else every folder of
+``--homes``. The output is the instructor's only (the folder 0700, each file 0600; collect
+refuses to run while solutions/ or the hidden checks are open to other users), written into a
+temporary folder beside ``--out`` and renamed into place: an error leaves no half-collected
+class behind.
 """
 
 from __future__ import annotations
@@ -27,7 +35,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .hidden import GradingError
-from .submissions import MAX_SOURCE_BYTES, SOURCE_NAME
+from .private_files import PRIVATE_FOLDER_MODE, refuse_if_private_files_are_readable
+from .submissions import COLLECT_NOTE_NAME, MAX_SOURCE_BYTES, SOURCE_NAME
 
 #: Where the student's file sits inside their copy of the workbook.
 FILE_IN_COPY = ("workshop_lib", SOURCE_NAME)
@@ -37,15 +46,21 @@ DEFAULT_COPY = "workbook"
 REPORT_NAME = "COLLECTED.txt"
 #: Home folders that are no student's.
 SKIPPED_HOMES = {"lost+found"}
+#: The hub's list of students (hub/add_students.sh writes it), collect's default list.
+HUB_STUDENTS_FILE = Path(os.environ.get("WORKBOOK_CLASS_DIR", "/srv/workbook")) / "students.txt"
+#: Every collected file: the instructor's only.
+PRIVATE_FILE_MODE = 0o600
 
 
 @dataclass(frozen=True)
 class Collected:
-    """One home's outcome: ``source`` is the file's bytes, or None with ``problem`` saying why."""
+    """One home's outcome: ``source`` is the file's bytes, or None with ``problem`` saying why
+    (``missing``: there is no file at all, rather than one refused)."""
 
     student: str
     source: bytes | None
     problem: str = ""
+    missing: bool = False
 
 
 def _open_below(parent_fd, name, directory):
@@ -81,7 +96,7 @@ def read_home(home: Path, copy: str = DEFAULT_COPY) -> Collected:
                 fds.append(_open_below(fds[-1], part, directory=not last))
             except OSError as error:
                 if error.errno == errno.ENOENT:
-                    return Collected(student, None, f"no {shown} in {home}")
+                    return Collected(student, None, f"no {shown} in {home}", missing=True)
                 if error.errno in (errno.ELOOP, errno.ENOTDIR, errno.EMLINK) and \
                         os.path.islink(walked):
                     return Collected(student, None, f"{walked} is a symbolic link: refused, "
@@ -121,6 +136,27 @@ def student_homes(homes: Path, students=None):
     return sorted(found)
 
 
+def _write_private(path, data):
+    """Write ``data`` into a new file that is the instructor's only (0600 from its creation)."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, PRIVATE_FILE_MODE)
+    with os.fdopen(fd, "wb") as handle:
+        handle.write(data)
+
+
+def read_students_file(path):
+    """The user names of a students.txt (one a line, '#' comments), or a one-line error."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as error:
+        raise GradingError(f"{path}: --students-file cannot be read "
+                           f"({getattr(error, 'strerror', None) or error})") from None
+    names = [line.strip() for line in text.splitlines()
+             if line.strip() and not line.lstrip().startswith("#")]
+    if not names:
+        raise GradingError(f"{path}: --students-file lists no students (one user name a line)")
+    return names
+
+
 def collect(homes, out, copy=DEFAULT_COPY, students=None):
     """Copy every home's exercises.py into ``out/<student>/``; return the Collected list.
 
@@ -133,20 +169,23 @@ def collect(homes, out, copy=DEFAULT_COPY, students=None):
     parent = out.parent if str(out.parent) else Path(".")
     if not parent.is_dir():
         raise GradingError(f"{out}: its folder {parent} does not exist")
+    refuse_if_private_files_are_readable(Path(__file__).resolve().parents[2], command="collect")
     results = [read_home(home, copy) for home in student_homes(Path(homes), students)]
     building = Path(tempfile.mkdtemp(dir=parent, prefix=f".{out.name}."))
     try:
-        os.chmod(building, 0o700)              # every student's work: the instructor's only
+        os.chmod(building, PRIVATE_FOLDER_MODE)   # every student's work: the instructor's only
         lines = []
         for result in results:
             folder = building / result.student
-            folder.mkdir()
+            folder.mkdir(mode=PRIVATE_FOLDER_MODE)
             if result.source is None:
                 lines.append(f"{result.student}: nothing collected: {result.problem}")
+                if not result.missing:          # refused: grade shows the student why
+                    _write_private(folder / COLLECT_NOTE_NAME, result.problem.encode("utf-8"))
                 continue
-            (folder / SOURCE_NAME).write_bytes(result.source)
+            _write_private(folder / SOURCE_NAME, result.source)
             lines.append(f"{result.student}: {len(result.source)} bytes")
-        (building / REPORT_NAME).write_text("\n".join(lines) + "\n", encoding="utf-8")
+        _write_private(building / REPORT_NAME, ("\n".join(lines) + "\n").encode("utf-8"))
         old = None
         if out.exists():
             old = Path(tempfile.mkdtemp(dir=parent, prefix=f".{out.name}.old."))
@@ -172,7 +211,11 @@ def register(subparsers):
                          help=f"the workbook's folder inside each home (default: "
                               f"{DEFAULT_COPY})")
     command.add_argument("--students", metavar="NAME", nargs="+",
-                         help="collect only these homes (default: every folder in --homes)")
+                         help="collect only these homes (default: those of --students-file)")
+    command.add_argument("--students-file", metavar="FILE",
+                         help=f"the class's students, one user name a line (default: "
+                              f"{HUB_STUDENTS_FILE} when it exists, else every folder in "
+                              f"--homes)")
     command.add_argument("--out", required=True, metavar="DIR",
                          help="folder to create, one folder per student (replaced if it "
                               "holds a previous collect)")
@@ -180,7 +223,12 @@ def register(subparsers):
 
 
 def command_collect(args: argparse.Namespace) -> int:
-    results = collect(args.homes, args.out, args.copy, args.students)
+    students = args.students
+    if not students and (args.students_file or HUB_STUDENTS_FILE.is_file()):
+        listed = args.students_file or HUB_STUDENTS_FILE
+        students = read_students_file(listed)
+        print(f"students: the {len(students)} of {listed}")
+    results = collect(args.homes, args.out, args.copy, students)
     found = sum(result.source is not None for result in results)
     for result in results:
         if result.source is None:

@@ -1,13 +1,26 @@
-"""The instructor's private files (the answers and the hidden checks) and whether other users
-of this machine can read them."""
+"""The instructor's private files (the answers, the hidden checks, the graded and collected
+work) and the one rule about them: no other user of this machine may read them.
+
+On a class hub the students are users of the instructor's machine, so a world-readable
+checkout hands them ``solutions/``, and a world-readable ``graded/`` their classmates' marks.
+``release``, ``grade`` and ``collect`` call :func:`refuse_if_private_files_are_readable`
+before they do anything, and it stops them with one line naming the folders and the ``chmod``
+that closes them; :func:`make_private_folder` is how ``grade`` and ``collect`` create their
+outputs (mode 0700: nothing inside is reachable by another user, whatever its own mode).
+"""
 
 from __future__ import annotations
 
-import sys
+import os
+import shlex
 from pathlib import Path
+
+from .hidden import GradingError
 
 #: The instructor's secrets, relative to the project: the answers and the hidden checks.
 PRIVATE_FOLDERS = ("solutions", "tests/hidden")
+#: The mode of every output folder of grade and collect.
+PRIVATE_FOLDER_MODE = 0o700
 
 
 def readable_by_others(path: Path) -> bool:
@@ -23,14 +36,27 @@ def readable_by_others(path: Path) -> bool:
         return False
 
 
-def warn_if_private_folders_are_readable(project: Path) -> list[str]:
-    """One line on stderr when solutions/ or the hidden checks are open to other users of
-    this machine (students on a shared server); returns the folders named."""
-    open_folders = [str(Path(project) / name) for name in PRIVATE_FOLDERS
-                    if (Path(project) / name).is_dir()
-                    and readable_by_others(Path(project) / name)]
-    if open_folders:
-        print(f"warning: {' and '.join(open_folders)} can be read by other users of this "
-              f"machine (on a shared server, by students): run  chmod -R go-rwx "
-              f"{' '.join(open_folders)}", file=sys.stderr)
-    return open_folders
+def open_private_folders(project: Path, outputs=()) -> list[str]:
+    """The project's private folders and the given existing ``outputs`` that other users of
+    this machine can read."""
+    candidates = [Path(project) / name for name in PRIVATE_FOLDERS] + [Path(o) for o in outputs]
+    return [str(path) for path in candidates if path.is_dir() and readable_by_others(path)]
+
+
+def refuse_if_private_files_are_readable(project: Path, outputs=(), command="this") -> None:
+    """Stop (GradingError, one line) when solutions/, the hidden checks or an existing output
+    folder are open to other users of this machine (students on a shared server)."""
+    found = open_private_folders(project, outputs)
+    if found:
+        folders = " ".join(shlex.quote(folder) for folder in found)
+        raise GradingError(f"{' and '.join(found)} can be read by other users of this machine "
+                           f"(on a shared server, by students): {command} refuses to run until "
+                           f"you run  chmod -R go-rwx {folders}")
+
+
+def make_private_folder(path: Path) -> Path:
+    """Create ``path`` (and its parents) if needed and make it 0700, the owner's only."""
+    path = Path(path)
+    path.mkdir(parents=True, exist_ok=True)
+    os.chmod(path, PRIVATE_FOLDER_MODE)
+    return path

@@ -27,6 +27,11 @@ from .hidden import GradingError
 
 #: The file graded in each submission.
 SOURCE_NAME = "exercises.py"
+#: The note ``collect`` leaves in a student's folder instead of a refused exercises.py (a link,
+#: a FIFO, too large): why, shown in their feedback.
+COLLECT_NOTE_NAME = "NOT_COLLECTED.txt"
+#: Most of that note read (bytes).
+MAX_NOTE_BYTES = 2000
 #: Largest exercises.py read (bytes): a student's file is a few kB.
 MAX_SOURCE_BYTES = 2 * 1024 * 1024
 #: Folders never searched (and, at the top of SUBMISSIONS, tools' folders that are no one's).
@@ -198,5 +203,19 @@ def locate_source(submission):
             return LocatedSource(None, path.name, f"{path.name} is not a readable zip "
                                                   f"archive ({error})")
     if chosen is None:
+        note = _collect_note(path)
+        if note:
+            return LocatedSource(None, "", f"not collected from your home: {note}")
         return LocatedSource(None, "", f"no {SOURCE_NAME} found in the submission")
     return chosen
+
+
+def _collect_note(folder):
+    """The reason ``collect`` wrote into a folder for a refused file, or '' (read as a regular
+    file only, never through a link, at most MAX_NOTE_BYTES)."""
+    note = Path(folder) / COLLECT_NOTE_NAME
+    if not Path(folder).is_dir() or note.is_symlink() or not note.is_file():
+        return ""
+    with open(note, "rb") as handle:
+        text = handle.read(MAX_NOTE_BYTES).decode("utf-8", "replace")
+    return " ".join(text.split())
