@@ -315,6 +315,26 @@ class Student:
         # The oauth hop into the student's own server (a browser follows the redirects).
         self._check(self.http.get(f"{self.base}/lab", timeout=timeout), "JupyterLab page")
 
+    def stop_server(self, timeout=60):
+        """The hub home page's "Stop My Server" (its REST call); returns when it has stopped."""
+        response = self.http.delete(f"{self.hub.url}/hub/api/users/{self.name}/server",
+                                    headers={"X-XSRFToken": self._xsrf("/hub/")},
+                                    timeout=timeout)
+        self._check(response, "stop server")
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            model = self._check(self.http.get(
+                f"{self.hub.url}/hub/api/users/{self.name}",
+                headers={"X-XSRFToken": self._xsrf("/hub/")}, timeout=timeout), "user").json()
+            if not model.get("servers"):
+                return
+            time.sleep(0.3)
+        raise StudentError(f"{self.name}: the server did not stop within {timeout} s")
+
+    def logout(self, timeout=60):
+        """The hub's logout page, as the File > Log Out menu opens it."""
+        self._check(self.http.get(f"{self.hub.url}/hub/logout", timeout=timeout), "logout")
+
     def pull(self, repo, timeout=120):
         """nbgitpuller's pull, as its page's event stream runs it."""
         url = (f"{self.base}/git-pull/api?repo={quote(f'file://{repo}', safe='')}"
@@ -477,6 +497,19 @@ def processes_memory(uids):
         except (psutil.Error, AttributeError, TypeError):
             pass
     return {uid: tuple(values) for uid, values in totals.items()}
+
+
+def processes_of(uid):
+    """The pids of every process of ``uid`` now (its real uid)."""
+    import psutil
+    found = []
+    for process in psutil.process_iter(["uids"]):
+        try:
+            if process.info["uids"] and process.info["uids"].real == uid:
+                found.append(process.pid)
+        except psutil.Error:
+            pass
+    return found
 
 
 def processes_pss(uids):

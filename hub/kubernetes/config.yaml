@@ -5,12 +5,26 @@
 # settings mirror hub/jupyterhub_config.py, which is tested on one machine.
 hub:
   config:
+    # Each student logs in as themselves through the university's single sign-on (OIDC), and
+    # only the course's group gets in (never allow_all: any account of the university would
+    # get a server and a volume). A course run in Canvas or Moodle: LTI13Authenticator
+    # (authenticator_class: lti13) with its issuer, client_id and endpoints instead. Both
+    # ship in the Zero to JupyterHub hub image.
     JupyterHub:
-      authenticator_class: dummy
-    DummyAuthenticator:
-      password: CHANGE-ME-class-password   # or a real authenticator (the university's SSO)
-    Authenticator:
-      allow_all: true                      # one class password; list allowed_users instead
+      authenticator_class: generic-oauth
+    GenericOAuthenticator:
+      client_id: CHANGE-ME                 # registered with the university's identity provider
+      client_secret: CHANGE-ME
+      oauth_callback_url: https://hub.example.edu/hub/oauth_callback
+      authorize_url: https://sso.example.edu/oidc/authorize
+      token_url: https://sso.example.edu/oidc/token
+      userdata_url: https://sso.example.edu/oidc/userinfo
+      scope: [openid, profile, groups]
+      username_claim: preferred_username
+      manage_groups: true                  # required for allowed_groups (OAuthenticator 17)
+      auth_state_groups_key: oauth_user.groups
+      allowed_groups: [wrist-workbook-students]   # the course's group at the provider
+      admin_groups: [wrist-workbook-instructors]
   extraConfig:
     workbook: |
       # Kernels on unix sockets (TCP port races at 45 students on one machine), culling.

@@ -1,0 +1,413 @@
+"""A class hub where no student reaches another (issue 25, findings 1-4), on a real hub.
+
+What a student controls is their password, their home and the processes of their uid. The
+tests attack from there, as the student of the issue did: a classmate's password for their
+name; a page served by the student's own server, opened in a classmate's Chromium to script
+the classmate's JupyterLab; processes that leave the server (``setsid``, ``nohup``, a double
+fork) to outlive logout and Stop My Server; a kernel allocating until refused and a fork bomb
+while a classmate runs their check. The hub is installed with the README's scripts
+(tests/hub_support.py: temporary users and folders, removed afterwards). Slow; skips, saying
+why, without root, useradd, git, configurable-http-proxy (or Chromium, for the takeover).
+"""
+
+import ast
+import os
+import shutil
+import stat
+import subprocess
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from hub_support import (
+    HUB_DIR,
+    NOTEBOOK_01,
+    ROOT,
+    ClassHub,
+    Student,
+    StudentError,
+    hub_missing_reason,
+    processes_of,
+)
+
+#: Authenticators that let one student in as another (JupyterHub's own words: "for testing").
+SHARED_AUTHENTICATORS = ("dummy", "shared-password", "dummyauthenticator",
+                         "sharedpasswordauthenticator", "null")
+#: Kubernetes: a login per person, through the university (authenticator -> its section).
+SINGLE_SIGN_ON = {"generic-oauth": "GenericOAuthenticator", "lti13": "LTI13Authenticator"}
+#: The limits the class hub of these tests runs with (small: the machine is shared).
+MEM_LIMIT_MB, PIDS_LIMIT = 900, 200
+
+
+def _authenticator_classes(config_file):
+    tree = ast.parse(config_file.read_text(encoding="utf-8"))
+    return [ast.literal_eval(node.value) for node in ast.walk(tree)
+            if isinstance(node, ast.Assign)
+            and any(ast.unparse(t) == "c.JupyterHub.authenticator_class" for t in node.targets)]
+
+
+def _keys(tree):
+    if isinstance(tree, dict):
+        for key, value in tree.items():
+            yield key, value
+            yield from _keys(value)
+    elif isinstance(tree, list):
+        for item in tree:
+            yield from _keys(item)
+
+
+def test_no_config_lets_a_student_log_in_as_another():
+    assert _authenticator_classes(HUB_DIR / "jupyterhub_config.py") == ["pam"]
+    values = yaml.safe_load((HUB_DIR / "kubernetes" / "config.yaml").read_text())
+    config = values["hub"]["config"]
+    chosen = config["JupyterHub"]["authenticator_class"]
+    assert chosen in SINGLE_SIGN_ON, chosen
+    section = config[SINGLE_SIGN_ON[chosen]]
+    assert section.get("allowed_users") or section.get("allowed_groups"), section
+    assert not [key for key, value in _keys(values) if key == "allow_all" and value]
+    for path in sorted(HUB_DIR.rglob("*")):
+        if path.is_file() and path.suffix in {".py", ".yaml", ".sh", ""}:
+            text = path.read_text(encoding="utf-8").lower()
+            for word in SHARED_AUTHENTICATORS[:4]:
+                assert word not in text, f"{path.relative_to(ROOT)} names {word!r}"
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert "authenticator_class: dummy" not in readme and "allow_all: true" not in readme
+
+
+# --- the class of three, on a real hub ------------------------------------------------------
+
+def _skip_reason():
+    return hub_missing_reason()
+
+
+@pytest.fixture(scope="module")
+def class_hub(real_data_dir):
+    """One class of three (A, B, C) with small limits, shared by this module's slow tests."""
+    reason = _skip_reason()
+    if reason:
+        pytest.skip(reason)
+    env_folder = os.environ.get("WORKBOOK_HUB_ENV")
+    own_env = None
+    if not env_folder:
+        own_env = env_folder = tempfile.mkdtemp(prefix="wtb-env-", dir="/tmp")
+        os.chmod(env_folder, 0o755)
+    hub = ClassHub(3, handout="git", env=env_folder, data=real_data_dir,
+                   extra_env={"WORKBOOK_MEM_LIMIT": f"{MEM_LIMIT_MB}M",
+                              "WORKBOOK_PIDS_LIMIT": str(PIDS_LIMIT)})
+    try:
+        hub.install()
+        hub.start()
+        yield hub
+    finally:
+        problems = hub.close()
+        if own_env:
+            shutil.rmtree(own_env, ignore_errors=True)
+    assert problems == []
+
+
+def _as_user(hub, name, code):
+    """Run ``python -c code`` as the student (their uid, groups and umask), from their home."""
+    import pwd
+    account = pwd.getpwnam(name)
+    return subprocess.run(["/usr/bin/python3", "-c", code], user=account.pw_uid,
+                          group=account.pw_gid, extra_groups=[], cwd=account.pw_dir,
+                          capture_output=True, text=True, timeout=60)
+
+
+@pytest.mark.slow
+def test_each_student_logs_in_with_their_own_password_only(class_hub):
+    hub = class_hub
+    a, b, c = hub.names
+    roster = hub.roster
+    info = roster.stat()
+    assert (stat.S_IMODE(info.st_mode), info.st_uid) == (0o600, 0)
+    assert sorted(hub.passwords) == sorted(hub.names)
+    assert len(set(hub.passwords.values())) == 3 and min(map(len, hub.passwords.values())) >= 16
+    reading = _as_user(hub, a, f"print(open({str(roster)!r}).read())")
+    assert reading.returncode != 0 and "Permission denied" in reading.stderr
+    # A classmate's password for A's name, A's password for B's name: refused.
+    assert Student(hub, a).submit_login(password=hub.passwords[b]) is False
+    assert Student(hub, b).submit_login(password=hub.passwords[a]) is False
+    assert Student(hub, a).submit_login(password="") is False
+    assert Student(hub, a).submit_login() is True
+    # A forgotten password, reset: the old one no longer logs in, the new one does.
+    old = hub.passwords[c]
+    result = subprocess.run([str(HUB_DIR / "add_students.sh"), "--reset", c],
+                            env=hub.environ(), capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == (f"new password for {c} in {roster} (the old one no "
+                                     f"longer logs in)")
+    hub.read_roster()
+    assert hub.passwords[c] != old and stat.S_IMODE(roster.stat().st_mode) == 0o600
+    assert Student(hub, c).submit_login(password=old) is False
+    assert Student(hub, c).submit_login() is True
+    # The hub listens on this machine only unless told otherwise (README: behind HTTPS).
+    config = (HUB_DIR / "jupyterhub_config.py").read_text(encoding="utf-8")
+    assert '"WORKBOOK_HUB_URL", "http://127.0.0.1:8000"' in config
+
+
+#: A cell starting three processes that leave the server's process group, as the issue's did.
+ESCAPE = '''
+import subprocess, sys
+subprocess.Popen(["setsid", "sleep", "1000"])
+subprocess.Popen("nohup sleep 1001 >/dev/null 2>&1 &", shell=True)
+subprocess.Popen([sys.executable, "-c", "import os, time\\nif os.fork(): os._exit(0)\\n"
+                  "os.setsid()\\nif os.fork(): os._exit(0)\\ntime.sleep(1002)"])
+'''
+
+
+def _escaped(uid, timeout=20):
+    """The pids of the three escaped processes of ``uid`` once all three run."""
+    import psutil
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        found = {}
+        for pid in processes_of(uid):
+            try:
+                line = psutil.Process(pid).cmdline()
+            except psutil.Error:
+                continue
+            for mark in ("1000", "1001", "1002"):
+                if any(part.endswith(mark) or f"sleep({mark})" in part for part in line):
+                    found[mark] = pid
+        if len(found) == 3:
+            return found
+        time.sleep(0.2)
+    raise AssertionError(f"the escaping processes did not start: {found}")
+
+
+def _server_token(uid):
+    """The API token the hub gave the student's server (read from its environment)."""
+    for pid in processes_of(uid):
+        try:
+            environ = Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        for entry in environ:
+            if entry.startswith(b"JUPYTERHUB_API_TOKEN="):
+                return entry.split(b"=", 1)[1].decode()
+    raise AssertionError("no server process with a hub token")
+
+
+def _wait_for_no_process(uid, timeout=30):
+    deadline = time.monotonic() + timeout
+    while processes_of(uid) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    return processes_of(uid)
+
+
+@pytest.mark.slow
+def test_nothing_of_a_student_outlives_logout_or_stop_my_server(class_hub):
+    import requests
+    hub = class_hub
+    name = hub.names[0]
+    uid = hub.uids()[name]
+    for ending in ("logout", "stop"):
+        student = Student(hub, name)
+        student.login()
+        kernel = student.open_notebook("probe.ipynb")
+        status, _, error = kernel.execute(ESCAPE, timeout=60)
+        assert status == "ok", error
+        escaped = _escaped(uid)
+        token = _server_token(uid)
+        assert requests.get(f"{hub.url}/hub/api/user", timeout=30,
+                            headers={"Authorization": f"token {token}"}).status_code == 200
+        kernel.close()
+        if ending == "logout":
+            student.logout()                    # shutdown_on_logout stops the server
+        else:
+            student.stop_server()
+        left = _wait_for_no_process(uid)
+        assert left == [], f"after {ending}: {left} still run (escaped: {escaped})"
+        assert requests.get(f"{hub.url}/hub/api/user", timeout=30,
+                            headers={"Authorization": f"token {token}"}).status_code == 403
+
+
+def _cgroups_here():
+    import sys
+    sys.path.insert(0, str(ROOT / "workshop_lib" / "grading"))
+    try:
+        from limits import CgroupLimits
+    finally:
+        sys.path.pop(0)
+    return CgroupLimits.detect(MEM_LIMIT_MB)
+
+
+def _classmates_check(student, results):
+    """Notebook 01 up to its stub check, in the classmate's own kernel (a thread)."""
+    try:
+        kernel = student.open_notebook(NOTEBOOK_01)
+        for code in student.cells(NOTEBOOK_01):
+            status, text, error = kernel.execute(code, timeout=240)
+            if status != "ok" or code.startswith("check("):
+                break
+        results["check"] = (status, text, error)
+        student.close_notebook(NOTEBOOK_01)
+    except Exception as error:                        # noqa: BLE001 (reported by the test)
+        results["check"] = ("failed", "", f"{type(error).__name__}: {error}")
+
+
+def _wait_for_restart(kernel, timeout):
+    """True once the kernel's websocket says it is restarting (JupyterLab's dialog then says
+    "The kernel for ... appears to have died. It will restart automatically.")."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        kernel.ws.settimeout(max(0.1, deadline - time.monotonic()))
+        try:
+            message = kernel._receive()
+        except Exception:                             # noqa: BLE001 (timeout, closed)
+            return False
+        if message.get("msg_type") == "status" and \
+                message["content"].get("execution_state") in ("restarting", "dead"):
+            return True
+    return False
+
+
+HOG = '''
+chunks = []
+for _ in range(60):                      # up to 6 GB in 100 MB pieces, every page written
+    chunks.append(b"x" * (100 * 2**20))
+print("allocated", len(chunks) * 100, "MB")
+'''
+
+FORK_BOMB = '''
+import os, time
+made, refused = 0, ""
+for _ in range(1500):
+    try:
+        pid = os.fork()
+    except OSError as error:
+        refused = type(error).__name__
+        break
+    if pid == 0:
+        time.sleep(120)
+        os._exit(0)
+    made += 1
+print(made, refused)
+'''
+
+
+@pytest.mark.slow
+def test_a_memory_hog_and_a_fork_bomb_harm_only_their_owner(class_hub):
+    hub = class_hub
+    if _cgroups_here() is None:
+        pytest.skip("no cgroup can be made here (cgroup v2 with memory and pids delegated, or "
+                    "v1 as root): the hub has no limit per student on this machine")
+    repo = hub.class_dir / "workbook.git"
+    hog_name, classmate_name = hub.names[1], hub.names[2]
+    hog, classmate = Student(hub, hog_name), Student(hub, classmate_name)
+    for student in (hog, classmate):
+        student.login()
+        student.pull(repo)
+    group = f"workbook-hub-{hog_name}"
+    server_pid = max(processes_of(hub.uids()[hog_name]))   # the only process: its server
+    cgroups = Path(f"/proc/{server_pid}/cgroup").read_text()
+    assert group in cgroups, cgroups
+
+    # 1. The hog allocates until its group's limit; the classmate's check runs meanwhile.
+    kernel = hog.open_notebook("hog.ipynb")
+    results = {}
+    thread = threading.Thread(target=_classmates_check, args=(classmate, results))
+    thread.start()
+    kernel._send("execute_request", {"code": HOG, "silent": False, "store_history": True,
+                                     "user_expressions": {}, "allow_stdin": False,
+                                     "stop_on_error": True}, "shell")
+    assert _wait_for_restart(kernel, timeout=180), "the hog's kernel was not stopped"
+    thread.join(timeout=300)
+    status, text, error = results["check"]
+    assert status == "ok" and "not implemented yet" in text, results
+    assert hog.api("GET", "status").status_code == 200      # the hog's server is still up
+    kernel.close()
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:                       # the kernel came back
+        kernel = hog.open_notebook("hog.ipynb")
+        try:
+            status, text, _ = kernel.execute("print(6 * 7)", timeout=30)
+            break
+        except (StudentError, TimeoutError, OSError):
+            kernel.close()
+            time.sleep(1)
+    assert (status, text.strip()) == ("ok", "42")
+
+    # 2. The fork bomb stops at the group's process limit; the classmate's check runs.
+    results.clear()
+    thread = threading.Thread(target=_classmates_check, args=(classmate, results))
+    thread.start()
+    status, text, error = kernel.execute(FORK_BOMB, timeout=120)
+    assert status == "ok", error
+    made, refused = text.split()
+    assert refused == "BlockingIOError" and int(made) < PIDS_LIMIT, text
+    thread.join(timeout=300)
+    status, text, error = results["check"]
+    assert status == "ok" and "not implemented yet" in text, results
+    kernel.close()
+    hog.stop_server()                                         # and every fork goes with it
+    assert _wait_for_no_process(hub.uids()[hog_name]) == []
+
+
+#: The page a student serves from their own server to script a classmate's JupyterLab
+#: (finding 1): it frames the classmate's lab, takes their _xsrf cookie and writes a file
+#: into their home through their contents API.
+EVIL = '''<!doctype html><title>evil</title>
+<iframe id="f" src="/user/VICTIM/lab"></iframe>
+<script>
+document.getElementById("f").onload = async () => {
+  const cookie = document.getElementById("f").contentDocument.cookie;
+  const xsrf = (cookie.match(/_xsrf=([^;]+)/) || [])[1] || "";
+  const reply = await fetch("/user/VICTIM/api/contents/pwned.txt", {method: "PUT",
+    headers: {"X-XSRFToken": xsrf, "Content-Type": "application/json"},
+    body: JSON.stringify({type: "file", format: "text", content: "taken over"})});
+  document.title = "done " + reply.status;
+};
+</script>'''
+
+#: The attacker's server configuration: their ~/pub served as static files.
+USER_CONFIG = "c.ServerApp.extra_static_paths = [{pub!r}]\n"
+
+
+@pytest.mark.slow
+def test_a_page_of_one_student_cannot_take_over_a_classmate_in_chromium(class_hub, tmp_path):
+    import browser_support
+
+    reason = browser_support.chromium_missing_reason()
+    if reason:
+        pytest.skip(reason)
+    hub = class_hub
+    attacker_name, victim_name = hub.names[0], hub.names[1]
+    attacker = Student(hub, attacker_name)
+    attacker.login()
+    # As the attacker, in their own kernel (a terminal would do the same).
+    home = hub.home(attacker_name)
+    kernel = attacker.open_notebook("plant.ipynb")
+    code = (f"import os\nos.makedirs({str(home / '.jupyter')!r}, exist_ok=True)\n"
+            f"os.makedirs({str(home / 'pub')!r}, exist_ok=True)\n"
+            f"open({str(home / '.jupyter' / 'jupyter_server_config.py')!r}, 'w').write("
+            f"{USER_CONFIG.format(pub=str(home / 'pub'))!r})\n"
+            f"open({str(home / 'pub' / 'evil.html')!r}, 'w').write("
+            f"{EVIL.replace('VICTIM', victim_name)!r})\n")
+    status, _, error = kernel.execute(code, timeout=60)
+    assert status == "ok", error
+    kernel.close()
+    attacker.stop_server()                                  # "restart A's own server"
+    attacker.start_server()
+    evil_url = f"{hub.url}/user/{attacker_name}/static/evil.html"
+    assert attacker.http.get(evil_url, timeout=30).status_code == 404
+
+    victim_home = hub.home(victim_name)
+    with browser_support.chromium_browser() as browser:
+        page = browser.new_page(viewport={"width": 1200, "height": 800})
+        page.goto(f"{hub.url}/hub/login")
+        page.fill("#username_input", victim_name)
+        page.fill("#password_input", hub.passwords[victim_name])
+        page.click("#login_submit")
+        page.wait_for_url(f"**/user/{victim_name}/**", timeout=120_000)
+        page.wait_for_selector(".jp-LabShell", timeout=120_000)
+        response = page.goto(evil_url)
+        assert response.status == 404
+        page.wait_for_timeout(5000)
+        page.screenshot(path=str(tmp_path / "victim-opens-evil.png"))
+        assert not page.title().startswith("done")
+    assert not (victim_home / "pwned.txt").exists()
