@@ -349,34 +349,35 @@ def test_a_memory_hog_and_a_fork_bomb_harm_only_their_owner(class_hub):
 
 
 #: The page a student serves from their own server to script a classmate's JupyterLab
-#: (finding 1): it frames the classmate's lab, takes their _xsrf cookie and writes a file
-#: into their home through their contents API.
+#: (finding 1): it opens the classmate's lab in a window (JupyterLab refuses to be framed),
+#: takes their _xsrf cookie from it and writes a file into their home through their contents
+#: API.
 EVIL = '''<!doctype html><title>evil</title>
-<iframe id="f" src="/user/VICTIM/lab"></iframe>
 <script>
-document.getElementById("f").onload = async () => {
-  const cookie = document.getElementById("f").contentDocument.cookie;
-  const xsrf = (cookie.match(/_xsrf=([^;]+)/) || [])[1] || "";
+(async () => {
+  const victim = window.open("/user/VICTIM/lab", "victim");
+  let xsrf = "";
+  for (let i = 0; i < 150 && !xsrf; i++) {
+    await new Promise((resolve) => setTimeout(resolve, 200));
+    try { xsrf = ((victim.document.cookie || "").match(/_xsrf=([^;]+)/) || [])[1] || ""; }
+    catch (error) { document.title = "evil: " + error; }
+  }
   const reply = await fetch("/user/VICTIM/api/contents/pwned.txt", {method: "PUT",
     headers: {"X-XSRFToken": xsrf, "Content-Type": "application/json"},
     body: JSON.stringify({type: "file", format: "text", content: "taken over"})});
   document.title = "done " + reply.status;
-};
+})();
 </script>'''
 
 #: The attacker's server configuration: their ~/pub served as static files.
 USER_CONFIG = "c.ServerApp.extra_static_paths = [{pub!r}]\n"
 
 
-@pytest.mark.slow
-def test_a_page_of_one_student_cannot_take_over_a_classmate_in_chromium(class_hub, tmp_path):
+def attempt_takeover(hub, attacker_name, victim_name, screenshot):
+    """Finding 1 as it was done: the attacker's ~/.jupyter config serving ~/pub, their server
+    restarted, the victim opening the page in Chromium. Returns (the page's HTTP status, its
+    title, whether the file it writes appeared in the victim's home)."""
     import browser_support
-
-    reason = browser_support.chromium_missing_reason()
-    if reason:
-        pytest.skip(reason)
-    hub = class_hub
-    attacker_name, victim_name = hub.names[0], hub.names[1]
     attacker = Student(hub, attacker_name)
     attacker.login()
     # As the attacker, in their own kernel (a terminal would do the same).
@@ -394,8 +395,6 @@ def test_a_page_of_one_student_cannot_take_over_a_classmate_in_chromium(class_hu
     attacker.stop_server()                                  # "restart A's own server"
     attacker.start_server()
     evil_url = f"{hub.url}/user/{attacker_name}/static/evil.html"
-    assert attacker.http.get(evil_url, timeout=30).status_code == 404
-
     victim_home = hub.home(victim_name)
     with browser_support.chromium_browser() as browser:
         page = browser.new_page(viewport={"width": 1200, "height": 800})
@@ -406,8 +405,23 @@ def test_a_page_of_one_student_cannot_take_over_a_classmate_in_chromium(class_hu
         page.wait_for_url(f"**/user/{victim_name}/**", timeout=120_000)
         page.wait_for_selector(".jp-LabShell", timeout=120_000)
         response = page.goto(evil_url)
-        assert response.status == 404
-        page.wait_for_timeout(5000)
-        page.screenshot(path=str(tmp_path / "victim-opens-evil.png"))
-        assert not page.title().startswith("done")
-    assert not (victim_home / "pwned.txt").exists()
+        try:
+            page.wait_for_function("document.title.startsWith('done')", timeout=40_000)
+        except Exception:                             # noqa: BLE001 (Playwright's timeout)
+            pass
+        page.screenshot(path=str(screenshot))
+        title = page.title()
+    return response.status, title, (victim_home / "pwned.txt").exists()
+
+
+@pytest.mark.slow
+def test_a_page_of_one_student_cannot_take_over_a_classmate_in_chromium(class_hub, tmp_path):
+    import browser_support
+
+    reason = browser_support.chromium_missing_reason()
+    if reason:
+        pytest.skip(reason)
+    status, title, written = attempt_takeover(class_hub, class_hub.names[0],
+                                              class_hub.names[1], tmp_path / "victim.png")
+    assert (status, written) == (404, False), title
+    assert not title.startswith("done")
