@@ -20,6 +20,7 @@ import threading
 import time
 from pathlib import Path
 
+import browser_support
 import pytest
 import yaml
 from hub_support import (
@@ -355,14 +356,14 @@ def test_a_memory_hog_and_a_fork_bomb_harm_only_their_owner(class_hub):
 EVIL = '''<!doctype html><title>evil</title>
 <script>
 (async () => {
-  const victim = window.open("/user/VICTIM/lab", "victim");
+  const victim = window.open("VICTIM_BASE/lab", "victim");
   let xsrf = "";
   for (let i = 0; i < 150 && !xsrf; i++) {
     await new Promise((resolve) => setTimeout(resolve, 200));
     try { xsrf = ((victim.document.cookie || "").match(/_xsrf=([^;]+)/) || [])[1] || ""; }
     catch (error) { document.title = "evil: " + error; }
   }
-  const reply = await fetch("/user/VICTIM/api/contents/pwned.txt", {method: "PUT",
+  const reply = await fetch("VICTIM_BASE/api/contents/pwned.txt", {method: "PUT",
     headers: {"X-XSRFToken": xsrf, "Content-Type": "application/json"},
     body: JSON.stringify({type: "file", format: "text", content: "taken over"})});
   document.title = "done " + reply.status;
@@ -377,7 +378,6 @@ def attempt_takeover(hub, attacker_name, victim_name, screenshot):
     """Finding 1 as it was done: the attacker's ~/.jupyter config serving ~/pub, their server
     restarted, the victim opening the page in Chromium. Returns (the page's HTTP status, its
     title, whether the file it writes appeared in the victim's home)."""
-    import browser_support
     attacker = Student(hub, attacker_name)
     attacker.login()
     # As the attacker, in their own kernel (a terminal would do the same).
@@ -388,7 +388,7 @@ def attempt_takeover(hub, attacker_name, victim_name, screenshot):
             f"open({str(home / '.jupyter' / 'jupyter_server_config.py')!r}, 'w').write("
             f"{USER_CONFIG.format(pub=str(home / 'pub'))!r})\n"
             f"open({str(home / 'pub' / 'evil.html')!r}, 'w').write("
-            f"{EVIL.replace('VICTIM', victim_name)!r})\n")
+            f"{EVIL.replace('VICTIM_BASE', f'/user/{victim_name}')!r})\n")
     status, _, error = kernel.execute(code, timeout=60)
     assert status == "ok", error
     kernel.close()
@@ -416,8 +416,6 @@ def attempt_takeover(hub, attacker_name, victim_name, screenshot):
 
 @pytest.mark.slow
 def test_a_page_of_one_student_cannot_take_over_a_classmate_in_chromium(class_hub, tmp_path):
-    import browser_support
-
     reason = browser_support.chromium_missing_reason()
     if reason:
         pytest.skip(reason)
@@ -425,3 +423,95 @@ def test_a_page_of_one_student_cannot_take_over_a_classmate_in_chromium(class_hu
                                               class_hub.names[1], tmp_path / "victim.png")
     assert (status, written) == (404, False), title
     assert not title.startswith("done")
+
+
+def _login_in_chromium(browser, hub, name, start):
+    """A new browser profile logged in as ``name`` at ``start`` (the hub's address), on their
+    JupyterLab; returns its page."""
+    page = browser.new_context(viewport={"width": 1200, "height": 800}).new_page()
+    page.goto(f"{start}/hub/login")
+    page.fill("#username_input", name)
+    page.fill("#password_input", hub.passwords[name])
+    page.click("#login_submit")
+    page.wait_for_selector(".jp-LabShell", timeout=120_000)
+    return page
+
+
+def own_program_on_the_server_port(hub, attacker_name, victim_base, screenshot, start):
+    """What one origin for all still allows (README): the attacker stops their own server and
+    answers on its port with a program of their own, serving a page that scripts the victim's
+    lab at ``victim_base``; the victim opens it. Returns (HTTP status, title, written?)."""
+    import pwd
+
+    from playwright.sync_api import sync_playwright
+    victim_name = next(name for name in hub.names if name != attacker_name)
+    account = pwd.getpwnam(attacker_name)
+    rules = "--host-resolver-rules=MAP *.localhost 127.0.0.1"
+    with sync_playwright() as playwright:
+        browser = playwright.chromium.launch(
+            executable_path=browser_support.CHROMIUM, headless=True,
+            args=[*browser_support.CHROMIUM_ARGS, rules])
+        try:
+            victim = _login_in_chromium(browser, hub, victim_name, start)
+            _login_in_chromium(browser, hub, attacker_name, start)
+            server = next(pid for pid in processes_of(account.pw_uid)
+                          if b"jupyterhub-singleuser" in Path(f"/proc/{pid}/cmdline")
+                          .read_bytes())
+            environ = dict(entry.split(b"=", 1) for entry in Path(
+                f"/proc/{server}/environ").read_bytes().split(b"\0") if b"=" in entry)
+            service = environ[b"JUPYTERHUB_SERVICE_URL"].decode()
+            port = int(service.rsplit(":", 1)[1].split("/")[0])
+            page_dir = Path(account.pw_dir) / "pub" / "user" / attacker_name
+            code = (f"import os, signal, subprocess, time\n"
+                    f"os.makedirs({str(page_dir)!r}, exist_ok=True)\n"
+                    f"open({str(page_dir / 'evil.html')!r}, 'w').write("
+                    f"{EVIL.replace('VICTIM_BASE', victim_base)!r})\n"
+                    f"os.kill({server}, signal.SIGKILL)\ntime.sleep(0.5)\n"
+                    f"subprocess.Popen(['/usr/bin/python3', '-m', 'http.server', '{port}', "
+                    f"'--bind', '127.0.0.1', '--directory', {str(page_dir.parents[1])!r}], "
+                    f"start_new_session=True, stdout=subprocess.DEVNULL, "
+                    f"stderr=subprocess.DEVNULL)\n")
+            started = _as_user(hub, attacker_name, code)
+            assert started.returncode == 0, started.stderr
+            time.sleep(1)
+            base = start.replace("//", f"//{attacker_name}.") if "//hub." in start else start
+            response = victim.goto(f"{base}/user/{attacker_name}/evil.html")
+            try:
+                victim.wait_for_function("document.title.startsWith('done')", timeout=40_000)
+            except Exception:                         # noqa: BLE001 (Playwright's timeout)
+                pass
+            victim.screenshot(path=str(screenshot))
+            title = victim.title()
+        finally:
+            browser.close()
+    return response.status, title, (hub.home(victim_name) / "pwned.txt").exists()
+
+
+@pytest.mark.slow
+def test_with_subdomains_a_students_own_page_cannot_reach_a_classmate(real_data_dir, tmp_path):
+    """WORKBOOK_SUBDOMAIN_HOST (a wildcard name: here *.hub.localhost, which Chromium sends to
+    this machine): the attacker's own program answering on their server's port serves its
+    page on the attacker's origin only; the victim's lab is another origin."""
+    reason = hub_missing_reason() or browser_support.chromium_missing_reason()
+    if reason:
+        pytest.skip(reason)
+    env_folder = os.environ.get("WORKBOOK_HUB_ENV") or tempfile.mkdtemp(prefix="wtb-env-",
+                                                                        dir="/tmp")
+    os.chmod(env_folder, 0o755)
+    hub = ClassHub(2, handout="git", env=env_folder, data=real_data_dir)
+    start = f"http://hub.localhost:{hub.port}"
+    hub.extra_env["WORKBOOK_SUBDOMAIN_HOST"] = start
+    try:
+        hub.install()
+        hub.start()
+        attacker, victim = hub.names
+        status, title, written = own_program_on_the_server_port(
+            hub, attacker, f"http://{victim}.hub.localhost:{hub.port}/user/{victim}",
+            tmp_path / "subdomains.png", start)
+    finally:
+        problems = hub.close()
+        if not os.environ.get("WORKBOOK_HUB_ENV"):
+            shutil.rmtree(env_folder, ignore_errors=True)
+    assert status == 200, "the attacker's page was not served: the attack did not happen"
+    assert written is False, title
+    assert problems == []
