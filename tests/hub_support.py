@@ -340,15 +340,19 @@ class Student:
         url = (f"{self.base}/git-pull/api?repo={quote(f'file://{repo}', safe='')}"
                f"&branch=main&targetpath=workbook")
         response = self._check(self.http.get(url, stream=True, timeout=timeout), "git-pull")
-        last = ""
+        last, said = "", []
         for line in response.iter_lines(decode_unicode=True):
             if line and line.startswith("data:"):
                 event = json.loads(line[5:])
                 if event.get("phase") == "finished":
                     return
                 if event.get("phase") == "error":
-                    raise StudentError(f"{self.name}: git-pull: {event.get('message')}")
+                    # What git printed before the error is what the student's page shows.
+                    raise StudentError(f"{self.name}: git-pull: {event.get('message')} "
+                                       f"(git said: {' | '.join(said[-3:])})")
                 last = event.get("output", last)
+                if last.strip():
+                    said.append(last.strip())
         raise StudentError(f"{self.name}: git-pull ended without finishing: {last.strip()}")
 
     def api(self, method, path, timeout=60, **kwargs):

@@ -159,18 +159,23 @@ def test_a_class_of_three_on_the_hub(real_data_dir, tmp_path, hub_env):
         assert "raise NotImplementedError" in untouched and untouched.endswith(FIX)
 
         # Collect from the homes, grade the class.
+        # Only the class's students (the hub's students.txt), not every folder of the homes.
         collected, graded = tmp_path / "class", tmp_path / "graded"
-        env = dict(os.environ, PYTHONPATH=str(ROOT), WORKSHOP_DATA=str(real_data_dir))
+        (hub.homes / "not-a-student").mkdir()
+        env = dict(os.environ, PYTHONPATH=str(ROOT), WORKSHOP_DATA=str(real_data_dir),
+                   WORKBOOK_CLASS_DIR=str(hub.class_dir))
         result = subprocess.run(
             [sys.executable, "-m", "workshop_lib", "collect", "--homes", str(hub.homes),
              "--out", str(collected)], capture_output=True, text=True, env=env, timeout=60)
         assert result.returncode == 0, result.stderr
         assert result.stdout.splitlines()[-1].startswith("collected 3 of 3 homes")
+        assert sorted(p.name for p in collected.iterdir() if p.is_dir()) == sorted(hub.names)
         result = subprocess.run(
             [sys.executable, "-m", "workshop_lib", "grade", str(collected), "--out",
              str(graded), "--no-progress"], capture_output=True, text=True, env=env,
             timeout=600)
         assert result.returncode == 0, result.stderr
+        assert [oct(p.stat().st_mode & 0o777) for p in (collected, graded)] == ["0o700"] * 2
         with open(graded / "gradebook.csv", newline="", encoding="utf-8") as handle:
             rows = {row["student"]: row for row in csv.DictReader(handle)}
         assert sorted(rows) == sorted(hub.names)

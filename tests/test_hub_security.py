@@ -22,7 +22,6 @@ from pathlib import Path
 
 import browser_support
 import pytest
-import yaml
 from hub_support import (
     HUB_DIR,
     NOTEBOOK_01,
@@ -61,6 +60,7 @@ def _keys(tree):
 
 
 def test_no_config_lets_a_student_log_in_as_another():
+    yaml = pytest.importorskip("yaml", reason="PyYAML (jupyter_events needs it) is missing")
     assert _authenticator_classes(HUB_DIR / "jupyterhub_config.py") == ["pam"]
     values = yaml.safe_load((HUB_DIR / "kubernetes" / "config.yaml").read_text())
     config = values["hub"]["config"]
@@ -347,6 +347,32 @@ def test_a_memory_hog_and_a_fork_bomb_harm_only_their_owner(class_hub):
     kernel.close()
     hog.stop_server()                                         # and every fork goes with it
     assert _wait_for_no_process(hub.uids()[hog_name]) == []
+
+
+@pytest.mark.slow
+def test_a_fifo_planted_as_exercises_py_stops_the_pull_at_once_and_rm_mends_it(class_hub):
+    """Finding 7, traced: nbgitpuller's ``git commit -a`` refuses a FIFO in place of a tracked
+    file at once (no stall); the pull says so, and after ``rm`` the next pull restores it."""
+    hub = class_hub
+    name = hub.names[2]
+    student = Student(hub, name)
+    student.login()
+    repo = hub.class_dir / "workbook.git"
+    student.pull(repo)
+    exercises = hub.home(name) / "workbook" / "workshop_lib" / "exercises.py"
+    planted = _as_user(hub, name, f"import os\nos.remove({str(exercises)!r})\n"
+                                  f"os.mkfifo({str(exercises)!r})\n")
+    assert planted.returncode == 0, planted.stderr
+    started = time.monotonic()
+    with pytest.raises(StudentError, match="can only add regular files"):
+        student.pull(repo, timeout=60)
+    assert time.monotonic() - started < 30
+    assert stat.S_ISFIFO(exercises.lstat().st_mode)
+    removed = _as_user(hub, name, f"import os\nos.remove({str(exercises)!r})\n")
+    assert removed.returncode == 0, removed.stderr
+    student.pull(repo)
+    assert "raise NotImplementedError" in student.read_file(
+        "workbook/workshop_lib/exercises.py")
 
 
 #: The page a student serves from their own server to script a classmate's JupyterLab
