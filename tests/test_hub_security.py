@@ -307,6 +307,19 @@ def test_a_memory_hog_and_a_fork_bomb_harm_only_their_owner(class_hub):
     server_pid = max(processes_of(hub.uids()[hog_name]))   # the only process: its server
     cgroups = Path(f"/proc/{server_pid}/cgroup").read_text()
     assert group in cgroups, cgroups
+    limits = _cgroups_here()
+    if limits.version == 2:
+        folder = limits.folders[0] / group
+        assert int((folder / "memory.max").read_text()) == MEM_LIMIT_MB * 2**20
+        assert int((folder / "pids.max").read_text()) == PIDS_LIMIT
+    else:
+        memory, pids = (parent / group for parent in limits.folders)
+        assert int((memory / "memory.limit_in_bytes").read_text()) == MEM_LIMIT_MB * 2**20
+        assert int((pids / "pids.max").read_text()) == PIDS_LIMIT
+        cpu = [line.split(":", 2)[2] for line in cgroups.splitlines()
+               if line.split(":")[1] in ("cpu", "cpu,cpuacct")]
+        quota = Path("/sys/fs/cgroup/cpu") / cpu[0].lstrip("/") / "cpu.cfs_quota_us"
+        assert cpu[0].endswith(group) and int(quota.read_text()) == 100_000   # one core
 
     # 1. The hog allocates until its group's limit; the classmate's check runs meanwhile.
     kernel = hog.open_notebook("hog.ipynb")
