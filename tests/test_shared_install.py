@@ -304,18 +304,22 @@ def test_no_data_and_an_unwritable_cache_still_check(shared):
     assert snapshot(package) == before
 
 
-def test_the_instructor_is_warned_when_students_could_read_the_answers(capsys):
-    from workshop_lib.grading.private_files import warn_if_private_folders_are_readable
-
+def test_the_instructor_is_stopped_when_students_could_read_the_answers():
     # Not pytest's tmp_path: that lies in a mode-700 folder, which already hides everything.
     tmp_path = Path(tempfile.mkdtemp(prefix="wrist-instructor-", dir="/tmp"))
     try:
-        _warned_when_readable(tmp_path, warn_if_private_folders_are_readable, capsys)
+        _refused_when_readable(tmp_path)
     finally:
         shutil.rmtree(tmp_path)
 
 
-def _warned_when_readable(tmp_path, warn_if_private_folders_are_readable, capsys):
+def _refused_when_readable(tmp_path):
+    from workshop_lib.grading.hidden import GradingError
+    from workshop_lib.grading.private_files import (
+        open_private_folders,
+        refuse_if_private_files_are_readable,
+    )
+
     project = tmp_path / "course"
     (project / "solutions").mkdir(parents=True)
     (project / "tests" / "hidden").mkdir(parents=True)
@@ -323,9 +327,11 @@ def _warned_when_readable(tmp_path, warn_if_private_folders_are_readable, capsys
         os.chmod(folder, 0o755)
     os.chmod(project / "solutions", 0o755)
     os.chmod(project / "tests" / "hidden", 0o700)
-    assert warn_if_private_folders_are_readable(project) == [str(project / "solutions")]
-    line = capsys.readouterr().err.strip()
-    assert line.count("\n") == 0 and f"chmod -R go-rwx {project / 'solutions'}" in line
+    assert open_private_folders(project) == [str(project / "solutions")]
+    with pytest.raises(GradingError) as refused:
+        refuse_if_private_files_are_readable(project, command="grade")
+    line = str(refused.value)
+    assert line.count("\n") == 0 and line.endswith(f"chmod -R go-rwx {project / 'solutions'}")
     os.chmod(project, 0o700)              # a private instructor tree: nothing to say
-    assert warn_if_private_folders_are_readable(project) == []
-    assert capsys.readouterr().err == ""
+    assert open_private_folders(project) == []
+    refuse_if_private_files_are_readable(project, command="grade")
