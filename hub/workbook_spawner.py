@@ -15,8 +15,9 @@ process that left the server's process group (``setsid``, ``nohup``, a double fo
   the hub's poll finds), every process left in its cgroup is killed, then every process of the
   student's uid (``kill(-1)`` as that uid, which the kernel applies to all its processes at
   once: a forking loop cannot outrun it), so nothing of theirs outlives the server, cgroup or
-  not. This runs from ``run_post_stop_hook``, which JupyterHub calls after every stop (its
-  ``stop()`` is skipped when the server has already died).
+  not (a student's uid only, never an instructor's). This runs from ``run_post_stop_hook``,
+  which JupyterHub calls after every stop (its ``stop()`` is skipped when the server has
+  already died).
 
 The cgroup code is the grader's (``workshop_lib/grading/limits.py``, copied beside this file
 by ``hub/install.sh`` as ``workbook_limits.py``: the shared environment holds the student
@@ -38,6 +39,8 @@ from workbook_limits import CgroupGroup, CgroupLimits, _own_cgroups
 
 #: The CFS period for the CPU quota, in microseconds (the kernel's default).
 CPU_PERIOD_US = 100_000
+#: The first uid of a person's account (Debian's UID_MIN): the uid sweep never goes below it.
+FIRST_PERSON_UID = 1000
 #: The prefix of every server's cgroup (one per user name: found again after a hub restart).
 GROUP_PREFIX = "workbook-hub-"
 
@@ -149,15 +152,19 @@ class WorkbookSpawner(LocalProcessSpawner):
                            self.pids_limit, self.cpu_limit)
 
     def _end_everything(self):
-        """Kill what is left of this student's server: its cgroup, then their uid."""
+        """Kill what is left of this student's server: its cgroup, then their uid (a student's
+        only: an instructor's uid may hold their own shell sessions, and a system account's
+        uid, below FIRST_PERSON_UID, other services)."""
         group = self._group()
         if group is not None:
             group.kill_all()
             group.remove()
         try:
-            kill_every_process_of(pwd.getpwnam(self.user.name))
+            account = pwd.getpwnam(self.user.name)
         except KeyError:
-            pass
+            return
+        if not self.user.admin and account.pw_uid >= FIRST_PERSON_UID:
+            kill_every_process_of(account)
 
     async def start(self):
         self._end_everything()              # a previous server's leftovers (hub crashed)
