@@ -251,22 +251,6 @@ def _classmates_check(student, results):
         results["check"] = ("failed", "", f"{type(error).__name__}: {error}")
 
 
-def _wait_for_restart(kernel, timeout):
-    """True once the kernel's websocket says it is restarting (JupyterLab's dialog then says
-    "The kernel for ... appears to have died. It will restart automatically.")."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        kernel.ws.settimeout(max(0.1, deadline - time.monotonic()))
-        try:
-            message = kernel._receive()
-        except Exception:                             # noqa: BLE001 (timeout, closed)
-            return False
-        if message.get("msg_type") == "status" and \
-                message["content"].get("execution_state") in ("restarting", "dead"):
-            return True
-    return False
-
-
 HOG = '''
 chunks = []
 for _ in range(60):                      # up to 6 GB in 100 MB pieces, every page written
@@ -292,8 +276,11 @@ print(made, refused)
 
 
 @pytest.mark.slow
-def test_a_memory_hog_and_a_fork_bomb_harm_only_their_owner(class_hub):
+def test_a_memory_hog_and_a_fork_bomb_harm_only_their_owner(class_hub, tmp_path):
     hub = class_hub
+    reason = browser_support.chromium_missing_reason()
+    if reason:
+        pytest.skip(reason)
     if _cgroups_here() is None:
         pytest.skip("no cgroup can be made here (cgroup v2 with memory and pids delegated, or "
                     "v1 as root): the hub has no limit per student on this machine")
@@ -321,20 +308,31 @@ def test_a_memory_hog_and_a_fork_bomb_harm_only_their_owner(class_hub):
         quota = Path("/sys/fs/cgroup/cpu") / cpu[0].lstrip("/") / "cpu.cfs_quota_us"
         assert cpu[0].endswith(group) and int(quota.read_text()) == 100_000   # one core
 
-    # 1. The hog allocates until its group's limit; the classmate's check runs meanwhile.
-    kernel = hog.open_notebook("hog.ipynb")
+    # 1. The hog allocates until its group's limit, in JupyterLab in Chromium; the classmate's
+    #    check runs meanwhile.
+    notebook = {"cells": [{"cell_type": "code", "execution_count": None, "metadata": {},
+                           "outputs": [], "source": HOG}],
+                "metadata": {"kernelspec": {"name": "python3", "display_name": "Python 3",
+                                            "language": "python"}},
+                "nbformat": 4, "nbformat_minor": 5}
+    hog.api("PUT", "contents/hog.ipynb", json={"type": "notebook", "content": notebook})
     results = {}
     thread = threading.Thread(target=_classmates_check, args=(classmate, results))
-    thread.start()
-    kernel._send("execute_request", {"code": HOG, "silent": False, "store_history": True,
-                                     "user_expressions": {}, "allow_stdin": False,
-                                     "stop_on_error": True}, "shell")
-    assert _wait_for_restart(kernel, timeout=180), "the hog's kernel was not stopped"
+    with browser_support.chromium_browser() as browser:
+        page = _login_in_chromium(browser, hub, hog_name, hub.url)
+        page.goto(f"{hub.url}/user/{hog_name}/lab/tree/hog.ipynb")
+        page.wait_for_selector("text=Python 3 (ipykernel) | Idle", timeout=120_000)
+        thread.start()
+        page.locator(".jp-Cell .cm-content").first.click()
+        page.keyboard.press("Shift+Enter")
+        dialog = page.wait_for_selector(".jp-Dialog", timeout=180_000)
+        message = dialog.inner_text()
+        page.screenshot(path=str(tmp_path / "hog-kernel-died.png"))
+    assert "appears to have died. It will restart automatically." in message, message
     thread.join(timeout=300)
     status, text, error = results["check"]
     assert status == "ok" and "not implemented yet" in text, results
     assert hog.api("GET", "status").status_code == 200      # the hog's server is still up
-    kernel.close()
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:                       # the kernel came back
         kernel = hog.open_notebook("hog.ipynb")
