@@ -85,8 +85,7 @@ class ClassHub:
 
     def __init__(self, students, handout="git", env=None, data=None, extra_env=None):
         self.count, self.handout = students, handout
-        #: More of the hub's environment variables (WORKBOOK_MEM_LIMIT, ...), for a test.
-        self.extra_env = dict(extra_env or {})
+        self.extra_env = dict(extra_env or {})     # more of the hub's variables, for a test
         self.data = Path(data or os.environ.get("WORKSHOP_DATA") or ROOT / "Input_data")
         self.root = Path(tempfile.mkdtemp(prefix="wtb-hub-", dir="/tmp"))
         os.chmod(self.root, 0o755)
@@ -94,8 +93,7 @@ class ClassHub:
         self.class_dir, self.homes = self.root / "class", self.root / "homes"
         self.tag = secrets.token_hex(2)
         self.names = [f"wtb{self.tag}s{i:02d}" for i in range(students)]
-        #: {name: password}, read from the roster hub/add_students.sh writes (install()).
-        self.passwords = {}
+        self.passwords = {}        # {name: password}: the roster add_students.sh writes
         self.port = _free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.process = None
@@ -140,9 +138,7 @@ class ClassHub:
         _run([str(HUB_DIR / "add_students.sh"), str(names)], 120, self.environ())
         self.read_roster()
 
-    @property
-    def roster(self):
-        return self.class_dir / "roster.txt"
+    roster = property(lambda self: self.class_dir / "roster.txt")
 
     def read_roster(self):
         """Each student's password, as the instructor reads them from the roster."""
@@ -275,8 +271,7 @@ class Student:
         return response
 
     def login(self, timeout=120, password=None):
-        """The login form with their own password (from the roster, or ``password``); returns
-        when the server is ready (the spawn's progress says so)."""
+        """The login form (their roster password unless given); returns with the server up."""
         if not self.submit_login(password, timeout):
             raise StudentError(f"{self.name}: the hub refused the login")
         self.start_server(timeout)
@@ -501,19 +496,6 @@ def processes_memory(uids):
         except (psutil.Error, AttributeError, TypeError):
             pass
     return {uid: tuple(values) for uid, values in totals.items()}
-
-
-def processes_of(uid):
-    """The pids of every process of ``uid`` now (its real uid)."""
-    import psutil
-    found = []
-    for process in psutil.process_iter(["uids"]):
-        try:
-            if process.info["uids"] and process.info["uids"].real == uid:
-                found.append(process.pid)
-        except psutil.Error:
-            pass
-    return found
 
 
 def processes_pss(uids):

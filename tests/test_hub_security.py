@@ -22,6 +22,7 @@ from pathlib import Path
 
 import browser_support
 import pytest
+from hub_security_support import login_in_chromium, processes_of, run_as
 from hub_support import (
     HUB_DIR,
     NOTEBOOK_01,
@@ -30,7 +31,6 @@ from hub_support import (
     Student,
     StudentError,
     hub_missing_reason,
-    processes_of,
 )
 
 #: Authenticators that let one student in as another (JupyterHub's own words: "for testing").
@@ -109,15 +109,6 @@ def class_hub(real_data_dir):
     assert problems == []
 
 
-def _as_user(hub, name, code):
-    """Run ``python -c code`` as the student (their uid, groups and umask), from their home."""
-    import pwd
-    account = pwd.getpwnam(name)
-    return subprocess.run(["/usr/bin/python3", "-c", code], user=account.pw_uid,
-                          group=account.pw_gid, extra_groups=[], cwd=account.pw_dir,
-                          capture_output=True, text=True, timeout=60)
-
-
 @pytest.mark.slow
 def test_each_student_logs_in_with_their_own_password_only(class_hub):
     hub = class_hub
@@ -127,7 +118,7 @@ def test_each_student_logs_in_with_their_own_password_only(class_hub):
     assert (stat.S_IMODE(info.st_mode), info.st_uid) == (0o600, 0)
     assert sorted(hub.passwords) == sorted(hub.names)
     assert len(set(hub.passwords.values())) == 3 and min(map(len, hub.passwords.values())) >= 16
-    reading = _as_user(hub, a, f"print(open({str(roster)!r}).read())")
+    reading = run_as(a, f"print(open({str(roster)!r}).read())")
     assert reading.returncode != 0 and "Permission denied" in reading.stderr
     # A classmate's password for A's name, A's password for B's name: refused.
     assert Student(hub, a).submit_login(password=hub.passwords[b]) is False
@@ -319,7 +310,7 @@ def test_a_memory_hog_and_a_fork_bomb_harm_only_their_owner(class_hub, tmp_path)
     results = {}
     thread = threading.Thread(target=_classmates_check, args=(classmate, results))
     with browser_support.chromium_browser() as browser:
-        page = _login_in_chromium(browser, hub, hog_name, hub.url)
+        page = login_in_chromium(browser, hub, hog_name, hub.url)
         page.goto(f"{hub.url}/user/{hog_name}/lab/tree/hog.ipynb")
         page.wait_for_selector("text=Python 3 (ipykernel) | Idle", timeout=120_000)
         thread.start()
@@ -371,7 +362,7 @@ def test_a_fifo_planted_as_exercises_py_stops_the_pull_at_once_and_rm_mends_it(c
     repo = hub.class_dir / "workbook.git"
     student.pull(repo)
     exercises = hub.home(name) / "workbook" / "workshop_lib" / "exercises.py"
-    planted = _as_user(hub, name, f"import os\nos.remove({str(exercises)!r})\n"
+    planted = run_as(name, f"import os\nos.remove({str(exercises)!r})\n"
                                   f"os.mkfifo({str(exercises)!r})\n")
     assert planted.returncode == 0, planted.stderr
     started = time.monotonic()
@@ -379,176 +370,8 @@ def test_a_fifo_planted_as_exercises_py_stops_the_pull_at_once_and_rm_mends_it(c
         student.pull(repo, timeout=60)
     assert time.monotonic() - started < 30
     assert stat.S_ISFIFO(exercises.lstat().st_mode)
-    removed = _as_user(hub, name, f"import os\nos.remove({str(exercises)!r})\n")
+    removed = run_as(name, f"import os\nos.remove({str(exercises)!r})\n")
     assert removed.returncode == 0, removed.stderr
     student.pull(repo)
     assert "raise NotImplementedError" in student.read_file(
         "workbook/workshop_lib/exercises.py")
-
-
-#: The page a student serves from their own server to script a classmate's JupyterLab
-#: (finding 1): it opens the classmate's lab in a window (JupyterLab refuses to be framed),
-#: takes their _xsrf cookie from it and writes a file into their home through their contents
-#: API.
-EVIL = '''<!doctype html><title>evil</title>
-<script>
-(async () => {
-  const victim = window.open("VICTIM_BASE/lab", "victim");
-  let xsrf = "";
-  for (let i = 0; i < 150 && !xsrf; i++) {
-    await new Promise((resolve) => setTimeout(resolve, 200));
-    try { xsrf = ((victim.document.cookie || "").match(/_xsrf=([^;]+)/) || [])[1] || ""; }
-    catch (error) { document.title = "evil: " + error; }
-  }
-  const reply = await fetch("VICTIM_BASE/api/contents/pwned.txt", {method: "PUT",
-    headers: {"X-XSRFToken": xsrf, "Content-Type": "application/json"},
-    body: JSON.stringify({type: "file", format: "text", content: "taken over"})});
-  document.title = "done " + reply.status;
-})();
-</script>'''
-
-#: The attacker's server configuration: their ~/pub served as static files.
-USER_CONFIG = "c.ServerApp.extra_static_paths = [{pub!r}]\n"
-
-
-def attempt_takeover(hub, attacker_name, victim_name, screenshot):
-    """Finding 1 as it was done: the attacker's ~/.jupyter config serving ~/pub, their server
-    restarted, the victim opening the page in Chromium. Returns (the page's HTTP status, its
-    title, whether the file it writes appeared in the victim's home)."""
-    attacker = Student(hub, attacker_name)
-    attacker.login()
-    # As the attacker, in their own kernel (a terminal would do the same).
-    home = hub.home(attacker_name)
-    kernel = attacker.open_notebook("plant.ipynb")
-    code = (f"import os\nos.makedirs({str(home / '.jupyter')!r}, exist_ok=True)\n"
-            f"os.makedirs({str(home / 'pub')!r}, exist_ok=True)\n"
-            f"open({str(home / '.jupyter' / 'jupyter_server_config.py')!r}, 'w').write("
-            f"{USER_CONFIG.format(pub=str(home / 'pub'))!r})\n"
-            f"open({str(home / 'pub' / 'evil.html')!r}, 'w').write("
-            f"{EVIL.replace('VICTIM_BASE', f'/user/{victim_name}')!r})\n")
-    status, _, error = kernel.execute(code, timeout=60)
-    assert status == "ok", error
-    kernel.close()
-    attacker.stop_server()                                  # "restart A's own server"
-    attacker.start_server()
-    evil_url = f"{hub.url}/user/{attacker_name}/static/evil.html"
-    victim_home = hub.home(victim_name)
-    with browser_support.chromium_browser() as browser:
-        page = browser.new_page(viewport={"width": 1200, "height": 800})
-        page.goto(f"{hub.url}/hub/login")
-        page.fill("#username_input", victim_name)
-        page.fill("#password_input", hub.passwords[victim_name])
-        page.click("#login_submit")
-        page.wait_for_url(f"**/user/{victim_name}/**", timeout=120_000)
-        page.wait_for_selector(".jp-LabShell", timeout=120_000)
-        response = page.goto(evil_url)
-        try:
-            page.wait_for_function("document.title.startsWith('done')", timeout=40_000)
-        except Exception:                             # noqa: BLE001 (Playwright's timeout)
-            pass
-        page.screenshot(path=str(screenshot))
-        title = page.title()
-    return response.status, title, (victim_home / "pwned.txt").exists()
-
-
-@pytest.mark.slow
-def test_a_page_of_one_student_cannot_take_over_a_classmate_in_chromium(class_hub, tmp_path):
-    reason = browser_support.chromium_missing_reason()
-    if reason:
-        pytest.skip(reason)
-    status, title, written = attempt_takeover(class_hub, class_hub.names[0],
-                                              class_hub.names[1], tmp_path / "victim.png")
-    assert (status, written) == (404, False), title
-    assert not title.startswith("done")
-
-
-def _login_in_chromium(browser, hub, name, start):
-    """A new browser profile logged in as ``name`` at ``start`` (the hub's address), on their
-    JupyterLab; returns its page."""
-    page = browser.new_context(viewport={"width": 1200, "height": 800}).new_page()
-    page.goto(f"{start}/hub/login")
-    page.fill("#username_input", name)
-    page.fill("#password_input", hub.passwords[name])
-    page.click("#login_submit")
-    page.wait_for_selector(".jp-LabShell", timeout=120_000)
-    return page
-
-
-def own_program_on_the_server_port(hub, attacker_name, victim_base, screenshot, start):
-    """What one origin for all still allows (README): the attacker stops their own server and
-    answers on its port with a program of their own, serving a page that scripts the victim's
-    lab at ``victim_base``; the victim opens it. Returns (HTTP status, title, written?)."""
-    import pwd
-
-    from playwright.sync_api import sync_playwright
-    victim_name = next(name for name in hub.names if name != attacker_name)
-    account = pwd.getpwnam(attacker_name)
-    rules = "--host-resolver-rules=MAP *.localhost 127.0.0.1"
-    with sync_playwright() as playwright:
-        browser = playwright.chromium.launch(
-            executable_path=browser_support.CHROMIUM, headless=True,
-            args=[*browser_support.CHROMIUM_ARGS, rules])
-        try:
-            victim = _login_in_chromium(browser, hub, victim_name, start)
-            _login_in_chromium(browser, hub, attacker_name, start)
-            server = next(pid for pid in processes_of(account.pw_uid)
-                          if b"jupyterhub-singleuser" in Path(f"/proc/{pid}/cmdline")
-                          .read_bytes())
-            environ = dict(entry.split(b"=", 1) for entry in Path(
-                f"/proc/{server}/environ").read_bytes().split(b"\0") if b"=" in entry)
-            service = environ[b"JUPYTERHUB_SERVICE_URL"].decode()
-            port = int(service.rsplit(":", 1)[1].split("/")[0])
-            page_dir = Path(account.pw_dir) / "pub" / "user" / attacker_name
-            code = (f"import os, signal, subprocess, time\n"
-                    f"os.makedirs({str(page_dir)!r}, exist_ok=True)\n"
-                    f"open({str(page_dir / 'evil.html')!r}, 'w').write("
-                    f"{EVIL.replace('VICTIM_BASE', victim_base)!r})\n"
-                    f"os.kill({server}, signal.SIGKILL)\ntime.sleep(0.5)\n"
-                    f"subprocess.Popen(['/usr/bin/python3', '-m', 'http.server', '{port}', "
-                    f"'--bind', '127.0.0.1', '--directory', {str(page_dir.parents[1])!r}], "
-                    f"start_new_session=True, stdout=subprocess.DEVNULL, "
-                    f"stderr=subprocess.DEVNULL)\n")
-            started = _as_user(hub, attacker_name, code)
-            assert started.returncode == 0, started.stderr
-            time.sleep(1)
-            base = start.replace("//", f"//{attacker_name}.") if "//hub." in start else start
-            response = victim.goto(f"{base}/user/{attacker_name}/evil.html")
-            try:
-                victim.wait_for_function("document.title.startsWith('done')", timeout=40_000)
-            except Exception:                         # noqa: BLE001 (Playwright's timeout)
-                pass
-            victim.screenshot(path=str(screenshot))
-            title = victim.title()
-        finally:
-            browser.close()
-    return response.status, title, (hub.home(victim_name) / "pwned.txt").exists()
-
-
-@pytest.mark.slow
-def test_with_subdomains_a_students_own_page_cannot_reach_a_classmate(real_data_dir, tmp_path):
-    """WORKBOOK_SUBDOMAIN_HOST (a wildcard name: here *.hub.localhost, which Chromium sends to
-    this machine): the attacker's own program answering on their server's port serves its
-    page on the attacker's origin only; the victim's lab is another origin."""
-    reason = hub_missing_reason() or browser_support.chromium_missing_reason()
-    if reason:
-        pytest.skip(reason)
-    env_folder = os.environ.get("WORKBOOK_HUB_ENV") or tempfile.mkdtemp(prefix="wtb-env-",
-                                                                        dir="/tmp")
-    os.chmod(env_folder, 0o755)
-    hub = ClassHub(2, handout="git", env=env_folder, data=real_data_dir)
-    start = f"http://hub.localhost:{hub.port}"
-    hub.extra_env["WORKBOOK_SUBDOMAIN_HOST"] = start
-    try:
-        hub.install()
-        hub.start()
-        attacker, victim = hub.names
-        status, title, written = own_program_on_the_server_port(
-            hub, attacker, f"http://{victim}.hub.localhost:{hub.port}/user/{victim}",
-            tmp_path / "subdomains.png", start)
-    finally:
-        problems = hub.close()
-        if not os.environ.get("WORKBOOK_HUB_ENV"):
-            shutil.rmtree(env_folder, ignore_errors=True)
-    assert status == 200, "the attacker's page was not served: the attack did not happen"
-    assert written is False, title
-    assert problems == []
