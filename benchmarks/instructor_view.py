@@ -49,7 +49,6 @@ from hub_support import (  # noqa: E402
 )
 
 TARGETS = {"check_overhead_ms_median": 10.0, "page_update_p95_s": 3.0}
-INSTRUCTOR = "wtbteacher"
 #: The kernel's own timing of one check, printed as a number of ms.
 TIMED_CHECK = """
 import os, time
@@ -105,8 +104,10 @@ class SummaryPoller(threading.Thread):
         login = f"{hub.url}/hub/login"
         self.http.get(login, timeout=60)
         xsrf = next((c.value for c in self.http.cookies if c.name == "_xsrf"), "")
-        self.http.post(login, data={"username": INSTRUCTOR, "password": hub.password,
-                                    "_xsrf": xsrf}, timeout=60, allow_redirects=False)
+        instructor = hub.admins[0]
+        self.http.post(login, data={"username": instructor,
+                                    "password": hub.passwords[instructor], "_xsrf": xsrf},
+                       timeout=60, allow_redirects=False)
         self.interval = interval
         self.seen = []                 # (monotonic time, record count)
         self.stopped = threading.Event()
@@ -128,7 +129,7 @@ class SummaryPoller(threading.Thread):
 
 
 def run(students, checks, overhead_runs, env=None):
-    hub = ClassHub(students, handout="git", env=env, admins=[INSTRUCTOR])
+    hub = ClassHub(students, handout="git", env=env, instructors=1)
     try:
         hub.install()
         hub.start(timeout=300)

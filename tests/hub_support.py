@@ -83,10 +83,10 @@ class ClassHub:
     else one is built in the temporary folder (about 40 s with pip's cache).
     """
 
-    def __init__(self, students, handout="git", env=None, data=None, admins=()):
+    def __init__(self, students, handout="git", env=None, data=None, extra_env=None,
+                 instructors=0):
         self.count, self.handout = students, handout
-        #: Instructors (admin_users): not system users, they never spawn a server.
-        self.admins = list(admins)
+        self.extra_env = dict(extra_env or {})     # more of the hub's variables, for a test
         self.data = Path(data or os.environ.get("WORKSHOP_DATA") or ROOT / "Input_data")
         self.root = Path(tempfile.mkdtemp(prefix="wtb-hub-", dir="/tmp"))
         os.chmod(self.root, 0o755)
@@ -94,7 +94,10 @@ class ClassHub:
         self.class_dir, self.homes = self.root / "class", self.root / "homes"
         self.tag = secrets.token_hex(2)
         self.names = [f"wtb{self.tag}s{i:02d}" for i in range(students)]
-        self.password = secrets.token_urlsafe(9)
+        #: Instructors (WORKBOOK_ADMINS, the hub's admin_users): system users with a password
+        #: of their own (PAM), no home, never a server of their own.
+        self.admins = [f"wtb{self.tag}t{i:02d}" for i in range(instructors)]
+        self.passwords = {}        # {name: password}: the roster add_students.sh writes
         self.port = _free_port()
         self.class_view_port = _free_port()
         self.url = f"http://127.0.0.1:{self.port}"
@@ -117,6 +120,7 @@ class ClassHub:
                "WORKBOOK_ADMINS": " ".join(self.admins)}
         if "PIP_INDEX_URL" in os.environ:
             env["PIP_INDEX_URL"] = os.environ["PIP_INDEX_URL"]
+        env.update(self.extra_env)
         return env
 
     def build_release(self, out, note=None):
@@ -133,13 +137,29 @@ class ClassHub:
     def install(self):
         release = self.build_release(self.root / "release-1")
         _run([str(HUB_DIR / "install.sh"), str(release), str(self.data)], 600, self.environ())
-        (self.class_dir / "password").write_text(self.password + "\n", encoding="utf-8")
         self.homes.mkdir(mode=0o755)
         names = self.root / "students.txt"
         names.write_text("\n".join(self.names) + "\n", encoding="utf-8")
         # Users first recorded, then created: close() deletes whatever exists of them.
         self.created_users = list(self.names)
         _run([str(HUB_DIR / "add_students.sh"), str(names)], 120, self.environ())
+        self.read_roster()
+        self.created_users += self.admins
+        for name in self.admins:
+            password = secrets.token_urlsafe(12)
+            _run(["useradd", "-M", "-s", "/usr/sbin/nologin", name], 60)
+            subprocess.run(["chpasswd"], input=f"{name}:{password}\n", text=True, check=True,
+                           timeout=60)
+            self.passwords[name] = password
+
+    roster = property(lambda self: self.class_dir / "roster.txt")
+
+    def read_roster(self):
+        """Each student's password, as the instructor reads them from the roster."""
+        for line in self.roster.read_text(encoding="utf-8").splitlines():
+            name, _, password = line.partition(" ")
+            self.passwords[name] = password
+        return self.passwords
 
     def publish(self, release):
         _run([str(HUB_DIR / "publish.sh"), str(release)], 120, self.environ())
@@ -264,14 +284,27 @@ class Student:
                                f"{response.text[:120]!r}")
         return response
 
-    def login(self, timeout=120):
-        """The login form; returns when the server is ready (the spawn's progress says so)."""
+    def login(self, timeout=120, password=None):
+        """The login form (their roster password unless given); returns with the server up."""
+        if not self.submit_login(password, timeout):
+            raise StudentError(f"{self.name}: the hub refused the login")
+        self.start_server(timeout)
+
+    def submit_login(self, password=None, timeout=120):
+        """The login form alone: True when the hub let the student in."""
         url = f"{self.hub.url}/hub/login"
         self._check(self.http.get(url, timeout=timeout), "login page")
-        self._check(self.http.post(url, data={"username": self.name,
-                                              "password": self.hub.password,
-                                              "_xsrf": self._xsrf("/hub/")},
-                                   timeout=timeout, allow_redirects=False), "login")
+        password = self.hub.passwords[self.name] if password is None else password
+        response = self.http.post(url, data={"username": self.name, "password": password,
+                                             "_xsrf": self._xsrf("/hub/")},
+                                  timeout=timeout, allow_redirects=False)
+        if response.status_code == 403:
+            return False
+        self._check(response, "login")
+        return response.is_redirect        # in: to the next page; refused: the form again
+
+    def start_server(self, timeout=120):
+        """The hub's spawn page and its progress stream, until the server is ready."""
         # The hub's spawn page starts the server and follows its progress, as a browser does.
         self.http.get(f"{self.hub.url}/hub/spawn/{self.name}", timeout=timeout,
                       allow_redirects=False)
@@ -291,20 +324,44 @@ class Student:
         # The oauth hop into the student's own server (a browser follows the redirects).
         self._check(self.http.get(f"{self.base}/lab", timeout=timeout), "JupyterLab page")
 
+    def stop_server(self, timeout=60):
+        """The hub home page's "Stop My Server" (its REST call); returns when it has stopped."""
+        response = self.http.delete(f"{self.hub.url}/hub/api/users/{self.name}/server",
+                                    headers={"X-XSRFToken": self._xsrf("/hub/")},
+                                    timeout=timeout)
+        self._check(response, "stop server")
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            model = self._check(self.http.get(
+                f"{self.hub.url}/hub/api/users/{self.name}",
+                headers={"X-XSRFToken": self._xsrf("/hub/")}, timeout=timeout), "user").json()
+            if not model.get("servers"):
+                return
+            time.sleep(0.3)
+        raise StudentError(f"{self.name}: the server did not stop within {timeout} s")
+
+    def logout(self, timeout=60):
+        """The hub's logout page, as the File > Log Out menu opens it."""
+        self._check(self.http.get(f"{self.hub.url}/hub/logout", timeout=timeout), "logout")
+
     def pull(self, repo, timeout=120):
         """nbgitpuller's pull, as its page's event stream runs it."""
         url = (f"{self.base}/git-pull/api?repo={quote(f'file://{repo}', safe='')}"
                f"&branch=main&targetpath=workbook")
         response = self._check(self.http.get(url, stream=True, timeout=timeout), "git-pull")
-        last = ""
+        last, said = "", []
         for line in response.iter_lines(decode_unicode=True):
             if line and line.startswith("data:"):
                 event = json.loads(line[5:])
                 if event.get("phase") == "finished":
                     return
                 if event.get("phase") == "error":
-                    raise StudentError(f"{self.name}: git-pull: {event.get('message')}")
+                    # What git printed before the error is what the student's page shows.
+                    raise StudentError(f"{self.name}: git-pull: {event.get('message')} "
+                                       f"(git said: {' | '.join(said[-3:])})")
                 last = event.get("output", last)
+                if last.strip():
+                    said.append(last.strip())
         raise StudentError(f"{self.name}: git-pull ended without finishing: {last.strip()}")
 
     def api(self, method, path, timeout=60, **kwargs):

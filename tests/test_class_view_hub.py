@@ -43,7 +43,7 @@ def test_the_instructor_sees_a_students_check_live_and_students_are_refused(real
         pytest.skip(reason)
     # $WORKBOOK_HUB_ENV: an existing shared environment to reuse (as tests/test_hub.py).
     hub = ClassHub(2, handout="git", env=os.environ.get("WORKBOOK_HUB_ENV"),
-                   data=real_data_dir, admins=["wtbteacher"])
+                   data=real_data_dir, instructors=1)
     try:
         hub.install()
         hub.start()
@@ -59,8 +59,9 @@ def test_the_instructor_sees_a_students_check_live_and_students_are_refused(real
         with browser_support.chromium_browser() as browser:
             page = browser.new_page(viewport={"width": 1300, "height": 900})
             page.goto(f"{hub.url}/hub/login?next=/services/class-view/")
-            page.fill("#username_input", "wtbteacher")
-            page.fill("#password_input", hub.password)
+            instructor = hub.admins[0]
+            page.fill("#username_input", instructor)
+            page.fill("#password_input", hub.passwords[instructor])
             page.click("#login_submit")
             page.wait_for_selector("text=The class, live", timeout=60_000)
             try:

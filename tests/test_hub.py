@@ -2,8 +2,8 @@
 
 The class is installed with the README's scripts in a temporary folder (temporary system
 users, homes under it), the hub runs on 127.0.0.1 with the real proxy; each student logs in
-with the class password, lands on nbgitpuller's link to notebook 00, pulls the release, runs
-notebook 01's stub check in a kernel of their own and saves their work; the instructor
+with their own password (the roster), lands on nbgitpuller's link to notebook 00, pulls the
+release, runs notebook 01's stub check in a kernel of their own and saves their work; the instructor
 publishes an update mid-course and the students' re-pull brings it in without losing their
 edited exercises.py; ``collect`` gathers the homes into a class that ``grade`` grades. Users,
 processes and folders are removed whatever happens (tests/hub_support.py, ClassHub.close).
@@ -159,18 +159,23 @@ def test_a_class_of_three_on_the_hub(real_data_dir, tmp_path, hub_env):
         assert "raise NotImplementedError" in untouched and untouched.endswith(FIX)
 
         # Collect from the homes, grade the class.
+        # Only the class's students (the hub's students.txt), not every folder of the homes.
         collected, graded = tmp_path / "class", tmp_path / "graded"
-        env = dict(os.environ, PYTHONPATH=str(ROOT), WORKSHOP_DATA=str(real_data_dir))
+        (hub.homes / "not-a-student").mkdir()
+        env = dict(os.environ, PYTHONPATH=str(ROOT), WORKSHOP_DATA=str(real_data_dir),
+                   WORKBOOK_CLASS_DIR=str(hub.class_dir))
         result = subprocess.run(
             [sys.executable, "-m", "workshop_lib", "collect", "--homes", str(hub.homes),
              "--out", str(collected)], capture_output=True, text=True, env=env, timeout=60)
         assert result.returncode == 0, result.stderr
         assert result.stdout.splitlines()[-1].startswith("collected 3 of 3 homes")
+        assert sorted(p.name for p in collected.iterdir() if p.is_dir()) == sorted(hub.names)
         result = subprocess.run(
             [sys.executable, "-m", "workshop_lib", "grade", str(collected), "--out",
              str(graded), "--no-progress"], capture_output=True, text=True, env=env,
             timeout=600)
         assert result.returncode == 0, result.stderr
+        assert [oct(p.stat().st_mode & 0o777) for p in (collected, graded)] == ["0o700"] * 2
         with open(graded / "gradebook.csv", newline="", encoding="utf-8") as handle:
             rows = {row["student"]: row for row in csv.DictReader(handle)}
         assert sorted(rows) == sorted(hub.names)
@@ -203,7 +208,7 @@ def test_a_student_in_chromium_lands_on_notebook_00_and_a_closed_tab_shuts_its_k
             page = browser.new_page(viewport={"width": 1400, "height": 900})
             page.goto(f"{hub.url}/")
             page.fill("#username_input", hub.names[0])
-            page.fill("#password_input", hub.password)
+            page.fill("#password_input", hub.passwords[hub.names[0]])
             page.click("#login_submit")
             page.wait_for_selector(".jp-Notebook .jp-Cell", timeout=120_000)
             assert page.url.endswith(f"/lab/tree/{FIRST_NOTEBOOK}")

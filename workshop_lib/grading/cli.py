@@ -12,7 +12,7 @@ from .grader import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT_S
 from .hidden import GradingError
 from .limits import BUDGET_MULTIPLE
 from .lms_export import EXPORT_FILES
-from .private_files import warn_if_private_folders_are_readable
+from .private_files import make_private_folder, refuse_if_private_files_are_readable
 from .statuses import STATUSES
 
 
@@ -92,6 +92,11 @@ def command_grade(args: argparse.Namespace) -> int:
     from .submissions import find_submissions
 
     started = time.perf_counter()
+    project = Path(__file__).resolve().parents[2]
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise GradingError(f"{out}: --out must be a folder")
+    refuse_if_private_files_are_readable(project, [out], command="grade")
     roster = _roster_for_export(args)           # a bad roster is refused before any grading
     if not args.no_sandbox:
         from .seccomp_filter import SeccompUnavailable, build_filter
@@ -103,9 +108,6 @@ def command_grade(args: argparse.Namespace) -> int:
             raise GradingError(str(error)) from None
     submissions_dir = Path(args.submissions)
     submissions = find_submissions(submissions_dir)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise GradingError(f"{out}: --out must be a folder")
     try:
         solution = get_model_functions("solution")
     except WorkshopError as error:
@@ -116,7 +118,6 @@ def command_grade(args: argparse.Namespace) -> int:
     # and filtering again cost about a second, once per class.
     turn_caches_off()
     dataset = load_dataset(args.data)
-    project = Path(__file__).resolve().parents[2]
     grader = ClassGrader(dataset, solution, args.timeout, args.memory,
                          forbidden_roots=[project, submissions_dir, out],
                          sandboxed=not args.no_sandbox, budget_s=args.budget)
@@ -127,7 +128,8 @@ def command_grade(args: argparse.Namespace) -> int:
                 bar.set_postfix_str(f"{grade.student}: {grade.status}", refresh=False)
                 bar.update(1)
             grades = grader.grade_all(submissions, jobs=args.jobs, progress=progress)
-        path = write_outputs(out, grader.columns, grades, grader.max_total,
+        # 0700: the gradebook, every student's feedback and log are the instructor's only.
+        path = write_outputs(make_private_folder(out), grader.columns, grades, grader.max_total,
                              grader.sandbox_description)
     finally:
         grader.close()
@@ -141,7 +143,6 @@ def command_grade(args: argparse.Namespace) -> int:
     print(f"wrote:  {path} and {out / 'feedback'}/")
     for lms in dict.fromkeys(args.export or []):
         _export(out, lms, roster, args.assignment, grader.max_total)
-    warn_if_private_folders_are_readable(project)      # after the work: errors stay one line
     return 0
 
 

@@ -22,10 +22,15 @@ from pathlib import Path
 from .escaping import name_text
 from .hidden import GradingError
 from .statuses import Status
-from .untrusted import Inspection, inspect_submission, list_entries
+from .untrusted import Inspection, collect_note, inspect_submission, list_entries
 
 #: The file graded in each submission.
 SOURCE_NAME = "exercises.py"
+#: The note ``collect`` leaves in a student's folder instead of a refused exercises.py (a link,
+#: a FIFO, too large): why, shown in their feedback.
+COLLECT_NOTE_NAME = "NOT_COLLECTED.txt"
+#: Most of that note read (bytes).
+MAX_NOTE_BYTES = 2000
 #: Largest exercises.py read (bytes): a student's file is a few kB.
 MAX_SOURCE_BYTES = 2 * 1024 * 1024
 #: Folders never searched (and, at the top of SUBMISSIONS, tools' folders that are no one's).
@@ -146,5 +151,12 @@ def locate_source(submission):
     read by the limited inspection child."""
     kind = "folder" if submission.path.is_dir() and not submission.path.is_symlink() \
         else "zip"
-    return inspect_submission(submission.path, kind, name_text(submission.path.name), LIMITS,
-                              SOURCE_NAME)
+    inspection = inspect_submission(submission.path, kind, name_text(submission.path.name),
+                                    LIMITS, SOURCE_NAME)
+    if inspection.status == Status.MISSING_FILE and kind == "folder":
+        # collect refused the student's file (a link, a FIFO, too large): say why.
+        note = collect_note(submission.path, COLLECT_NOTE_NAME, MAX_NOTE_BYTES)
+        if note:
+            return Inspection(None, "", f"not collected from your home: {note}",
+                              Status.MISSING_FILE)
+    return inspection

@@ -231,6 +231,26 @@ def inspect_submission(path, kind, display_name, limits, source_name="exercises.
 
 # --------------------------------------------------------------------------- process
 
+def collect_note(folder, name, max_bytes):
+    """The reason ``collect`` left in a submission's ``folder`` for a file it refused (the
+    file ``name``), as one line the feedback can quote, or ''. Bounded and read as a regular
+    file only: no link followed, no FIFO opened (the folder is the student's ground too)."""
+    try:
+        descriptor = os.open(os.path.join(folder, name),
+                             os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    except OSError:
+        return ""
+    try:
+        if not stat.S_ISREG(os.fstat(descriptor).st_mode):
+            return ""
+        data = os.read(descriptor, max_bytes)
+    except OSError:
+        return ""
+    finally:
+        os.close(descriptor)
+    return child_text(data.decode("utf-8", "replace"), max_bytes)
+
+
 def child_text(value, max_chars=MAX_CHILD_TEXT):
     """A text a child sent (an error message, a type name, a refusal) as the grader keeps
     it: one line, printable, no backtick, bounded (so every later message that quotes it
