@@ -31,8 +31,10 @@ class Dataset:
     labels : ndarray, shape (K, 2)
         The cues the subject followed (column 0 deviation, column 1 flexion), in % of range.
     angle_convention : str
-        How the cue became the wrist angle behind lMT and the moment arms: "cue" (the
-        workshop's files), or what ``msk --angle`` recorded in ``msk_provenance.json``.
+        How the cue became the wrist angle behind lMT and the moment arms
+        (:data:`workshop_lib.data.kinematics.CONVENTIONS`): "workshop" for a folder without
+        ``msk_provenance.json`` (the workshop's own files), else what ``msk --angle``
+        recorded there.
     source : str
         Where the data was read from.
     """
@@ -50,7 +52,7 @@ class Dataset:
     mvc_extension_raw: np.ndarray
     labels: np.ndarray
     source: str = ""
-    angle_convention: str = "cue"
+    angle_convention: str = "workshop"
     notes: tuple = field(default=())
     #: Quantities derived from the data alone (EMG envelopes, geometry), computed once by
     #: the pipeline and reused by every later run on this dataset (sliders, checks, grading).

@@ -1,28 +1,74 @@
-"""The wrist angle of the task, reconstructed from the cue the subject followed.
+"""The wrist angles of a task, reconstructed from the cue the subject followed, and the one
+definition of how a cue becomes an angle (its *convention*).
 
 It is the cue, not a measurement: nothing in the workshop's data or the Day-2 recordings
 measures the wrist's angle, torque or force (``RecInfo`` holds EMGraw, EMGRMS and Labels
-only), and in ``Raw_EMG.mat`` the cue runs opposite to the EMG (``workshop_lib.model.
-cue_check``). :data:`ANGLE_CONVENTIONS` are the ways ``msk`` can turn a cue into an angle.
+only).
 
-The workshop has no angle file: the OpenSim inputs were made from the flexion cue
-(``RecInfo.Labels`` column 2) divided by its maximum, times 1.2 rad, resampled from the cue's
-samples to the EMG's. ``scipy.signal.resample_poly`` with up/down = N/K reduced by their gcd
-reproduces MATLAB's ``resample`` here to about 5e-10 rad (an FFT resample does not).
+Which way the cue points is the recording software's definition (the workshop's Day-2 code,
+``SSNR2023_WS5_Day2/OfflineAnalysis.m`` in LauFe/SSNR2023_WS5: "Positive side represents
+Radio/Extension ... Negative side represents Ulnar/Flexion"): ``Labels`` column 2 > 0 is
+**extension**, column 1 > 0 is **radial** deviation. The model's coordinates are + flexion and
++ ulnar deviation (adduction), so under :data:`RECORDING` both angles are minus the scaled cue.
+The EMG agrees (:mod:`workshop_lib.model.cue_check`; normalised envelopes as the loader
+makes them, own-peak for the teams, who recorded no MVC): corr(Labels(:,2), e_ext - e_flex)
+is +0.90 in the workshop subject's recording and +0.81 to +0.93 in all five FlexExt
+recordings of Day2_recordings (+0.77 to +0.97 in all 18 of the original repository). For
+deviation the two EMG groups discriminate poorly (each side has a flexor and an extensor:
+FCR, ECRL, ECRB radial; FCU, ECU ulnar), but the sign agrees: corr(Labels(:,1), e_ext -
+e_flex) is +0.08 to +0.23 in all five RadUl recordings here, and in the model the extensor
+group pulls radially (sum of F0M * L_dev at the neutral pose: extensors -8.5 N·m, flexors
++8.5 N·m), so the extensor-dominant EMG where column 1 is + is a radial effort there. The
+software's own words decide; the EMG is the check.
 
-Deviation trials (the Day-2 ``RadUl`` recordings) cue the deviation in ``Labels`` column 1
-instead; :func:`deviation_angle_from_cue` scales it so that the cue's largest magnitude maps
-to :data:`PEAK_DEVIATION_RAD` (the cue's sign is kept: + is the model's + deviation, ulnar
-deviation (adduction), which shortens ECU and FCU), and resamples it the same way.
+:data:`CONVENTIONS`, what ``msk --angle`` offers and the provenance file records:
+
+* ``recording`` (the default): the recording software's cue, + column 2 extension and
+  + column 1 radial: flexion = -cue, deviation = -cue (each scaled as below);
+* ``workshop``: the workshop's Day-3 mapping, flexion = +cue (deviation = +cue), the mirror
+  image of what the subject did; it reproduces the workshop's ``lMT.mat``, ``L_flex.mat`` and
+  ``L_dev.mat`` (and so last year's figures, with ``run --matlab-compatible``) bit for bit,
+  and is what a folder without a provenance file (the workshop's own files) was posed by;
+* ``neutral``: the wrist held at 0 (an isometric task).
+
+The workshop has no angle file: its OpenSim inputs were made from the flexion cue divided by
+its maximum, times 1.2 rad, resampled from the cue's samples to the EMG's.
+``scipy.signal.resample_poly`` with up/down = N/K reduced by their gcd reproduces MATLAB's
+``resample`` here to about 5e-10 rad (an FFT resample does not). Deviation trials (the Day-2
+``RadUl`` recordings) cue the deviation in column 1; :func:`deviation_angle_from_cue` scales
+it so that the cue's largest magnitude maps to :data:`PEAK_DEVIATION_RAD`.
 """
 
 from math import gcd
 
 import numpy as np
 
+#: The recording software's convention: + Labels column 2 is extension, + column 1 radial.
+RECORDING = "recording"
+#: The workshop's Day-3 files: flexion = +cue, the mirror image of the recording's.
+WORKSHOP = "workshop"
+#: The wrist held at 0 rad whatever the cue (an isometric task).
+NEUTRAL = "neutral"
+#: Every convention, the default first.
+CONVENTIONS = (RECORDING, WORKSHOP, NEUTRAL)
+ANGLE_CONVENTIONS = CONVENTIONS
+DEFAULT_CONVENTION = RECORDING
+#: The names an older ``msk`` wrote into msk_provenance.json, read as what they did:
+#: "cue" posed at +cue (the workshop's), "mirrored" at -cue (the recording's).
+LEGACY_NAMES = {"cue": WORKSHOP, "mirrored": RECORDING}
+#: Sign of the model's coordinates per unit of scaled cue, under each convention.
+_SIGN = {RECORDING: -1.0, WORKSHOP: 1.0, NEUTRAL: 0.0}
+#: One phrase per convention, for the one line that the loader, ``msk``, ``run`` and the
+#: notebooks print.
+DESCRIPTIONS = {
+    RECORDING: "the recording's convention (Labels column 2 > 0 is extension: flexion = -cue)",
+    WORKSHOP: "the workshop's flip (flexion = +cue, the mirror image of the recording's)",
+    NEUTRAL: "a neutral wrist (held at 0 rad whatever the cue)",
+}
+
 #: Peak flexion angle (rad) that the cue's maximum maps to.
 PEAK_FLEXION_RAD = 1.2
-#: Column of the flexion cue in the K x 2 Labels array (0-based).
+#: Column of the flexion/extension cue in the K x 2 Labels array (0-based).
 FLEXION_CUE_COLUMN = 1
 #: Peak deviation angle (rad, about 10 degrees) that the deviation cue's largest magnitude
 #: maps to. The workshop gives no figure for deviation trials. The model's ``deviation``
@@ -33,12 +79,29 @@ PEAK_DEVIATION_RAD = 0.17
 #: The model's deviation limits (rad): - radial deviation (abduction), + ulnar (adduction).
 RADIAL_LIMIT_RAD = 0.17453293
 ULNAR_LIMIT_RAD = 0.43633231
-#: How a cue becomes the wrist angle: "cue" (the workshop's mapping, which reproduces its
-#: files), "mirrored" (the same angle with its sign flipped: the EMG of Raw_EMG.mat says the
-#: subject moved that way) and "neutral" (the wrist held at 0: an isometric task).
-ANGLE_CONVENTIONS = ("cue", "mirrored", "neutral")
 #: Column of the deviation cue in the K x 2 Labels array (0-based).
 DEVIATION_CUE_COLUMN = 0
+
+
+def convention_name(name):
+    """The convention ``name`` stands for (a legacy name read as what it did).
+
+    Raises
+    ------
+    ValueError
+        ``name`` is no convention.
+    """
+    name = LEGACY_NAMES.get(name, name)
+    if name not in CONVENTIONS:
+        raise ValueError(f"angle convention must be one of {', '.join(CONVENTIONS)}, "
+                         f"got {name!r}")
+    return name
+
+
+def describe(convention):
+    """One phrase: which convention posed a dataset, and what it means (for a ``data:``
+    line), e.g. "posed by the workshop's flip (flexion = +cue, ...)"."""
+    return f"posed by {DESCRIPTIONS[convention_name(convention)]}"
 
 
 def resample_cue(cue, n_samples):
@@ -54,7 +117,9 @@ def resample_cue(cue, n_samples):
 
 
 def flexion_angle_from_cue(labels, n_samples, peak_rad=PEAK_FLEXION_RAD):
-    """Wrist flexion angle (rad, flexion +) for each of ``n_samples`` EMG samples.
+    """The flexion/extension cue scaled to radians, + where the cue is + (extension by the
+    recording's definition), for each of ``n_samples`` EMG samples: :func:`apply_convention`
+    turns it into the model's flexion angle.
 
     Returns None when the cue cannot give an angle (no labels, or a flexion cue with no
     positive maximum), so callers can leave out what depends on it and say so.
@@ -68,18 +133,27 @@ def flexion_angle_from_cue(labels, n_samples, peak_rad=PEAK_FLEXION_RAD):
     return resample_cue(cue / peak * peak_rad, n_samples)
 
 
-def apply_convention(angle, convention):
-    """The cue-derived angle (rad) under an :data:`ANGLE_CONVENTIONS` convention."""
-    if convention not in ANGLE_CONVENTIONS:
-        raise ValueError(f"angle convention must be one of {', '.join(ANGLE_CONVENTIONS)}, "
-                         f"got {convention!r}")
-    if angle is None or convention == "cue":
-        return angle
-    return -angle if convention == "mirrored" else np.zeros_like(angle)
+def apply_convention(cue_angle, convention):
+    """The model's angle (rad, + flexion or + ulnar) from a scaled cue under a convention.
+
+    Parameters
+    ----------
+    cue_angle : ndarray or None
+        The cue scaled to radians with its own sign (:func:`flexion_angle_from_cue`,
+        :func:`deviation_angle_from_cue`): + where the cue is + (extension, radial).
+    convention : str
+        One of :data:`CONVENTIONS` (or a :data:`LEGACY_NAMES` name).
+    """
+    sign = _SIGN[convention_name(convention)]
+    if cue_angle is None or sign == 1.0:
+        return cue_angle
+    return -cue_angle if sign == -1.0 else np.zeros_like(cue_angle)
 
 
 def deviation_angle_from_cue(labels, n_samples, peak_rad=PEAK_DEVIATION_RAD):
-    """Wrist deviation angle (rad, + ulnar deviation) for each of ``n_samples`` EMG samples.
+    """The deviation cue scaled to radians, + where the cue is + (radial by the recording's
+    definition), for each of ``n_samples`` EMG samples: :func:`apply_convention` turns it
+    into the model's deviation angle (+ ulnar).
 
     The deviation cue (``labels[:, 0]``) divided by its largest magnitude, times
     ``peak_rad``, resampled like :func:`resample_cue`. Returns None when there is no

@@ -1,12 +1,15 @@
-"""Does the cue's direction agree with the EMG? The wrist angle is the cue, not a measurement.
+"""Does the chosen angle convention agree with the EMG? The wrist angle is the cue, not a
+measurement.
 
 No wrist angle, torque or force was measured in the workshop's data or the Day-2 recordings:
 the angle that drives the OpenSim geometry is the cue the subject was shown (``Labels``),
-scaled to 1.2 rad. If the subject followed it with the muscles the labels name, the flexor
-EMG should dominate where the cue says flexion (θ > 0). In ``Raw_EMG.mat`` it is the other
-way round: corr(θ, e_flex − e_ext) = −0.90, so the model's largest flexion torque happens at
-θ = −1.2 rad, full extension. This module measures that agreement, so that ``msk`` and the
-notebooks can say so.
+scaled to 1.2 rad, under a convention (:mod:`workshop_lib.data.kinematics`). If the subject
+followed the cue with the muscles it names, the flexor EMG dominates where the model's θ says
+flexion (θ > 0). Under the recording's convention it does in every recording
+(corr(θ, e_flex − e_ext) = +0.90 for the workshop subject); under the workshop's flip it is
+−0.90, and the model's largest flexion torque falls at θ = −1.2 rad, full extension, where
+the flexors are stretched. :func:`convention_check` measures that agreement for a dataset,
+so that ``msk``, the loader's users and the notebooks can say it in one line.
 """
 
 from __future__ import annotations
@@ -20,37 +23,53 @@ from ..data.formats import EXTENSOR_GROUP, FLEXOR_GROUP
 #: Samples counted as "flexed" (resp. "extended"): θ above 40 % of its maximum (below 40 %
 #: of its minimum), the cue's plateaus rather than its transitions.
 PLATEAU_FRACTION = 0.4
-#: A correlation below this between θ and flexor minus extensor EMG means the cue runs
-#: opposite to the EMG groups (above +0.3 they agree; between, the EMG does not say).
-DISAGREEMENT_CORRELATION = -0.3
+#: A correlation above this between θ and flexor minus extensor EMG: the convention agrees
+#: with the EMG; below its negative: it disagrees; between, the EMG does not say.
+AGREEMENT_CORRELATION = 0.3
+DISAGREEMENT_CORRELATION = -AGREEMENT_CORRELATION
 
 
 @dataclass(frozen=True)
 class CueAgreement:
-    """How the cue-derived flexion angle θ (rad, + flexion) relates to the two EMG groups."""
+    """How a flexion angle θ (rad, + flexion) relates to the two EMG groups."""
 
     correlation: float                        # corr(θ, flexor − extensor), dimensionless
     extensor_over_flexor_when_flexed: float   # mean extensor / mean flexor where θ is high
     flexor_over_extensor_when_extended: float  # mean flexor / mean extensor where θ is low
+    convention: str = ""                      # the angle convention θ was made with
 
     @property
     def disagrees(self) -> bool:
         return self.correlation < DISAGREEMENT_CORRELATION
 
-    def warning(self) -> str:
-        """One line: what the EMG says about the cue's direction."""
-        if not self.disagrees:
-            return (f"the cue's direction agrees with the EMG groups "
-                    f"(corr(theta, e_flex - e_ext) = {self.correlation:+.2f})")
-        return (f"the cue runs opposite to the EMG: where it says flexion the extensor EMG is "
-                f"{self.extensor_over_flexor_when_flexed:.1f}x the flexor's, where it says "
-                f"extension the flexor EMG is {self.flexor_over_extensor_when_extended:.1f}x "
-                f"the extensor's (corr(theta, e_flex - e_ext) = {self.correlation:+.2f}); the "
-                f"angle is the cue, not a measurement: --angle mirrored flips it, --angle "
-                f"neutral holds the wrist at 0")
+    @property
+    def agrees(self) -> bool:
+        return self.correlation > AGREEMENT_CORRELATION
+
+    def evidence(self) -> str:
+        """The numbers behind the verdict, in one phrase."""
+        return (f"corr(theta, e_flex - e_ext) = {self.correlation:+.2f}; flexor EMG "
+                f"{1 / self.extensor_over_flexor_when_flexed:.1f}x the extensor's where theta "
+                f"says flexion, extensor EMG {1 / self.flexor_over_extensor_when_extended:.1f}x "
+                f"the flexor's where it says extension")
+
+    def line(self) -> str:
+        """One line: does the convention agree with the EMG, and the evidence."""
+        name = f"the {self.convention} convention" if self.convention else "the angle"
+        if self.agrees:
+            verdict = f"{name} agrees with the EMG"
+        elif self.disagrees:
+            verdict = (f"{name} disagrees with the EMG (the flexors work where it says "
+                       f"extension: --angle recording poses the model as the subject moved)")
+        else:
+            verdict = f"the EMG does not tell whether {name} is right"
+        return f"{verdict} ({self.evidence()})"
+
+    warning = line
 
 
-def cue_emg_agreement(theta: np.ndarray, groups: np.ndarray) -> CueAgreement:
+def cue_emg_agreement(theta: np.ndarray, groups: np.ndarray,
+                      convention: str = "") -> CueAgreement:
     """Agreement of a flexion angle (N,) with the groups' EMG or activation (N, 2).
 
     Parameters
@@ -59,6 +78,8 @@ def cue_emg_agreement(theta: np.ndarray, groups: np.ndarray) -> CueAgreement:
         Flexion angle (rad, + flexion), e.g. ``Results.wrist_angle``.
     groups : ndarray, shape (N, 2)
         Flexor and extensor normalised envelopes (``Results.emg``) or activations.
+    convention : str, optional
+        The angle convention θ was made with, named in :meth:`CueAgreement.line`.
     """
     theta = np.asarray(theta, dtype=np.float64)
     flexor = np.asarray(groups)[:, FLEXOR_GROUP]
@@ -70,4 +91,18 @@ def cue_emg_agreement(theta: np.ndarray, groups: np.ndarray) -> CueAgreement:
         extensor_over_flexor_when_flexed=float(extensor[flexed].mean() / flexor[flexed].mean()),
         flexor_over_extensor_when_extended=float(flexor[extended].mean()
                                                  / extensor[extended].mean()),
+        convention=convention,
     )
+
+
+def convention_check(dataset) -> CueAgreement | None:
+    """Does the dataset's angle convention agree with its EMG? None when the EMG cannot
+    tell: no flexion cue (a deviation trial: two EMG groups cannot tell radial from ulnar
+    well) or a neutral pose (θ constant)."""
+    from .chain import dataset_geometry
+
+    geometry = dataset_geometry(dataset)
+    theta = geometry["wrist_angle"]
+    if theta is None or np.ptp(theta) == 0:
+        return None
+    return cue_emg_agreement(theta, geometry["emg"], dataset.angle_convention)

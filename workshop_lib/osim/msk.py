@@ -4,9 +4,12 @@ The workshop ships one subject's pre-computed muscle geometry (lMT, L_flex, L_de
 MATLAB with OpenSim from the flexion cue of ``Raw_EMG.mat``. This module does that step in
 Python for any recording with cues (a Day-2 ``FlexExt_recK.mat`` or ``RadUl_recK.mat``):
 
-1. the wrist angles come from the cue (:mod:`workshop_lib.kinematics`): flexion trials use
-   ``Labels`` column 2 scaled so that its maximum is 1.2 rad, deviation trials column 1 scaled
-   so that its largest magnitude is 0.17 rad; the cue is resampled to the EMG's samples;
+1. the wrist angles come from the cue (:mod:`workshop_lib.data.kinematics`): flexion trials
+   use ``Labels`` column 2 scaled so that its maximum is 1.2 rad, deviation trials column 1
+   scaled so that its largest magnitude is 0.17 rad; the cue is resampled to the EMG's
+   samples, and posed by the recording's convention by default (+ column 2 is extension,
+   + column 1 radial, so both coordinates are minus the scaled cue; ``angle="workshop"``
+   reproduces the workshop's Day-3 files, which flipped it);
 2. the OpenSim wrist model is posed at those angles: ``flexion`` and ``deviation`` set, every
    other coordinate 0 except the ones the model couples to them (its
    CoordinateCouplerConstraints, e.g. ``wrist_hand_r3`` follows ``flexion``), which are set
@@ -39,7 +42,7 @@ import numpy as np
 from ..data import kinematics
 from ..data.caches import write_atomically
 from ..data.formats import PROVENANCE_FILE
-from ..data.reading import read_emg_recording
+from ..data.reading import read_emg_recording, recording_sha256
 from ..data.writing import write_input_data
 from ..errors import DataError, WorkshopError
 from .geometry import (
@@ -110,17 +113,21 @@ def read_recording(path, task="auto"):
         raise DataError(f"{path}: variable 'RecInfo.Labels' column {column} ({task} cue) is "
                         f"all zero, expected the cue of a {task} trial")
     if task == "flexion" and np.max(labels[:, kinematics.FLEXION_CUE_COLUMN]) <= 0:
-        raise DataError(f"{path}: variable 'RecInfo.Labels' column 2 (flexion cue) has no "
-                        f"positive value, expected a flexion (+) phase to scale to 1.2 rad")
+        raise DataError(f"{path}: variable 'RecInfo.Labels' column 2 (flexion/extension "
+                        f"cue) has no positive value, expected an extension (+) phase whose "
+                        f"peak scales to 1.2 rad")
     return Recording(path=path, emg_raw=emg, labels=labels, task=task)
 
 
 def wrist_angles(recording, flexion_peak_rad=kinematics.PEAK_FLEXION_RAD,
-                 deviation_peak_rad=kinematics.PEAK_DEVIATION_RAD, angle="cue"):
-    """Flexion and deviation angles (rad), each shape (N,), for every EMG sample.
+                 deviation_peak_rad=kinematics.PEAK_DEVIATION_RAD,
+                 angle=kinematics.DEFAULT_CONVENTION):
+    """Flexion (+) and ulnar deviation (+) angles (rad), each shape (N,), for every EMG
+    sample.
 
-    The cued coordinate follows its cue (see :mod:`workshop_lib.kinematics`) under the
-    ``angle`` convention ("cue", "mirrored" or "neutral"); the other is 0.
+    The cued coordinate follows its cue under the ``angle`` convention
+    (:data:`workshop_lib.data.kinematics.CONVENTIONS`: "recording", the default, "workshop"
+    or "neutral"); the other is 0.
     """
     n = recording.emg_raw.shape[0]
     flexion, deviation = np.zeros(n), np.zeros(n)
@@ -161,7 +168,8 @@ def build_input_data(recording_path, model_path, out_dir, *, mvc_dir=None, task=
                      flexion_peak_rad=kinematics.PEAK_FLEXION_RAD,
                      deviation_peak_rad=kinematics.PEAK_DEVIATION_RAD, method="grid",
                      grid_step_rad=None, tolerance_m=DEFAULT_TOLERANCE_M,
-                     progress=False, model=None, angle="cue", workers=None, cache=True):
+                     progress=False, model=None, angle=kinematics.DEFAULT_CONVENTION,
+                     workers=None, cache=True):
     """Turn one recording into an Input_data folder that ``load_dataset`` and ``run`` accept.
 
     Parameters
@@ -181,9 +189,10 @@ def build_input_data(recording_path, model_path, out_dir, *, mvc_dir=None, task=
         See :func:`trajectory_geometry`.
     model : WristModel, optional
         An already loaded model (saves the load when building several recordings).
-    angle : {'cue', 'mirrored', 'neutral'}
-        How the cue becomes the angle (:data:`workshop_lib.data.kinematics.ANGLE_CONVENTIONS`);
-        recorded in the provenance file, which the loader reads back.
+    angle : {'recording', 'workshop', 'neutral'}
+        How the cue becomes the angle (:data:`workshop_lib.data.kinematics.CONVENTIONS`;
+        default the recording's); recorded in the provenance file, which the loader reads
+        back.
     workers, cache
         Processes sharing the grid and whether its nodes are cached
         (:func:`trajectory_geometry`).
@@ -194,9 +203,11 @@ def build_input_data(recording_path, model_path, out_dir, *, mvc_dir=None, task=
     """
 
     started = time.perf_counter()
-    if angle not in kinematics.ANGLE_CONVENTIONS:
-        raise WorkshopError(f"--angle must be one of {', '.join(kinematics.ANGLE_CONVENTIONS)}"
-                            f", got {angle!r}")
+    try:
+        angle = kinematics.convention_name(angle)
+    except ValueError:
+        raise WorkshopError(f"--angle must be one of {', '.join(kinematics.CONVENTIONS)}, "
+                            f"got {angle!r}") from None
     recording = read_recording(recording_path, task)
     if mvc_dir is not None:
         mvc_dir = Path(mvc_dir)
@@ -236,6 +247,7 @@ def _write_provenance(path, report, model_path):
         "recording": str(report.recording), "model": str(model_path), "task": report.task,
         "samples": report.n_samples, "angle_range_rad": list(report.angle_range_rad),
         "angle_convention": report.angle,
+        "recording_sha256": recording_sha256(report.recording),
         "normalisation": report.normalisation, "method": report.geometry.method,
         "opensim_poses": report.geometry.poses,
         "interpolation_error_estimate_m": report.geometry.error_estimate_m,
@@ -268,9 +280,9 @@ def register(subparsers):
     parser.add_argument("recording", metavar="RECORDING.mat",
                         help="recording with cues: RecInfo with EMGraw (Nx12, 1 kHz) and "
                              "Labels (Kx2)")
-    parser.add_argument("--model", required=True, metavar="MODEL.osim",
-                        help="the OpenSim wrist model, e.g. ../shared/MSK_modelling/"
-                             "Wrist_Model.osim")
+    parser.add_argument("--model", metavar="MODEL.osim",
+                        help="the OpenSim wrist model (default: $WORKSHOP_OSIM_MODEL, else "
+                             "MSK_modelling/Wrist_Model.osim beside the workbook)")
     parser.add_argument("--out", required=True, metavar="DIR",
                         help="folder to write the nine files into (created when missing)")
     parser.add_argument("--mvc", metavar="DIR",
@@ -283,10 +295,13 @@ def register(subparsers):
     parser.add_argument("--deviation-peak", type=float,
                         default=kinematics.PEAK_DEVIATION_RAD, metavar="RAD",
                         help="angle of the deviation cue's largest magnitude (default 0.17)")
-    parser.add_argument("--angle", choices=kinematics.ANGLE_CONVENTIONS, default="cue",
+    parser.add_argument("--angle", choices=kinematics.CONVENTIONS,
+                        default=kinematics.DEFAULT_CONVENTION,
                         help="how the cue becomes the wrist angle (nothing measured it): "
-                             "'cue' (default, the workshop's mapping, reproduces its files), "
-                             "'mirrored' (its sign flipped) or 'neutral' (wrist held at 0)")
+                             "'recording' (default: the recording software's, + Labels "
+                             "column 2 is extension, + column 1 radial), 'workshop' (the "
+                             "workshop's flip, reproduces its Day-3 files) or 'neutral' "
+                             "(wrist held at 0)")
     parser.add_argument("--method", choices=METHODS, default="grid",
                         help="grid (default, checked cubic interpolation), distinct (each "
                              "distinct angle) or per-sample (every sample, slowest)")
@@ -300,8 +315,16 @@ def register(subparsers):
 
 
 def command_msk(args):
+    model_path = args.model
+    if model_path is None:
+        from ..data.places import opensim_model_file
+
+        model_path, reason = opensim_model_file()
+        if model_path is None:
+            raise WorkshopError(f"msk needs the OpenSim wrist model: {reason} (or pass "
+                                f"--model MODEL.osim)")
     report = build_input_data(
-        args.recording, args.model, args.out, mvc_dir=args.mvc, task=args.task,
+        args.recording, model_path, args.out, mvc_dir=args.mvc, task=args.task,
         flexion_peak_rad=args.flexion_peak, deviation_peak_rad=args.deviation_peak,
         method=args.method, progress=not args.no_progress, angle=args.angle,
         workers=args.workers, cache=not args.no_cache)
@@ -319,26 +342,26 @@ def command_msk(args):
               if geometry.method == "grid" else "")
     print(f"opensim:   {geometry.method}: {geometry.poses} poses{detail}")
     print(f"wrote:     {len(report.files)} files in {report.out} in {report.seconds:.1f} s")
+    say_convention_check(report.out)
     print(f"next:      python -m workshop_lib run --data {report.out} --out results.npz")
-    warn_if_cue_disagrees_with_emg(report.out)
     return 0
 
 
-def warn_if_cue_disagrees_with_emg(data_dir):
-    """One warning line on stderr when the written dataset's angle disagrees in direction
-    with its EMG groups (a deviation trial is not checked: two EMG groups cannot tell radial
-    from ulnar)."""
+def say_convention_check(data_dir):
+    """One line: does the written dataset's angle convention agree with its EMG? On stdout
+    when it agrees or the EMG cannot tell, as a warning on stderr when it disagrees. A
+    deviation trial or a neutral pose is not checked (``cue_check.convention_check``)."""
     from ..data import load_dataset
-    from ..model.cue_check import cue_emg_agreement
-    from ..model.emg import representative_emg
+    from ..model.cue_check import convention_check
 
-    dataset = load_dataset(data_dir)
-    theta = kinematics.flexion_angle_from_cue(dataset.labels, dataset.n_samples)
-    if theta is None:
-        return
-    agreement = cue_emg_agreement(theta, representative_emg(dataset))
-    if agreement.disagrees:
-        print(f"warning:   {agreement.warning()}", file=sys.stderr)
+    agreement = convention_check(load_dataset(data_dir))
+    if agreement is None:
+        print("emg check: none (a deviation trial or a neutral pose: the two EMG groups "
+              "cannot tell the angle's sign there)")
+    elif agreement.disagrees:
+        print(f"warning:   {agreement.line()}", file=sys.stderr)
+    else:
+        print(f"emg check: {agreement.line()}")
 
 
 # ---------------------------------------------------------------------------------------------

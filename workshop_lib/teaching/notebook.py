@@ -6,8 +6,10 @@ The first code cell of each notebook is::
     dataset, model = setup()
 
 ``setup`` picks the model from $WORKSHOP_MODEL ('solution' for instructors and CI, default
-'student'), loads the dataset with the loader's own search (``load_dataset()``), and prints
-one plain line with the data source and the mode, then every note of the dataset (e.g. that
+'student'), loads the dataset with the loader's own search (``load_posed_dataset()``: the
+workshop subject posed by the recording's convention when it has been built beside the
+workshop's files, else the folder as found), and prints one plain line with the data source,
+its angle convention (and why that dataset) and the mode, then every note of the dataset (e.g. that
 the synthetic demo subject is in use), and a note when the kernel runs outside any copy of the
 workbook (no ``workshop_lib/exercises.py`` in its folder or the parent: on a shared install
 the student's file is found from there, see :mod:`workshop_lib.data.places`).
@@ -30,7 +32,7 @@ import traceback
 import numpy as np
 
 from ..data.places import EXERCISES_ENV_VAR, project_dir
-from ..data.reading import Dataset, load_dataset
+from ..data.reading import Dataset, load_posed_dataset
 from ..errors import WorkshopError
 from ..model.chain import Results, simulate
 from ..model.functions import (
@@ -130,14 +132,14 @@ def setup(data: str | os.PathLike | None = None
     # The loader announces the demo subject on stderr; here it is printed with the notes.
     announced = io.StringIO()
     with guard(), contextlib.redirect_stderr(announced):
-        dataset = load_dataset(data)
+        dataset, pose = load_posed_dataset(data)
         model = get_model_functions(mode)
     for line in announced.getvalue().splitlines():
         if line.strip() and line not in dataset.notes:
             print(line, file=sys.stderr)
     duration = dataset.time[-1] - dataset.time[0]
     print(f"data: {dataset.source} ({len(dataset.muscles)} muscles, {dataset.n_samples} "
-          f"samples, {duration:.1f} s) | model: {mode} ({model.origin})")
+          f"samples, {duration:.1f} s; {pose}) | model: {mode} ({model.origin})")
     for note in dataset.notes:
         print(note)
     if isinstance(model, StudentModel) and project_dir() is None \

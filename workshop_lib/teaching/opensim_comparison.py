@@ -31,8 +31,9 @@ import numpy as np
 
 from ..data.caches import write_atomically
 from ..data.kinematics import (
-    ANGLE_CONVENTIONS,
+    CONVENTIONS,
     apply_convention,
+    convention_name,
     deviation_angle_from_cue,
     flexion_angle_from_cue,
 )
@@ -68,13 +69,14 @@ class Comparison:
 def comparison_angles(dataset, angle=None):
     """Flexion and deviation (rad), each (N,), from the dataset's cue under ``angle``.
 
-    ``angle`` is one of :data:`ANGLE_CONVENTIONS`; None takes the dataset's own convention
-    (the one its lMT and moment arms were made with).
+    ``angle`` is one of :data:`~workshop_lib.data.kinematics.CONVENTIONS`; None takes the
+    dataset's own convention (the one its lMT and moment arms were made with).
     """
-    convention = angle or dataset.angle_convention
-    if convention not in ANGLE_CONVENTIONS:
-        raise WorkshopError(f"--angle must be one of {', '.join(ANGLE_CONVENTIONS)}, got "
-                            f"{convention!r}")
+    try:
+        convention = convention_name(angle or dataset.angle_convention)
+    except ValueError:
+        raise WorkshopError(f"--angle must be one of {', '.join(CONVENTIONS)}, got "
+                            f"{angle or dataset.angle_convention!r}") from None
     n = dataset.n_samples
     flexion = flexion_angle_from_cue(dataset.labels, n)
     deviation = None if flexion is not None else deviation_angle_from_cue(dataset.labels, n)
@@ -101,7 +103,7 @@ def compare_opensim(dataset, functions, model_path, every=DEFAULT_EVERY, angle=N
         The ``.osim`` wrist model (e.g. ../shared/MSK_modelling/Wrist_Model.osim).
     every : int
         Compare every ``every``-th sample (0, every, 2·every, ...).
-    angle : {'cue', 'mirrored', 'neutral'} or None
+    angle : {'recording', 'workshop', 'neutral'} or None
         How the cue becomes the angle; None: the dataset's own convention.
     progress : bool
         Show a progress bar.
@@ -211,7 +213,7 @@ def register(subparsers):
                              "torque: 'solution' (default), 'student' or a path to a .py file")
     parser.add_argument("--every", type=int, default=DEFAULT_EVERY, metavar="N",
                         help=f"compare every N-th sample (default {DEFAULT_EVERY})")
-    parser.add_argument("--angle", choices=ANGLE_CONVENTIONS,
+    parser.add_argument("--angle", choices=CONVENTIONS,
                         help="how the cue becomes the wrist angle (default: the dataset's "
                              "own, the one its lMT was made with)")
     parser.add_argument("--out", required=True, metavar="FILE.csv", help="output CSV file")
