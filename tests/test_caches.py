@@ -120,9 +120,9 @@ def test_a_changed_value_is_read_not_the_old_entry(cache_home, data_copy):
 
 
 def test_provenance_file_is_part_of_the_key(cache_home, data_copy):
-    assert load_dataset(data_copy).angle_convention == "cue"
-    (data_copy / "msk_provenance.json").write_text('{"angle_convention": "mirrored"}')
-    assert load_dataset(data_copy).angle_convention == "mirrored"
+    assert load_dataset(data_copy).angle_convention == "workshop"
+    (data_copy / "msk_provenance.json").write_text('{"angle_convention": "recording"}')
+    assert load_dataset(data_copy).angle_convention == "recording"
 
 
 def test_a_truncated_entry_is_a_miss_and_is_made_again(cache_home, data_copy):

@@ -21,15 +21,21 @@ import numpy as np
 import pytest
 import scipy.io
 
+from workshop_lib.data import places
+
 # Not imported from conftest: notebooks/conftest.py shares that module name in one session.
 REPO_ROOT = Path(__file__).resolve().parents[1]
-SHARED = REPO_ROOT.parent / "shared"
-MSK_DIR = SHARED / "MSK_modelling"
-MODEL = MSK_DIR / "Wrist_Model.osim"
+# Where a user puts them (workshop_lib.data.places): $WORKSHOP_OSIM_MODEL, $WORKSHOP_RECORDINGS;
+# the dataset as the root conftest found and exported it.
+_MODEL, MODEL_REASON = places.opensim_model_file()
+MODEL = _MODEL or Path("/nonexistent/Wrist_Model.osim")
+MSK_DIR = MODEL.parent
 MOTION = MSK_DIR / "wrist_motion.csv"
-INPUT_DATA = SHARED / "Input_data"
-TEAM_RECORDING = SHARED / "Day2_recordings" / "t4" / "FlexExt_rec1.mat"
-DEVIATION_RECORDING = SHARED / "Day2_recordings" / "t4" / "RadUl_rec1.mat"
+INPUT_DATA = Path(os.environ.get("WORKSHOP_DATA") or REPO_ROOT / "Input_data")
+_RECORDINGS, RECORDINGS_REASON = places.recordings_dir()
+RECORDINGS = _RECORDINGS or Path("/nonexistent/Day2_recordings")
+TEAM_RECORDING = RECORDINGS / "t4" / "FlexExt_rec1.mat"
+DEVIATION_RECORDING = RECORDINGS / "t4" / "RadUl_rec1.mat"
 
 #: Rebuilt vs the workshop's files (m): see the module docstring.
 LMT_TOLERANCE_M = 5e-6
@@ -42,10 +48,10 @@ needs_opensim = pytest.mark.skipif(
     importlib.util.find_spec("opensim") is None,
     reason="opensim is not installed (pip install -r requirements-msk.txt)")
 needs_model = pytest.mark.skipif(
-    not MODEL.is_file(), reason=f"the OpenSim wrist model is not at {MODEL}")
+    not MODEL.is_file(), reason=f"the OpenSim wrist model: {MODEL_REASON}")
 needs_workshop_data = pytest.mark.skipif(
     not (INPUT_DATA / "Raw_EMG.mat").is_file() or not MOTION.is_file(),
-    reason=f"the workshop's Input_data and wrist_motion.csv are not at {SHARED}")
+    reason=f"the workshop's Input_data ({INPUT_DATA}) or wrist_motion.csv ({MOTION}) is absent")
 needs_team = pytest.mark.skipif(
     not TEAM_RECORDING.is_file(), reason=f"no Day-2 team recording at {TEAM_RECORDING}")
 
@@ -67,7 +73,8 @@ def workshop_geometry(wrist_model):
     from workshop_lib.osim import msk
 
     recording = msk.read_recording(INPUT_DATA / "Raw_EMG.mat")
-    flexion, deviation = msk.wrist_angles(recording)
+    # The workshop's flip: what its Day-3 files were posed by.
+    flexion, deviation = msk.wrist_angles(recording, angle="workshop")
     return flexion, deviation, msk.trajectory_geometry(wrist_model, flexion, deviation)
 
 
@@ -79,12 +86,15 @@ def test_angles_from_raw_emg_match_wrist_motion_csv():
 
     recording = msk.read_recording(INPUT_DATA / "Raw_EMG.mat")
     assert recording.task == "flexion"
-    flexion, deviation = msk.wrist_angles(recording)
+    flexion, deviation = msk.wrist_angles(recording, angle="workshop")
     motion = np.loadtxt(MOTION, delimiter=",", skiprows=1)
     assert flexion.shape == (motion.shape[0],)
     # wrist_motion.csv holds 10 decimals; MATLAB's resample vs resample_poly: ~5e-10 rad.
     np.testing.assert_allclose(flexion, motion[:, 2], rtol=0, atol=1e-9)
     np.testing.assert_array_equal(deviation, motion[:, 1])
+    # By default the recording's convention: + Labels column 2 is extension, so the mirror.
+    default_flexion, _ = msk.wrist_angles(recording)
+    np.testing.assert_array_equal(default_flexion, -flexion)
 
 
 @pytest.mark.skipif(not DEVIATION_RECORDING.is_file(),
@@ -98,9 +108,10 @@ def test_deviation_trial_angles_follow_column_1_scaled_to_0_17_rad():
     flexion, deviation = msk.wrist_angles(recording)
     assert np.all(flexion == 0)
     cue = kinematics.resample_cue(recording.labels[:, 0], deviation.shape[0])
-    np.testing.assert_allclose(deviation, cue / np.abs(recording.labels[:, 0]).max() * 0.17,
+    # + column 1 is radial (the recording's convention), the model's + deviation ulnar.
+    np.testing.assert_allclose(deviation, -cue / np.abs(recording.labels[:, 0]).max() * 0.17,
                                atol=1e-12)
-    # the cue's sign is kept, both directions are visited
+    # both directions are visited
     assert deviation.max() > 0.16 and deviation.min() < -0.16
 
 
@@ -176,7 +187,8 @@ def test_team_recording_through_msk_then_run(tmp_path):
     torque = results["torque_flexion"]
     assert torque.shape == (8280,) and np.all(np.isfinite(torque))
     assert torque.max() > 1.0 and torque.min() < -1.0     # flexes and extends, N·m
-    np.testing.assert_allclose(results["wrist_angle"].max(), 1.2, atol=0.01)
+    # The recording's convention: the cue's maximum (extension) is -1.2 rad of flexion.
+    np.testing.assert_allclose(results["wrist_angle"].min(), -1.2, atol=0.01)
 
 
 @needs_opensim
@@ -246,3 +258,96 @@ def test_without_opensim_the_library_imports_and_msk_says_what_to_install(tmp_pa
     assert result.returncode == 2
     assert "pip install -r requirements-msk.txt" in result.stderr
     assert not (tmp_path / "out").exists()
+
+
+# --- the recording's convention by default (issue 22) ------------------------------------------
+
+def _flexion_recordings():
+    recordings = sorted(RECORDINGS.glob("*/FlexExt_*.mat"))
+    if (INPUT_DATA / "Raw_EMG.mat").is_file():
+        recordings.append(INPUT_DATA / "Raw_EMG.mat")        # the workshop subject's Day-2 one
+    return recordings
+
+
+@pytest.mark.slow
+@needs_opensim
+@needs_model
+@pytest.mark.skipif(not list(RECORDINGS.glob("*/FlexExt_*.mat")),
+                    reason=f"no FlexExt recording: {RECORDINGS_REASON}")
+def test_every_flexext_recording_built_with_the_defaults_flexes_where_the_flexors_work(
+        tmp_path, wrist_model):
+    """msk with its defaults: the flexion angle rises where the flexor envelope exceeds the
+    extensor's, in every team's FlexExt recording and the workshop subject's."""
+    from workshop_lib import load_dataset
+    from workshop_lib.model.chain import dataset_geometry
+    from workshop_lib.model.cue_check import convention_check
+    from workshop_lib.osim import msk
+
+    correlations = {}
+    for number, recording in enumerate(_flexion_recordings()):
+        out = tmp_path / f"built{number}"
+        msk.build_input_data(recording, MODEL, out, model=wrist_model)
+        dataset = load_dataset(out)
+        assert dataset.angle_convention == "recording"
+        assert msk.read_provenance(out)["angle_convention"] == "recording"
+        geometry = dataset_geometry(dataset)
+        theta, emg = geometry["wrist_angle"], geometry["emg"]
+        correlations[recording] = np.corrcoef(theta, emg[:, 0] - emg[:, 1])[0, 1]
+        assert convention_check(dataset).agrees
+        # The geometry follows the pose: the flexors are short where theta says flexion.
+        fcr = dataset.muscle_index("FCR")
+        assert dataset.lMT[theta > 1.0, fcr].mean() < dataset.lMT[theta < -1.0, fcr].mean()
+    assert all(value > 0.7 for value in correlations.values()), correlations
+
+
+@pytest.mark.slow
+@needs_opensim
+@needs_model
+@needs_workshop_data
+def test_the_workshops_flip_reproduces_its_files_and_the_emg_check_says_it_disagrees(
+        tmp_path):
+    out = tmp_path / "workshop_flip"
+    built = cli("msk", INPUT_DATA / "Raw_EMG.mat", "--model", MODEL, "--mvc", INPUT_DATA,
+                "--out", out, "--angle", "workshop", "--no-progress")
+    assert built.returncode == 0, built.stderr
+    assert "(workshop convention: from the cue, not measured)" in built.stdout
+    warning = [line for line in built.stderr.splitlines() if line.startswith("warning:")]
+    assert len(warning) == 1 and "the workshop convention disagrees with the EMG" in warning[0]
+    assert "corr(theta, e_flex - e_ext) = -0.90" in warning[0]
+    expected = scipy.io.loadmat(INPUT_DATA / "lMT.mat")["LMT_lengths"]
+    from workshop_lib import load_dataset
+
+    assert np.abs(load_dataset(out).lMT - expected).max() < LMT_TOLERANCE_M
+
+
+@pytest.mark.slow
+@needs_opensim
+@needs_model
+@needs_workshop_data
+def test_the_readme_command_builds_the_posed_subject_and_setup_uses_it(tmp_path):
+    """A read-only workshop folder: build into a folder of one's own, name it, and the
+    notebooks' setup takes it, saying so; a posed dataset of another recording is refused."""
+    out = tmp_path / "posed"
+    built = cli("msk", INPUT_DATA / "Raw_EMG.mat", "--mvc", INPUT_DATA, "--out", out,
+                "--no-progress")                     # --model from $WORKSHOP_OSIM_MODEL
+    assert built.returncode == 0, built.stderr
+    assert "emg check: the recording convention agrees with the EMG" in built.stdout
+    code = ("from workshop_lib.teaching.notebook import setup\n"
+            "dataset, _ = setup()\nprint('source', dataset.source, dataset.angle_convention)")
+    env = {**os.environ, "WORKSHOP_DATA": str(INPUT_DATA), "WORKSHOP_POSED_DATA": str(out),
+           "WORKSHOP_MODEL": "solution", "PYTHONPATH": str(REPO_ROOT)}
+    ran = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env, timeout=300)
+    assert ran.returncode == 0, ran.stderr
+    data_line = ran.stdout.splitlines()[0]
+    assert "the workshop subject posed by the recording's convention" in data_line
+    assert f"source {out} recording" in ran.stdout
+    # Built from another recording: not taken for the workshop subject's.
+    other = tmp_path / "other"
+    team = cli("msk", TEAM_RECORDING, "--out", other, "--no-progress")
+    assert team.returncode == 0, team.stderr
+    ran = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={**env, "WORKSHOP_POSED_DATA": str(other)}, timeout=300)
+    assert ran.returncode == 0, ran.stderr
+    assert "built from another recording" in ran.stdout.splitlines()[0]
+    assert f"source {INPUT_DATA} workshop" in ran.stdout
