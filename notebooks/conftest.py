@@ -5,9 +5,12 @@
   variables are set only while nbval starts a notebook's kernel, so tests elsewhere in the
   same session keep their own defaults.
 * Data: the real workshop dataset, as the repository's root conftest.py found it
-  (``./Input_data``, ``$WORKSHOP_DATA``, ``../shared/Input_data``) and exported it. The
-  stored outputs of the ``# NBVAL_CHECK_OUTPUT`` cells were computed on it, so there they are
-  compared strictly (only memory addresses are sanitized, ``nbval_sanitize.cfg``).
+  (``./Input_data``, ``$WORKSHOP_DATA``, ``../shared/Input_data``) and exported it, which
+  ``setup()`` replaces by the same subject posed by the recording's convention when ``msk``
+  built it ($WORKSHOP_POSED_DATA or ``Input_data/recording_pose/``; ``.ci/run`` builds it).
+  The stored outputs of the ``# NBVAL_CHECK_OUTPUT`` cells were computed on that posed
+  subject, so there they are compared strictly (only memory addresses are sanitized,
+  ``nbval_sanitize.cfg``); on the workshop's own files their numbers are masked.
 * Without the real data the loader falls back on the synthetic demo subject: every cell must
   still run without error and the checked cells must print the same lines, but their numbers
   are masked (``nbval_sanitize_demo_data.cfg`` is added) and the run says so.
@@ -34,12 +37,32 @@ DEMO_MESSAGE = ("notebooks: the workshop's dataset is absent, so they run on the
 
 
 
+POSED_MISSING_MESSAGE = ("notebooks: the workshop subject posed by the recording's convention is "
+                         "not built (README, 'The workshop's subject, posed right'), so they run "
+                         "on the workshop's own files; every cell must run, but the numbers of "
+                         "the checked cells are masked (their stored outputs hold the posed "
+                         "subject's values)")
+
+
 def real_data_for_kernels():
-    """True when the kernels' load_dataset() will read the real dataset, not the demo."""
+    """True when the kernels' setup() will read the dataset the stored outputs were made on:
+    the workshop subject posed by the recording's convention, found beside the real files
+    (workshop_lib.data.reading.posed_dataset_dir)."""
+    from workshop_lib.data import PROJECT_DATA_DIR, REQUIRED_FILES
+    from workshop_lib.data.reading import posed_dataset_dir
+
+    folder = Path(os.environ.get("WORKSHOP_DATA") or PROJECT_DATA_DIR)
+    if not all((folder / name).is_file() for name in REQUIRED_FILES):
+        return False
+    return posed_dataset_dir(folder)[0] is not None
+
+
+def _masking_message():
     from workshop_lib.data import PROJECT_DATA_DIR, REQUIRED_FILES
 
     folder = Path(os.environ.get("WORKSHOP_DATA") or PROJECT_DATA_DIR)
-    return all((folder / name).is_file() for name in REQUIRED_FILES)
+    real = all((folder / name).is_file() for name in REQUIRED_FILES)
+    return POSED_MISSING_MESSAGE if real else DEMO_MESSAGE
 
 
 def pytest_configure(config):
@@ -64,12 +87,12 @@ _REAL_DATA = pytest.StashKey[bool]()
 
 def pytest_report_header(config):
     if _REAL_DATA in config.stash and not config.stash[_REAL_DATA]:
-        return DEMO_MESSAGE
+        return _masking_message()
 
 
 def pytest_terminal_summary(terminalreporter, config):
     if _REAL_DATA in config.stash and not config.stash[_REAL_DATA]:
-        terminalreporter.write_line(DEMO_MESSAGE)
+        terminalreporter.write_line(_masking_message())
 
 
 @contextmanager
