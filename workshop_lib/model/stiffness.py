@@ -3,7 +3,9 @@ r"""Three estimates of wrist joint stiffness from the model's muscle forces.
 Sign and units. Torques are positive in flexion (and in ulnar deviation, adduction, for
 deviation); the angles are positive the same ways; the moment arm obeys virtual work,
 L = -dl^{MT}/dθ (OpenSim's moment arm; it differs from -dl^{MT}/dθ where a path point moves
-with a coupled coordinate, e.g. FPL's, see notebook 05). Joint
+with a coupled coordinate: FPL's OpenSim moment arm is negative for θ > +1.0 rad, 16 % of the
+workshop's samples, an artefact of its path, while its -dl^{MT}/dθ is +10.8 to +21.0 mm, a
+flexor throughout; see notebook 05). Joint
 stiffness is the restoring stiffness K = -dT/dθ (N·m/rad), positive when a flexion
 perturbation is resisted. With T = Σ L·F^M and a rigid tendon (dl^M = dl^{MT}):
 

@@ -371,8 +371,8 @@ def stiffness(results, axis_name="flexion"):
     middle.plot(results.time, analytic, color="tab:purple")
     middle.axhline(0, color="k", lw=0.5)
     middle.set_ylabel("N·m/rad")
-    middle.set_title("(b) analytic, model's own ∂F/∂l at fixed a: can go negative on the "
-                     "descending limb of F_FL")
+    middle.set_title("(b) analytic Σ L²k − Σ F·dL/dθ at fixed a: below 0 only where the "
+                     "geometric term outweighs the active one")
     bottom.plot(results.time, short_range, color="tab:orange")
     bottom.set_ylabel("N·m/rad")
     bottom.set_title("(c) short-range stiffness 23·F/l0M: follows the force, always ≥ 0")

@@ -26,32 +26,33 @@ def _cue_angle_and_emg(dataset):
 def cue_and_emg(dataset):
     """Figure: the cue-derived θ over the task against the two groups' EMG envelopes."""
     time, theta, emg = _cue_angle_and_emg(dataset)
-    agreement = cue_emg_agreement(theta, emg)
+    agreement = cue_emg_agreement(theta, emg, dataset.angle_convention)
     figure, axes = new_figure(2, 1, sharex=True, height=2.8)
     top, bottom = axes[0, 0], axes[1, 0]
     top.plot(time, theta, color="k")
     top.axhline(0, color="k", lw=0.5)
     top.set_ylabel("θ from the cue (rad, + flexion)")
-    top.set_title("The wrist angle is the cue scaled to ±1.2 rad: nothing measured it")
+    top.set_title(f"The wrist angle is the cue scaled to ±1.2 rad ({dataset.angle_convention} "
+                  f"convention): nothing measured it")
     bottom.plot(time, emg[:, 0], color="tab:blue", label="flexor EMG")
     bottom.plot(time, emg[:, 1], color="tab:red", label="extensor EMG")
     bottom.set_ylabel("normalised envelope (–)")
     bottom.set_xlabel("time (s)")
-    bottom.set_title(f"…and it runs opposite to the EMG: extensors work where θ says flexion "
-                     f"(corr = {agreement.correlation:+.2f})")
+    if agreement.agrees:
+        verdict = "…and the flexors work where θ says flexion"
+    elif agreement.disagrees:
+        verdict = "…and it runs opposite to the EMG: extensors work where θ says flexion"
+    else:
+        verdict = "…and the EMG does not tell its sign"
+    bottom.set_title(f"{verdict} (corr(θ, e_flex − e_ext) = {agreement.correlation:+.2f})")
     bottom.legend(fontsize=8)
     return figure
 
 
 def print_cue_agreement(dataset):
-    """How the cue-derived θ and the two groups' EMG agree (data only)."""
+    """Does the dataset's angle convention agree with the two groups' EMG (data only)?"""
     _, theta, emg = _cue_angle_and_emg(dataset)
-    agreement = cue_emg_agreement(theta, emg)
-    print(f"corr(theta, e_flex - e_ext) = {agreement.correlation:+.2f}")
-    print(f"where theta > 40 % of its max ('flexion'): extensor EMG = "
-          f"{agreement.extensor_over_flexor_when_flexed:.1f} x flexor EMG")
-    print(f"where theta < 40 % of its min ('extension'): flexor EMG = "
-          f"{agreement.flexor_over_extensor_when_extended:.1f} x extensor EMG")
+    print(cue_emg_agreement(theta, emg, dataset.angle_convention).line())
 
 
 def print_peak_flexion_angle(results):
@@ -87,6 +88,13 @@ def print_moment_arm_check(dataset, results, spacing_rad=2e-3):
         column = gap[:, dataset.muscle_index(name)]
         print(f"{name}: up to {1e3 * column.max():.1f} mm at theta = "
               f"{theta[keep][np.argmax(column)]:+.2f} rad")
+    fpl = dataset.muscle_index("FPL")
+    negative = results.L_flex[:, fpl] < 0
+    print(f"FPL: -dlMT/dtheta {1e3 * derivative[:, fpl].min():+.1f} to "
+          f"{1e3 * derivative[:, fpl].max():+.1f} mm (a flexor throughout); OpenSim's L_flex "
+          f"< 0 on {100 * negative.mean():.0f} % of samples"
+          + (f" (theta {theta[negative].min():+.2f} to {theta[negative].max():+.2f} rad) is "
+             f"its path's artefact" if negative.any() else ""))
 
 
 def print_l_norm_ranges(results, muscles=("FCU", "PL", "FPL", "EDCL")):
@@ -142,3 +150,31 @@ def print_negative_stiffness(active, geometric):
     print(f"{negative.sum()} of {points.size} sampled points have K < 0; at "
           f"{dominated.sum()} of them the geometric term is negative and larger than the "
           f"active term; the active term is negative at {np.sum(active[points] < 0)} points")
+
+
+#: The flexion angle (rad) beyond which a sample counts as flexed or extended, for the
+#: stiffness's regions: half the cue's 1.2 rad plateau.
+REGION_ANGLE_RAD = 0.6
+
+
+def print_stiffness_by_region(results, active, geometric):
+    """Median K and its two terms (N·m/rad) where the wrist is flexed, near neutral and
+    extended (every 40th sample), and which term is the larger there; then K at the peak of
+    the flexor EMG."""
+    points = np.arange(0, active.shape[0], EVERY)
+    theta = results.wrist_angle[points]
+    terms = active[points], geometric[points]
+    for label, where in ((f"flexed (theta > +{REGION_ANGLE_RAD})", theta > REGION_ANGLE_RAD),
+                         (f"neutral (|theta| <= {REGION_ANGLE_RAD})",
+                          np.abs(theta) <= REGION_ANGLE_RAD),
+                         (f"extended (theta < -{REGION_ANGLE_RAD})",
+                          theta < -REGION_ANGLE_RAD)):
+        a, g = (term[where] for term in terms)
+        share = 100 * np.mean(np.abs(g) > np.abs(a))
+        print(f"{label}: {where.sum()} points, median K {np.median(a + g):+.2f} = active "
+              f"{np.median(a):+.2f} + geometric {np.median(g):+.2f} N·m/rad; geometric term "
+              f"the larger at {share:.0f} %")
+    peak = int(np.argmax(results.emg[:, 0]))
+    print(f"at the flexor EMG's peak (t = {results.time[peak]:.3f} s, theta = "
+          f"{results.wrist_angle[peak]:+.2f} rad): K = {active[peak] + geometric[peak]:+.1f} = "
+          f"active {active[peak]:+.1f} + geometric {geometric[peak]:+.1f} N·m/rad")
