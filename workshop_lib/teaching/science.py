@@ -178,3 +178,31 @@ def print_stiffness_by_region(results, active, geometric):
     print(f"at the flexor EMG's peak (t = {results.time[peak]:.3f} s, theta = "
           f"{results.wrist_angle[peak]:+.2f} rad): K = {active[peak] + geometric[peak]:+.1f} = "
           f"active {active[peak]:+.1f} + geometric {geometric[peak]:+.1f} N·m/rad")
+
+
+def print_conventions(results_by_convention, datasets_by_convention):
+    """One line per angle convention of one recording: who defines it, what the EMG says,
+    and where the largest flexion torque falls."""
+    from ..data.kinematics import DESCRIPTIONS
+    from ..model.cue_check import convention_check
+
+    for convention, results in results_by_convention.items():
+        agreement = convention_check(datasets_by_convention[convention])
+        emg = ("the EMG cannot tell (theta constant)" if agreement is None else
+               f"corr(theta, e_flex - e_ext) = {agreement.correlation:+.2f}: "
+               f"{'agrees' if agreement.agrees else 'disagrees' if agreement.disagrees else 'undecided'}")
+        peak = int(np.argmax(results.torque_flexion))
+        print(f"{convention}: {DESCRIPTIONS[convention]}; {emg}; largest flexion torque "
+              f"{results.torque_flexion[peak]:.1f} N·m at theta = "
+              f"{results.wrist_angle[peak]:+.2f} rad")
+
+
+def print_recordings_agreement(datasets_by_name):
+    """For each built recording with a flexion cue: does its convention agree with its EMG?"""
+    from ..model.cue_check import convention_check
+
+    for name, dataset in datasets_by_name.items():
+        agreement = convention_check(dataset)
+        if agreement is not None:
+            print(f"{name}: {dataset.angle_convention} convention, corr(theta, e_flex - e_ext) "
+                  f"= {agreement.correlation:+.2f}")
