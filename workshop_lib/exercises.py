@@ -124,7 +124,7 @@ def excitation_from_emg(emg, A):
     r"""Optional, for fast students: a nonlinear EMG-to-excitation map (Lloyd & Besier 2003).
 
     Not graded. The workshop feeds the normalised EMG e to the activation dynamics as it is
-    (u = e). Small forces come from a few motor units firing fast, so the EMG-force relation
+    (u = e). Small forces come from a few motor units firing slowly, so the EMG-force relation
     is curved at low e; Lloyd & Besier (2003) bend it with a shape factor A (−3 < A < 0):
 
     .. math:: u = \frac{e^{A\,e} - 1}{e^{A} - 1}

@@ -299,7 +299,7 @@ class ActivationExplorer(_Explorer):
             line, = top.plot(time, reference[:, column], color=colour, lw=2,
                              label=f"{group} activation a")
             self.activation_lines.append(line)
-        top.set_ylabel("e, a (fraction of MVC)")
+        top.set_ylabel("e (fraction of MVC), a (–)")
         top.set_title("Activation: a smaller τ follows the EMG more closely")
         top.legend(fontsize=7, ncol=2, loc="upper right")
         self._torque_panel(bottom, reference_torque, "handout values",

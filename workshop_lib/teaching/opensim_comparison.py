@@ -10,7 +10,9 @@ in N·m with the workbook's signs (+ flexion; + ulnar deviation):
 * ``torque_*_simple``: the workbook's total, ``simulate``'s (``run``'s) at those samples;
 * ``torque_*_millard``: the Millard muscles as in the file (compliant tendon, passive force,
   pennation; static pose, so no force-velocity);
-* ``torque_*_millard_passive``: its passive-fibre part (what the muscles give at a = 0);
+* ``torque_*_millard_passive``: its passive-fibre part at the active equilibrium (the fibre
+  length the active, compliant muscle settles at, not the relaxed muscle's: at a = 0 the
+  fibres sit elsewhere, :func:`relaxed_passive_torque`);
 * ``torque_*_millard_rigid``: the same muscles with rigid tendons.
 
 :attr:`Comparison.force_velocity_*` adds an estimate of what a force-velocity relation would
@@ -38,7 +40,7 @@ from ..data.kinematics import (
     flexion_angle_from_cue,
 )
 from ..errors import DataError, WorkshopError
-from ..model.chain import simulate
+from ..model.chain import dataset_geometry, simulate
 
 #: Every how many samples the model is posed by default (206 poses on the workshop's data).
 DEFAULT_EVERY = 40
@@ -257,6 +259,21 @@ def command_compare_opensim(args):
 
 # ---------------------------------------------------------------------------------------------
 # For notebook 08
+
+
+def relaxed_passive_torque(dataset, comparison, model_path):
+    """The Millard muscles' passive torque about flexion (N·m, (K,)) at the comparison's
+    poses with every activation 0: the relaxed wrist's, to set beside the passive part at the
+    active equilibrium and beside measured passive moments."""
+    from ..osim.muscles import millard_forces
+
+    flexion, deviation, _ = comparison_angles(dataset, comparison.angle)
+    samples = comparison.samples
+    relaxed = millard_forces(model_path, dataset.muscles, flexion[samples], deviation[samples],
+                             np.zeros((samples.size, len(dataset.muscles))),
+                             dataset.time[samples])
+    # The moment arms the comparison uses: the dataset's, after the 1e-15 m floor.
+    return (dataset_geometry(dataset)["L_flex"][samples] * relaxed.passive).sum(axis=1)
 
 
 def costs_in_words(comparison):

@@ -240,7 +240,7 @@ def activations(results):
                   label=f"{group} EMG e")
         axis.plot(results.time, results.activation[:, column], color=colour, lw=2,
                   label=f"{group} activation a")
-    axis.set_ylabel("e, a (fraction of MVC)")
+    axis.set_ylabel("e (fraction of MVC), a (–)")
     axis.set_title("Activation follows the EMG with a lag: fast to rise (τ_act), slow to "
                    "fall (τ_deact)")
     axis.legend(fontsize=8, ncol=2)
@@ -389,7 +389,7 @@ def chain(results, muscle=FORCE_MUSCLE):
     group_column = FLEXOR_GROUP if group == "flexor" else EXTENSOR_GROUP
     rows = (
         (results.emg[:, group_column], f"e ({group} EMG)", "EMG envelope (fraction of MVC)"),
-        (results.muscle_activation[:, column], "a", "activation (fraction of MVC)"),
+        (results.muscle_activation[:, column], "a", "activation a (–)"),
         (results.l_norm[:, column], "l̄", "normalised fibre length"),
         (results.force_length[:, column], "F_FL", "force-length factor"),
         (results.muscle_force[:, column], "F^M (N)", "muscle force F0M·a·F_FL"),

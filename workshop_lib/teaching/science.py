@@ -188,9 +188,12 @@ def print_conventions(results_by_convention, datasets_by_convention):
 
     for convention, results in results_by_convention.items():
         agreement = convention_check(datasets_by_convention[convention])
-        emg = ("the EMG cannot tell (theta constant)" if agreement is None else
-               f"corr(theta, e_flex - e_ext) = {agreement.correlation:+.2f}: "
-               f"{'agrees' if agreement.agrees else 'disagrees' if agreement.disagrees else 'undecided'}")
+        if agreement is None:
+            emg = "the EMG cannot tell (theta constant)"
+        else:
+            verdict = ("agrees" if agreement.agrees else
+                       "disagrees" if agreement.disagrees else "undecided")
+            emg = f"corr(theta, e_flex - e_ext) = {agreement.correlation:+.2f}: {verdict}"
         peak = int(np.argmax(results.torque_flexion))
         print(f"{convention}: {DESCRIPTIONS[convention]}; {emg}; largest flexion torque "
               f"{results.torque_flexion[peak]:.1f} N·m at theta = "
@@ -206,3 +209,19 @@ def print_recordings_agreement(datasets_by_name):
         if agreement is not None:
             print(f"{name}: {dataset.angle_convention} convention, corr(theta, e_flex - e_ext) "
                   f"= {agreement.correlation:+.2f}")
+
+
+def print_sign_lesson(results_by_convention):
+    """What the angle's sign changes, one line per convention (same EMG, same model): where
+    the largest flexion torque falls and how stretched the flexors are there, and the share
+    of samples with a negative analytic flexion stiffness (every 40th sample)."""
+    points = slice(None, None, EVERY)
+    for convention, results in results_by_convention.items():
+        peak = int(np.argmax(results.torque_flexion))
+        stretch = ", ".join(f"{name} {results.l_norm[peak, results.muscle(name)]:.2f}"
+                            for name in ("FCR", "PL"))
+        K = results.stiffness_flexion_analytic[points]
+        print(f"{convention}: largest flexion torque {results.torque_flexion[peak]:.1f} N·m "
+              f"at theta = {results.wrist_angle[peak]:+.2f} rad (l_norm {stretch}); "
+              f"analytic K < 0 at {100 * np.mean(K < 0):.0f} % of samples, median "
+              f"{np.median(K):+.2f} N·m/rad")

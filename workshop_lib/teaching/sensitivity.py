@@ -8,11 +8,16 @@ the pointwise RMS change of the whole flexion torque, in N·m, against the hando
   with activation (0.15): the transformations of :mod:`.explorers`
   (:func:`~.explorers.scaled_time_step_increment`, :func:`~.explorers.shifted_force_length`),
   exact for the handout's equations, applied to **the model's own exercise functions**;
-* an electromechanical delay d (0-100 ms): the EMG envelopes shifted d later (the first
-  value held), u(t) = e(t − d);
+* an electromechanical delay d (0-100 ms, this study's range: a few times the "tens of ms"
+  that EMG-driven models use, Lloyd & Besier 2003): the EMG envelopes shifted d later (the
+  first value held), u(t) = e(t − d);
 * the EMG-to-excitation shape factor A of Lloyd & Besier (2003), from 0 (linear, the
   workshop's) to −3: u = (e^{A·e} − 1)/(e^{A} − 1), computed by the student's optional
   exercise ``excitation_from_emg``; while it is not implemented this row is skipped, saying so.
+  Lloyd & Besier apply A after their activation dynamics (to the neural activation their
+  recursive filter makes of the EMG); here it shapes the excitation before the handout's
+  activation dynamics, so that section 1.2's exercise stays the handout's. The orders differ:
+  that activation dynamics is non-linear (τ depends on a).
 
 Everything runs through the chain, :func:`workshop_lib.model.simulate` (``emg=`` for the
 delayed or curved excitation). :class:`DelayShapeExplorer` puts the delay and A on sliders.
@@ -54,8 +59,8 @@ class Parameter:
 
 
 #: The study's parameters: handout value and the range each is varied over (stated ranges:
-#: τ's halved and doubled, the width ±0.1, the shift 0 to twice its value, a delay up to the
-#: 100 ms end of the values reported for forearm muscles, A over Lloyd & Besier's −3 to 0).
+#: τ's halved and doubled, the width ±0.1, the shift 0 to twice its value, a delay of 0 to
+#: 100 ms (this study's choice, not a measured range), A over Lloyd & Besier's −3 to 0).
 PARAMETERS = (
     Parameter("tau_act", "τ_act", "s", TAU_ACTIVATION_S, 0.005, 0.020),
     Parameter("tau_deact", "τ_deact", "s", TAU_DEACTIVATION_S, 0.020, 0.080),
@@ -234,7 +239,7 @@ class DelayShapeExplorer(_Explorer):
             line, = top.plot(time, self.runs.emg[:, column], color=colour, lw=1.6,
                              label=f"{group} excitation u")
             self.excitation_lines.append(line)
-        top.set_ylabel("e, u (fraction of MVC)")
+        top.set_ylabel("e (fraction of MVC), u (–)")
         top.set_title("Excitation: a delay shifts it later, A < 0 lifts its small values")
         top.legend(fontsize=7, ncol=2, loc="upper right")
         self._torque_panel(bottom, reference, "handout (no delay, A = 0)",
