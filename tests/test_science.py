@@ -1,7 +1,8 @@
 """The science of the workbook, checked against the data and the OpenSim model (issue 13).
 
 Signs: the model's + deviation is ulnar deviation (adduction), and every label says so.
-The wrist angle is the cue, and it runs opposite to the EMG. The analytic stiffness with
+The wrist angle is the cue; posed by the recording's convention (the default) it agrees with
+the EMG, posed by the workshop's flip it runs opposite to it (issue 22). The analytic stiffness with
 OpenSim's exact dL/dθ matches the model's own -dT/dθ (OpenSim posed at θ ± h, fixed
 activation) within 2 % of max |K| about flexion and deviation; with the fit it does not.
 
@@ -17,9 +18,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from workshop_lib.data import places
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
-SHARED = REPO_ROOT.parent / "shared"
-MODEL = SHARED / "MSK_modelling" / "Wrist_Model.osim"
+# Where a user puts them (workshop_lib.data.places): $WORKSHOP_OSIM_MODEL, $WORKSHOP_RECORDINGS.
+_MODEL, MODEL_REASON = places.opensim_model_file()
+MODEL = _MODEL or Path("/nonexistent/Wrist_Model.osim")
+_RECORDINGS, RECORDINGS_REASON = places.recordings_dir()
+RECORDINGS = _RECORDINGS or Path("/nonexistent/Day2_recordings")
 #: Every 40th sample, as in the review (206 poses of the workshop's 8240 samples).
 EVERY = 40
 #: Half-step of the reference central difference (rad); 1e-3 gives the same there.
@@ -32,7 +38,7 @@ needs_opensim = pytest.mark.skipif(
     reason="opensim is not installed (pip install -r requirements-msk.txt): the stiffness is "
            "compared with OpenSim's own -dT/dtheta")
 needs_model = pytest.mark.skipif(
-    not MODEL.is_file(), reason=f"the OpenSim wrist model is not at {MODEL}")
+    not MODEL.is_file(), reason=f"the OpenSim wrist model: {MODEL_REASON}")
 
 
 # --- signs ------------------------------------------------------------------------------------
@@ -99,23 +105,30 @@ def test_deviation_peak_is_not_called_well_inside_the_range():
         0.974, abs=0.002)
 
 
-# --- the angle is the cue, and it runs opposite to the EMG ------------------------------------
+# --- the angle is the cue; the workshop's flip runs opposite to the EMG ------------------------
 
-def test_cue_runs_opposite_to_the_emg_groups(real_results):
-    from workshop_lib.model.cue_check import cue_emg_agreement
+def test_the_workshops_flip_disagrees_with_the_emg_in_one_line(real_dataset, real_results):
+    from workshop_lib.model.cue_check import convention_check
 
-    agreement = cue_emg_agreement(real_results.wrist_angle, real_results.emg)
+    assert real_dataset.angle_convention == "workshop"      # no provenance file
+    agreement = convention_check(real_dataset)
     assert agreement.correlation == pytest.approx(-0.90, abs=0.005)
     assert agreement.extensor_over_flexor_when_flexed == pytest.approx(2.55, abs=0.05)
     assert agreement.flexor_over_extensor_when_extended == pytest.approx(7.1, abs=0.1)
-    assert agreement.disagrees
-    assert "opposite" in agreement.warning()
+    assert agreement.disagrees and not agreement.agrees
+    line = agreement.line()
+    assert "\n" not in line and line.startswith("the workshop convention disagrees with the EMG")
+    assert "corr(theta, e_flex - e_ext) = -0.90" in line
 
 
-def test_peak_flexion_torque_happens_in_full_extension(real_results):
+def test_peak_flexion_torque_of_the_workshops_flip_is_in_full_extension(real_results):
     peak = int(np.argmax(real_results.torque_flexion))
     assert real_results.torque_flexion[peak] == pytest.approx(12.9, abs=0.05)
     assert real_results.wrist_angle[peak] == pytest.approx(-1.2, abs=0.01)
+    # ...where the flexors are stretched, not short (notebook 00 said "short").
+    for name, stretched in (("FCR", 1.06), ("PL", 1.16)):
+        assert real_results.l_norm[peak, real_results.muscle(name)] == pytest.approx(
+            stretched, abs=0.01)
 
 
 def test_run_says_how_far_the_fit_is_without_osim(real_data_dir, tmp_path):
@@ -209,9 +222,8 @@ def test_fit_stiffness_is_as_far_off_as_the_notes_say(real_results, opensim_refe
 @pytest.mark.slow
 @needs_opensim
 @needs_model
-@pytest.mark.parametrize("angle", ["mirrored", "neutral"])
-def test_msk_angle_conventions_and_the_cue_warning(real_data_dir, real_results, tmp_path,
-                                                   angle):
+@pytest.mark.parametrize("angle", ["recording", "neutral"])
+def test_msk_angle_conventions_and_the_emg_check(real_data_dir, real_results, tmp_path, angle):
     from workshop_lib import load_dataset
     from workshop_lib.model.chain import dataset_geometry
 
@@ -222,12 +234,16 @@ def test_msk_angle_conventions_and_the_cue_warning(real_data_dir, real_results, 
          "--angle", angle, "--no-progress"], capture_output=True, text=True, timeout=900)
     assert completed.returncode == 0, completed.stderr
     assert f"({angle} convention: from the cue, not measured)" in completed.stdout
-    # The workshop's own recording: the cue runs opposite to the EMG, whatever --angle.
-    assert "warning:   the cue runs opposite to the EMG" in completed.stderr
+    if angle == "recording":
+        assert "emg check: the recording convention agrees with the EMG (corr(theta, " \
+               "e_flex - e_ext) = +0.90" in completed.stdout
+    else:
+        assert "emg check: none" in completed.stdout
+    assert "warning:" not in completed.stderr
     built = load_dataset(out)
     assert built.angle_convention == angle
     theta = dataset_geometry(built)["wrist_angle"]
-    expected = -real_results.wrist_angle if angle == "mirrored" else 0 * real_results.wrist_angle
+    expected = -real_results.wrist_angle if angle == "recording" else 0 * real_results.wrist_angle
     np.testing.assert_array_equal(theta, expected)
     if angle == "neutral":           # one pose: the geometry is the same at every sample
         assert np.ptp(built.lMT, axis=0).max() == 0
@@ -241,3 +257,202 @@ def real_data_lmt(real_data_dir, samples, column):
     from workshop_lib import load_dataset
 
     return load_dataset(real_data_dir).lMT[samples, column].mean()
+
+
+# --- one convention, the recording's (issue 22) ---------------------------------------------
+
+def test_the_recordings_convention_is_the_default_and_flips_both_coordinates():
+    from workshop_lib.data import kinematics
+    from workshop_lib.osim import msk
+
+    assert kinematics.DEFAULT_CONVENTION == "recording"
+    cue = np.array([0.0, 0.5, 1.0])
+    np.testing.assert_array_equal(kinematics.apply_convention(cue, "recording"), -cue)
+    np.testing.assert_array_equal(kinematics.apply_convention(cue, "workshop"), cue)
+    # An older msk's provenance names, read as what they did.
+    assert kinematics.convention_name("cue") == "workshop"
+    assert kinematics.convention_name("mirrored") == "recording"
+    for function in (msk.wrist_angles, msk.build_input_data):
+        import inspect
+
+        assert inspect.signature(function).parameters["angle"].default == "recording"
+
+
+@pytest.mark.skipif(not list(RECORDINGS.glob("*/RadUl_*.mat")),
+                    reason=f"no RadUl recording: {RECORDINGS_REASON}")
+def test_the_deviation_sign_is_the_recordings_and_the_emg_agrees(dataset):
+    """+ Labels column 1 is radial: corr(cue, e_ext - e_flex) > 0 in every RadUl recording
+    (own-peak envelopes, as msk normalises), and the model's extensors pull radially."""
+    from workshop_lib.data import kinematics
+    from workshop_lib.data.formats import EXTENSOR_MUSCLES, FLEXOR_MUSCLES
+    from workshop_lib.data.reading import read_emg_recording
+    from workshop_lib.model.emg import group_envelopes
+
+    for path in sorted(RECORDINGS.glob("*/RadUl_*.mat")):
+        emg_raw, labels = read_emg_recording(path, "EMGraw")
+        envelopes = group_envelopes(emg_raw, 1000.0)
+        envelopes = envelopes / envelopes.max(axis=0)
+        cue = kinematics.resample_cue(labels[:, 0], emg_raw.shape[0])
+        assert np.corrcoef(cue, envelopes[:, 1] - envelopes[:, 0])[0, 1] > 0.05, path
+        angle = kinematics.apply_convention(
+            kinematics.deviation_angle_from_cue(labels, emg_raw.shape[0]), "recording")
+        assert np.all(np.sign(angle[np.abs(cue) > 1]) == -np.sign(cue[np.abs(cue) > 1]))
+    pull = {group: sum(dataset.F0M[dataset.muscle_index(m)]
+                       * dataset.L_dev[0, dataset.muscle_index(m)] for m in muscles)
+            for group, muscles in (("flexor", FLEXOR_MUSCLES), ("extensor", EXTENSOR_MUSCLES))}
+    assert pull["extensor"] < 0 < pull["flexor"]       # - is radial
+
+
+def _workshop_copy(real_data_dir, folder):
+    import shutil
+
+    from workshop_lib.data.formats import REQUIRED_FILES
+
+    folder.mkdir(parents=True)
+    for name in REQUIRED_FILES:
+        shutil.copy(real_data_dir / name, folder / name)
+    return folder
+
+
+def test_setup_takes_the_posed_subject_only_when_it_was_built_from_this_recording(
+        real_data_dir, tmp_path, monkeypatch):
+    """The choice, on real folders: a recording_pose/ inside the workshop's folder whose
+    provenance names the recording's convention and this Raw_EMG.mat's digest is taken; one
+    of another recording or convention is not, and the line says why."""
+    import json
+
+    from workshop_lib.data.reading import load_posed_dataset, recording_sha256
+
+    monkeypatch.delenv("WORKSHOP_POSED_DATA", raising=False)
+    workshop = _workshop_copy(real_data_dir, tmp_path / "Input_data")
+    dataset, line = load_posed_dataset(workshop)
+    assert dataset.source == str(workshop) and "workshop's flip" in line
+    assert "not built" in line
+    posed = _workshop_copy(real_data_dir, workshop / "recording_pose")
+    record = {"angle_convention": "recording",
+              "recording_sha256": recording_sha256(workshop / "Raw_EMG.mat")}
+    (posed / "msk_provenance.json").write_text(json.dumps(record))
+    dataset, line = load_posed_dataset(workshop)
+    assert dataset.source == str(posed) and dataset.angle_convention == "recording"
+    assert line.startswith("the workshop subject posed by the recording's convention")
+    for wrong in ({**record, "recording_sha256": "0" * 64},
+                  {**record, "angle_convention": "workshop"}):
+        (posed / "msk_provenance.json").write_text(json.dumps(wrong))
+        assert load_posed_dataset(workshop)[0].source == str(workshop)
+    monkeypatch.setenv("WORKSHOP_POSED_DATA", str(tmp_path / "elsewhere"))
+    assert "(" + str(tmp_path / "elsewhere") in load_posed_dataset(workshop)[1]
+
+
+# --- every sentence true (issue 22) ----------------------------------------------------------
+
+def _text(relative):
+    import nbformat
+
+    path = REPO_ROOT / relative
+    if path.suffix == ".ipynb":
+        return "\n".join(cell.source for cell in nbformat.read(path, as_version=4).cells)
+    return path.read_text(encoding="utf-8")
+
+
+@pytest.mark.parametrize("relative, wrong", [
+    ("notebooks/00_introduction.ipynb", "full extension,\nwhere the flexors are short"),
+    ("notebooks/00_introduction.ipynb", "low activations overestimated"),
+    ("notebooks/05_joint_torque.ipynb", "FPL negative on 16 %"),
+    ("README.md", "FPL negative on 16 %"),
+    ("workshop_lib/exercises.py", "a few motor units firing fast"),
+    ("notebooks/03_force_length.ipynb", "a known effect of calcium sensitivity"),
+    ("notebooks/08_how_good_is_the_model.ipynb", "upper bound"),
+    ("notebooks/08_how_good_is_the_model.ipynb", "shifts the torque later without changing"),
+    ("workshop_lib/teaching/opensim_comparison.py", "what the muscles give at a = 0"),
+    ("workshop_lib/teaching/sensitivity.py", "values reported for forearm muscles"),
+    ("workshop_lib/teaching/plots.py", "descending limb"),
+    ("README.md", "Negative stiffness\n  comes from the geometric term"),
+    ("notebooks/06_stiffness.ipynb", "**Negative stiffness comes from the geometric term**"),
+])
+def test_the_sentences_the_review_found_untrue_are_gone(relative, wrong):
+    assert wrong not in _text(relative)
+
+
+def test_activation_is_never_labelled_a_fraction_of_mvc():
+    """Only the EMG is normalised by the MVC; a (and u) are dimensionless model states."""
+    wrong = re.compile(r"\b(a|u|activation a?)\s*\(fraction of MVC\)|e, [au] \(fraction of MVC")
+    found = [f"{path.relative_to(REPO_ROOT)}: {match.group(0)!r}"
+             for path in sorted((REPO_ROOT / "workshop_lib").rglob("*.py"))
+             for match in wrong.finditer(path.read_text(encoding="utf-8"))]
+    assert not found, found
+
+
+def test_cuis_gamma_and_where_lloyd_and_besier_apply_a_are_said():
+    assert "23.4" in _text("README.md")
+    lesson = _text("notebooks/08_how_good_is_the_model.ipynb")
+    assert "*after* their activation dynamics" in lesson and "*before* the handout's" in lesson
+    assert "after their activation dynamics" in _text("notebooks/00_introduction.ipynb")
+
+
+def test_a_below_zero_lifts_low_activations(solution_functions):
+    """Notebook 00's row on A: the linear map underestimates low activations, A < 0 lifts
+    them (Lloyd & Besier 2003's curve is above the line)."""
+    e = np.linspace(0.05, 0.95, 10)
+    for A in (-1.0, -3.0):
+        assert np.all(solution_functions.excitation_from_emg(e, A) > e)
+
+
+def test_curving_before_and_after_the_activation_dynamics_differ(real_dataset,
+                                                                  solution_functions):
+    """Why the order of A and the activation dynamics must be said: they do not commute."""
+    from workshop_lib import simulate
+    from workshop_lib.model.chain import dataset_geometry
+
+    emg = dataset_geometry(real_dataset)["emg"]
+    curve = lambda x: solution_functions.excitation_from_emg(x, -3.0)  # noqa: E731
+    before = simulate(real_dataset, solution_functions, "activation",
+                      emg=curve(emg)).activation
+    after = curve(simulate(real_dataset, solution_functions, "activation").activation)
+    assert np.max(np.abs(before - after)) > 0.01
+
+
+def test_fpl_flexes_throughout_by_its_length(real_dataset, real_results):
+    """FPL's OpenSim moment arm < 0 on 16 % of samples is its path's artefact: -dlMT/dθ > 0."""
+    theta = real_results.wrist_angle
+    keep = [int(i) for i in np.argsort(theta, kind="stable")[:1]]
+    for i in np.argsort(theta, kind="stable")[1:]:        # distinct angles >= 2 mrad apart
+        if theta[i] - theta[keep[-1]] >= 2e-3:
+            keep.append(int(i))
+    fpl = real_dataset.muscle_index("FPL")
+    derivative = -np.gradient(real_dataset.lMT[keep, fpl], theta[keep])
+    assert derivative.min() > 0.010                    # m: +10.8 mm at least
+    assert np.mean(real_results.L_flex[:, fpl] < 0) == pytest.approx(0.16, abs=0.01)
+
+
+def test_a_delay_keeps_the_torques_size_only_where_the_angle_is_on_a_plateau(
+        real_dataset, solution_functions, real_results):
+    from workshop_lib import simulate
+    from workshop_lib.model.chain import dataset_geometry
+    from workshop_lib.teaching.sensitivity import delayed
+
+    delay = 0.1
+    steps = int(round(delay * real_dataset.sampling_rate_hz))
+    emg = delayed(dataset_geometry(real_dataset)["emg"], delay, real_dataset.time)
+    late = simulate(real_dataset, solution_functions, "torque", emg=emg).torque_flexion
+    shifted = np.r_[np.full(steps, np.nan), real_results.torque_flexion[:-steps]]
+    theta = real_results.wrist_angle
+    moved = np.r_[np.full(steps, np.nan), np.abs(theta[steps:] - theta[:-steps])]
+    plateau, moving = moved < 1e-3, moved > 0.05          # rad moved within the delay
+    gap = np.abs(late - shifted)                          # N·m
+    assert np.median(gap[plateau]) < 1e-3
+    assert np.median(gap[moving]) > 0.03 and gap[moving].max() > 0.2
+
+
+@pytest.mark.slow
+@needs_opensim
+@needs_model
+def test_the_passive_part_is_the_active_equilibriums_not_the_relaxed_wrists(real_dataset,
+                                                                             solution_functions):
+    from workshop_lib.teaching import opensim_comparison as compare
+
+    comparison = compare.compare_opensim(real_dataset, solution_functions, MODEL, every=40)
+    relaxed = compare.relaxed_passive_torque(real_dataset, comparison, MODEL)
+    at_active = comparison.columns["torque_flexion_millard_passive"]
+    assert np.abs(relaxed).max() - np.abs(at_active).max() > 0.1         # N·m: 2.00 vs 1.79
+    # ~2 N·m at ±1.2 rad (69°), inside the central 150° of Delp et al. 1996's near-zero moments.
+    assert np.abs(relaxed).max() > 1.5
