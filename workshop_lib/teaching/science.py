@@ -123,20 +123,26 @@ def print_capacity(dataset, functions):
         print(f"{label} group at a = 1, theta = 0: {T[columns].sum():+.1f} N·m")
 
 
-def stiffness_terms(dataset, results, functions, dL_dtheta, L=None):
-    """Per sample: the active term Σ L²k and the geometric term −Σ F·dL/dθ (N·m/rad), and
-    the short-range stiffness in series with the tendon plus the geometric term."""
+def stiffness_terms(dataset, results, functions, dL_dtheta, L=None, dlMT_dtheta=None):
+    """Per sample: the active term and the geometric term −Σ F·dL/dθ (N·m/rad), and the
+    short-range stiffness in series with the tendon plus the geometric term.
+
+    The active term is Σ (−dl^MT/dθ)·L·k, the chain-rule form ``run --osim`` uses, when
+    ``dlMT_dtheta`` (m/rad, the driven muscles' columns) is given, else Σ L²·k (equal where
+    L = −dl^MT/dθ, which FPL's OpenSim moment arm is not).
+    """
     driven = dataset_geometry(dataset)["driven"]
     L = results.L_flex if L is None else L
     L, F = L[:, driven], results.muscle_force[:, driven]
+    lever = L if dlMT_dtheta is None else -np.asarray(dlMT_dtheta)
     k = driven_muscle_stiffness(dataset, functions, results)
-    active = stiff.joint_stiffness(L, k)
+    active = np.sum(lever * L * k, axis=1)
     geometric = -np.sum(F * dL_dtheta, axis=1)
     k_short = stiff.short_range_muscle_stiffness(F, dataset.l0M[driven])
     k_tendon = stiff.tendon_stiffness(F, dataset.F0M[driven], dataset.lsT[driven])
     with np.errstate(invalid="ignore", divide="ignore"):
         k_series = np.where(k_short > 0, k_short * k_tendon / (k_short + k_tendon), 0.0)
-    series = np.sum(L ** 2 * k_series, axis=1) + geometric
+    series = np.sum(lever * L * k_series, axis=1) + geometric
     return active, geometric, series
 
 
