@@ -49,7 +49,7 @@ def real_data_for_kernels():
     the workshop subject posed by the recording's convention, found beside the real files
     (workshop_lib.data.reading.posed_dataset_dir)."""
     from workshop_lib.data import PROJECT_DATA_DIR, REQUIRED_FILES
-    from workshop_lib.data.reading import posed_dataset_dir
+    from workshop_lib.data.posing import posed_dataset_dir
 
     folder = Path(os.environ.get("WORKSHOP_DATA") or PROJECT_DATA_DIR)
     if not all((folder / name).is_file() for name in REQUIRED_FILES):

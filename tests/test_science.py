@@ -301,7 +301,7 @@ def test_setup_takes_the_posed_subject_only_when_it_was_built_from_this_recordin
     of another recording or convention is not, and the line says why."""
     import json
 
-    from workshop_lib.data.reading import load_posed_dataset, recording_sha256
+    from workshop_lib.data.posing import load_posed_dataset, recording_sha256
 
     monkeypatch.delenv("WORKSHOP_POSED_DATA", raising=False)
     workshop = _workshop_copy(real_data_dir, tmp_path / "Input_data")

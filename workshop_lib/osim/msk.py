@@ -42,7 +42,8 @@ import numpy as np
 from ..data import kinematics
 from ..data.caches import write_atomically
 from ..data.formats import PROVENANCE_FILE
-from ..data.reading import read_emg_recording, recording_sha256
+from ..data.posing import recording_sha256
+from ..data.reading import read_emg_recording
 from ..data.writing import write_input_data
 from ..errors import DataError, WorkshopError
 from .geometry import (

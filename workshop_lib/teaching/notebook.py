@@ -32,7 +32,8 @@ import traceback
 import numpy as np
 
 from ..data.places import EXERCISES_ENV_VAR, project_dir
-from ..data.reading import Dataset, load_posed_dataset
+from ..data.posing import load_posed_dataset
+from ..data.reading import Dataset
 from ..errors import WorkshopError
 from ..model.chain import Results, simulate
 from ..model.functions import (

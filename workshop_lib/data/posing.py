@@ -1,0 +1,109 @@
+"""Which dataset the notebooks use: the workshop subject posed by the recording's convention
+when ``msk`` has built it beside the workshop's files, else the folder as found (issue 22).
+
+The workshop's own files (``lMT.mat``, ``L_flex.mat``, ``L_dev.mat``) were posed by its flip
+(flexion = +cue, :mod:`.kinematics`). ``Raw_EMG.mat`` is the subject's Day-2 recording, so
+``msk`` rebuilds the subject posed as the recording says (README, "The workshop's subject,
+posed right"); this module finds that folder, checks it was built from this very recording,
+and says in one phrase which dataset is used and why.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from .dataset import Dataset
+from .formats import PROVENANCE_FILE
+from .reading import load_dataset
+
+
+def convention_note(dataset: Dataset) -> str:
+    """The one line that says which angle convention posed ``dataset``'s geometry."""
+    from .kinematics import describe
+
+    return describe(dataset.angle_convention)
+
+
+# ---------------------------------------------------------------------------------------------
+# The workshop subject's dataset posed by the recording's convention (issue 22)
+
+#: Names the folder of the workshop subject's dataset posed by the recording's convention
+#: when it cannot live inside the workshop's folder (a read-only one).
+POSED_DATA_ENV_VAR = "WORKSHOP_POSED_DATA"
+#: Its folder inside the workshop's folder, where ``msk`` puts it by the README's command.
+POSED_SUBDIR = "recording_pose"
+
+
+def recording_sha256(path) -> str:
+    """Digest of a recording's bytes: which recording a posed dataset was built from."""
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def posed_dataset_dir(folder) -> tuple[Path | None, str]:
+    """The dataset ``msk`` built with the recording's convention from ``folder``'s own
+    Raw_EMG.mat, and one line saying where it was found or why none is used.
+
+    Looked for at $WORKSHOP_POSED_DATA, then ``folder/recording_pose/``; a candidate counts
+    only when its provenance file records the recording's convention and the digest of this
+    very Raw_EMG.mat (a posed dataset of another recording is never taken for this one).
+    """
+    import json
+
+    from .kinematics import RECORDING, convention_name
+
+    folder = Path(folder)
+    candidates = [Path(os.environ[POSED_DATA_ENV_VAR])] if os.environ.get(
+        POSED_DATA_ENV_VAR) else []
+    candidates.append(folder / POSED_SUBDIR)
+    try:
+        digest = recording_sha256(folder / "Raw_EMG.mat")
+    except OSError:
+        return None, f"{folder / 'Raw_EMG.mat'}: unreadable, so no posed dataset is matched"
+    reasons = []
+    for candidate in candidates:
+        provenance = candidate / PROVENANCE_FILE
+        try:
+            record = json.loads(provenance.read_text())
+            convention = convention_name(record.get("angle_convention", ""))
+        except (OSError, ValueError, AttributeError):
+            reasons.append(f"{candidate}: no readable {PROVENANCE_FILE}")
+            continue
+        if convention != RECORDING:
+            reasons.append(f"{candidate}: posed by the {convention} convention")
+        elif record.get("recording_sha256") != digest:
+            reasons.append(f"{candidate}: built from another recording than "
+                           f"{folder / 'Raw_EMG.mat'}")
+        else:
+            return candidate, f"built by msk from {folder / 'Raw_EMG.mat'}"
+    return None, "; ".join(reasons)
+
+
+def load_posed_dataset(path: str | os.PathLike | None = None, *,
+                       cache: bool | None = None) -> tuple[Dataset, str]:
+    """The dataset the notebooks use, and one phrase saying which it is.
+
+    :func:`load_dataset` of ``path``; when that is the workshop's own files (no provenance
+    file: the workshop's flip) and the same subject's dataset posed by the recording's
+    convention has been built (:func:`posed_dataset_dir`), that one instead. Any other
+    folder (a team's ``msk`` output, the demo subject) is used as it is.
+    """
+    from .kinematics import WORKSHOP
+
+    dataset = load_dataset(path, cache=cache)
+    folder = Path(dataset.source)
+    if dataset.angle_convention != WORKSHOP or (folder / PROVENANCE_FILE).exists() \
+            or dataset.notes:
+        return dataset, convention_note(dataset)
+    posed, reason = posed_dataset_dir(folder)
+    if posed is None:
+        # A posed folder that the user named but that does not fit is worth its reason.
+        named = os.environ.get(POSED_DATA_ENV_VAR)
+        why = f" ({reason.split('; ')[0]})" if named else ""
+        return dataset, (f"{convention_note(dataset)}; the subject posed as recorded is not "
+                         f"built{why}: README, 'The workshop's subject, posed right'")
+    posed_dataset = load_dataset(posed, cache=cache)
+    return posed_dataset, (f"the workshop subject {convention_note(posed_dataset)}, "
+                           f"{reason}")
