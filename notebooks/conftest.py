@@ -26,6 +26,7 @@ import pytest
 NOTEBOOK_DIR = Path(__file__).resolve().parent
 SANITIZE_FILE = NOTEBOOK_DIR / "nbval_sanitize.cfg"
 DEMO_SANITIZE_FILE = NOTEBOOK_DIR / "nbval_sanitize_demo_data.cfg"
+WORKSHOP_POSE_SANITIZE_FILE = NOTEBOOK_DIR / "nbval_sanitize_workshop_pose.cfg"
 #: Environment of every notebook kernel that nbval starts.
 KERNEL_ENVIRONMENT = {
     "WORKSHOP_MODEL": "solution",
@@ -74,10 +75,14 @@ def pytest_configure(config):
     if real:
         config.option.nbval_sanitize_with = str(SANITIZE_FILE)
         return
-    # nbval reads a single sanitizer file: join the two into a temporary one.
+    # nbval reads a single sanitizer file: join them into a temporary one (on the workshop's
+    # own files, also the EMG check's verdict, the other one for the workshop's flip).
+    # (The demo file's keys continue the section before it: it goes right after the first.)
+    parts = [SANITIZE_FILE, DEMO_SANITIZE_FILE] + (
+        [WORKSHOP_POSE_SANITIZE_FILE] if _masking_message() == POSED_MISSING_MESSAGE else [])
     handle, combined = tempfile.mkstemp(prefix="nbval_sanitize_", suffix=".cfg")
     with os.fdopen(handle, "w") as out:
-        out.write(SANITIZE_FILE.read_text() + "\n" + DEMO_SANITIZE_FILE.read_text())
+        out.write("\n".join(part.read_text() for part in parts))
     config.option.nbval_sanitize_with = combined
     config.add_cleanup(lambda: os.unlink(combined))
 
