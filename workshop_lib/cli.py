@@ -235,6 +235,7 @@ def _exact_slopes(dataset, model_path):
 
 def command_run(args):
     from .data import load_dataset, resolve_data_dir
+    from .data.posing import convention_note
     from .model import get_model_functions, simulate
 
     out = _output_path(args.out)
@@ -259,6 +260,7 @@ def command_run(args):
     flex, dev = results.torque_flexion, results.torque_deviation
     print(f"data:    {dataset.source or resolve_data_dir(args.data)} "
           f"({dataset.n_samples} samples, {dataset.time[-1] - dataset.time[0]:.3f} s)")
+    print(f"angle:   {convention_note(dataset)}")
     for note in dataset.notes:
         print(f"note:    {note}")
     print(f"model:   {functions.origin}"

@@ -149,20 +149,21 @@ def _read_dataset(folder: Path) -> Dataset:
 
 
 def _angle_convention(folder):
-    """The ``msk --angle`` convention recorded beside the files ("cue" when none is)."""
+    """The ``msk --angle`` convention recorded beside the files; "workshop" when none is
+    (the workshop's own files were posed at flexion = +cue)."""
     import json
 
-    from .kinematics import ANGLE_CONVENTIONS
+    from .kinematics import WORKSHOP, convention_name
 
     path = folder / PROVENANCE_FILE
     try:
-        convention = json.loads(path.read_text()).get("angle_convention", "cue")
+        convention = json.loads(path.read_text()).get("angle_convention", WORKSHOP)
     except (OSError, ValueError, AttributeError):
-        return "cue"
-    if convention not in ANGLE_CONVENTIONS:
-        raise DataError(f"{path}: 'angle_convention' is {convention!r}, expected one of "
-                        f"{', '.join(ANGLE_CONVENTIONS)}")
-    return convention
+        return WORKSHOP
+    try:
+        return convention_name(convention)
+    except ValueError as error:
+        raise DataError(f"{path}: 'angle_convention' is {convention!r}: {error}") from None
 
 
 # ---------------------------------------------------------------------------------------------

@@ -10,7 +10,9 @@ in N·m with the workbook's signs (+ flexion; + ulnar deviation):
 * ``torque_*_simple``: the workbook's total, ``simulate``'s (``run``'s) at those samples;
 * ``torque_*_millard``: the Millard muscles as in the file (compliant tendon, passive force,
   pennation; static pose, so no force-velocity);
-* ``torque_*_millard_passive``: its passive-fibre part (what the muscles give at a = 0);
+* ``torque_*_millard_passive``: its passive-fibre part at the active equilibrium (the fibre
+  length the active, compliant muscle settles at, not the relaxed muscle's: at a = 0 the
+  fibres sit elsewhere, :func:`relaxed_passive_torque`);
 * ``torque_*_millard_rigid``: the same muscles with rigid tendons.
 
 :attr:`Comparison.force_velocity_*` adds an estimate of what a force-velocity relation would
@@ -31,13 +33,14 @@ import numpy as np
 
 from ..data.caches import write_atomically
 from ..data.kinematics import (
-    ANGLE_CONVENTIONS,
+    CONVENTIONS,
     apply_convention,
+    convention_name,
     deviation_angle_from_cue,
     flexion_angle_from_cue,
 )
 from ..errors import DataError, WorkshopError
-from ..model.chain import simulate
+from ..model.chain import dataset_geometry, simulate
 
 #: Every how many samples the model is posed by default (206 poses on the workshop's data).
 DEFAULT_EVERY = 40
@@ -68,13 +71,14 @@ class Comparison:
 def comparison_angles(dataset, angle=None):
     """Flexion and deviation (rad), each (N,), from the dataset's cue under ``angle``.
 
-    ``angle`` is one of :data:`ANGLE_CONVENTIONS`; None takes the dataset's own convention
-    (the one its lMT and moment arms were made with).
+    ``angle`` is one of :data:`~workshop_lib.data.kinematics.CONVENTIONS`; None takes the
+    dataset's own convention (the one its lMT and moment arms were made with).
     """
-    convention = angle or dataset.angle_convention
-    if convention not in ANGLE_CONVENTIONS:
-        raise WorkshopError(f"--angle must be one of {', '.join(ANGLE_CONVENTIONS)}, got "
-                            f"{convention!r}")
+    try:
+        convention = convention_name(angle or dataset.angle_convention)
+    except ValueError:
+        raise WorkshopError(f"--angle must be one of {', '.join(CONVENTIONS)}, got "
+                            f"{angle or dataset.angle_convention!r}") from None
     n = dataset.n_samples
     flexion = flexion_angle_from_cue(dataset.labels, n)
     deviation = None if flexion is not None else deviation_angle_from_cue(dataset.labels, n)
@@ -101,7 +105,7 @@ def compare_opensim(dataset, functions, model_path, every=DEFAULT_EVERY, angle=N
         The ``.osim`` wrist model (e.g. ../shared/MSK_modelling/Wrist_Model.osim).
     every : int
         Compare every ``every``-th sample (0, every, 2·every, ...).
-    angle : {'cue', 'mirrored', 'neutral'} or None
+    angle : {'recording', 'workshop', 'neutral'} or None
         How the cue becomes the angle; None: the dataset's own convention.
     progress : bool
         Show a progress bar.
@@ -211,7 +215,7 @@ def register(subparsers):
                              "torque: 'solution' (default), 'student' or a path to a .py file")
     parser.add_argument("--every", type=int, default=DEFAULT_EVERY, metavar="N",
                         help=f"compare every N-th sample (default {DEFAULT_EVERY})")
-    parser.add_argument("--angle", choices=ANGLE_CONVENTIONS,
+    parser.add_argument("--angle", choices=CONVENTIONS,
                         help="how the cue becomes the wrist angle (default: the dataset's "
                              "own, the one its lMT was made with)")
     parser.add_argument("--out", required=True, metavar="FILE.csv", help="output CSV file")
@@ -255,6 +259,21 @@ def command_compare_opensim(args):
 
 # ---------------------------------------------------------------------------------------------
 # For notebook 08
+
+
+def relaxed_passive_torque(dataset, comparison, model_path):
+    """The Millard muscles' passive torque about flexion (N·m, (K,)) at the comparison's
+    poses with every activation 0: the relaxed wrist's, to set beside the passive part at the
+    active equilibrium and beside measured passive moments."""
+    from ..osim.muscles import millard_forces
+
+    flexion, deviation, _ = comparison_angles(dataset, comparison.angle)
+    samples = comparison.samples
+    relaxed = millard_forces(model_path, dataset.muscles, flexion[samples], deviation[samples],
+                             np.zeros((samples.size, len(dataset.muscles))),
+                             dataset.time[samples])
+    # The moment arms the comparison uses: the dataset's, after the 1e-15 m floor.
+    return (dataset_geometry(dataset)["L_flex"][samples] * relaxed.passive).sum(axis=1)
 
 
 def costs_in_words(comparison):

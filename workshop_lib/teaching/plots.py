@@ -240,7 +240,7 @@ def activations(results):
                   label=f"{group} EMG e")
         axis.plot(results.time, results.activation[:, column], color=colour, lw=2,
                   label=f"{group} activation a")
-    axis.set_ylabel("e, a (fraction of MVC)")
+    axis.set_ylabel("e (fraction of MVC), a (–)")
     axis.set_title("Activation follows the EMG with a lag: fast to rise (τ_act), slow to "
                    "fall (τ_deact)")
     axis.legend(fontsize=8, ncol=2)
@@ -371,8 +371,8 @@ def stiffness(results, axis_name="flexion"):
     middle.plot(results.time, analytic, color="tab:purple")
     middle.axhline(0, color="k", lw=0.5)
     middle.set_ylabel("N·m/rad")
-    middle.set_title("(b) analytic, model's own ∂F/∂l at fixed a: can go negative on the "
-                     "descending limb of F_FL")
+    middle.set_title("(b) analytic Σ L²k − Σ F·dL/dθ at fixed a: below 0 only where the "
+                     "geometric term outweighs the active one")
     bottom.plot(results.time, short_range, color="tab:orange")
     bottom.set_ylabel("N·m/rad")
     bottom.set_title("(c) short-range stiffness 23·F/l0M: follows the force, always ≥ 0")
@@ -389,7 +389,7 @@ def chain(results, muscle=FORCE_MUSCLE):
     group_column = FLEXOR_GROUP if group == "flexor" else EXTENSOR_GROUP
     rows = (
         (results.emg[:, group_column], f"e ({group} EMG)", "EMG envelope (fraction of MVC)"),
-        (results.muscle_activation[:, column], "a", "activation (fraction of MVC)"),
+        (results.muscle_activation[:, column], "a", "activation a (–)"),
         (results.l_norm[:, column], "l̄", "normalised fibre length"),
         (results.force_length[:, column], "F_FL", "force-length factor"),
         (results.muscle_force[:, column], "F^M (N)", "muscle force F0M·a·F_FL"),
