@@ -59,7 +59,8 @@ def chromium_missing_reason():
     try:
         import playwright.sync_api  # noqa: F401
     except ImportError:
-        return "the playwright package is not installed (python -m pip install -r requirements.txt)"
+        return ("the playwright package is not installed "
+                "(python -m pip install -r requirements-dev.txt)")
     return None
 
 

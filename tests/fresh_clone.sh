@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
-# Proof from scratch: the README's two set-up commands work on a fresh clone with no data.
+# Proof from scratch: the README's set-up commands work on a fresh clone with no data.
 #
 # Clones this repository's committed HEAD into a new temporary folder (whose parent has no
 # shared/, so the tests cannot find ../shared/Input_data), makes a new virtual environment,
-# runs the two commands of the README's first ```bash block under "## Set up and test",
-# verbatim, without WORKSHOP_DATA, then runs
+# runs, verbatim and without WORKSHOP_DATA, the students' install (the first ```bash block
+# under "## Set up and test"), checks it brought JupyterLab and the workbook but no test tool,
+# then the tests' commands (the ```bash block under "### Tests"), then runs
 #     python -m workshop_lib run --model solution --out x.npz
 # and checks it ran on the synthetic demo subject and said so.
 #
@@ -35,15 +36,23 @@ step "cloning $REPO (HEAD $(git -C "$REPO" rev-parse --short HEAD)) into $CLONE"
 git clone --quiet "$REPO" "$CLONE"
 [ ! -e "$WORK/shared" ] || fail "$WORK/shared exists: the clone would find data beside it"
 
-# The README's set-up commands, verbatim: the first ```bash block after "## Set up and test".
-mapfile -t COMMANDS < <(awk '
-    /^## Set up and test/ { section = 1; next }
-    section && /^## /     { exit }
-    section && /^```bash/ { inside = 1; next }
-    inside && /^```/      { exit }
-    inside && NF          { print }
-' "$CLONE/README.md")
-[ "${#COMMANDS[@]}" -eq 2 ] || fail "expected 2 commands in README.md's first bash block under '## Set up and test', found ${#COMMANDS[@]}: ${COMMANDS[*]:-none}"
+# The README's commands, verbatim: the bash blocks of "## Set up and test", numbered, with
+# the subsection each is in ("student" before "### Tests", "tests" after).
+readme_block() {   # $1: student|tests -> the commands of that part's first bash block
+    awk -v want="$1" '
+        /^## Set up and test/   { section = 1; part = "student"; next }
+        section && /^## /       { exit }
+        section && /^### Tests/ { part = "tests"; taken = 0; next }
+        section && /^```bash/   { inside = 1; next }
+        inside && /^```/        { inside = 0; if (part == want) taken = 1; next }
+        inside && NF && part == want && !taken { print }
+    ' "$CLONE/README.md"
+}
+mapfile -t STUDENT_COMMANDS < <(readme_block student)
+mapfile -t TEST_COMMANDS < <(readme_block tests)
+[ "${STUDENT_COMMANDS[*]:-}" = "python -m pip install -r requirements.txt" ] \
+    || fail "README.md's students' install (first bash block under '## Set up and test') is not the one command 'python -m pip install -r requirements.txt': ${STUDENT_COMMANDS[*]:-none}"
+[ "${#TEST_COMMANDS[@]}" -eq 2 ] || fail "expected 2 commands in README.md's bash block under '### Tests', found ${#TEST_COMMANDS[@]}: ${TEST_COMMANDS[*]:-none}"
 
 step "new virtual environment with $("$PYTHON" --version 2>&1)"
 "$PYTHON" -m venv "$WORK/venv"
@@ -53,9 +62,21 @@ source "$WORK/venv/bin/activate"
 cd "$CLONE"
 unset WORKSHOP_DATA
 export WORKBOOK_FRESH_CLONE=1
-for command in "${COMMANDS[@]}"; do
-    step "README command: $command"
-    bash -c "$command" || fail "README command failed: $command"
+run_readme() {
+    step "README command: $1"
+    bash -c "$1" || fail "README command failed: $1"
+}
+run_readme "${STUDENT_COMMANDS[0]}"
+python -c "import jupyterlab, ipykernel, ipywidgets, matplotlib, workshop_lib" \
+    || fail "the students' install did not bring JupyterLab, matplotlib and the workbook"
+for tool in pytest nbval playwright ruff; do
+    if python -c "import $tool" 2>/dev/null; then
+        fail "the students' install brought $tool, a test tool (it belongs in requirements-dev.txt)"
+    fi
+done
+step "the students' install has JupyterLab and the workbook, and no test tool"
+for command in "${TEST_COMMANDS[@]}"; do
+    run_readme "$command"
 done
 
 RUN_COMMAND="python -m workshop_lib run --model solution --out x.npz"

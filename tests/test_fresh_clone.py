@@ -1,4 +1,5 @@
-"""The README's two set-up commands, proven on a fresh clone with no data (tests/fresh_clone.sh).
+"""The README's set-up commands (the students' install, then the tests'), proven on a fresh
+clone with no data (tests/fresh_clone.sh).
 
 Slow: it installs every dependency into a new virtual environment and runs the clone's whole
 test suite. Inside that clone WORKBOOK_FRESH_CLONE=1 is set, and this test skips there rather

@@ -142,10 +142,15 @@ def test_pyproject_dependencies_match_requirements():
 
     project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
     declared = set(project["dependencies"]) | set(project["optional-dependencies"]["dev"])
-    listed = {line.split("#")[0].strip() for line in
-              (ROOT / "requirements.txt").read_text(encoding="utf-8").splitlines()}
-    listed = {line for line in listed if line and not line.startswith("-e")}
-    assert declared == listed
+    def listed(name):
+        lines = {line.split("#")[0].strip()
+                 for line in (ROOT / name).read_text(encoding="utf-8").splitlines()}
+        return {line for line in lines if line and not line.startswith(("-e", "-r"))}
+
+    # Students get what the workbook needs, the tests what they add (requirements-dev.txt).
+    assert set(project["dependencies"]) == listed("requirements.txt")
+    assert set(project["optional-dependencies"]["dev"]) == listed("requirements-dev.txt")
+    assert declared == listed("requirements.txt") | listed("requirements-dev.txt")
     msk = {line.strip() for line in (ROOT / "requirements-msk.txt").read_text().splitlines()
            if line.strip() and not line.startswith("#")}
     assert set(project["optional-dependencies"]["msk"]) == msk

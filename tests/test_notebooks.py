@@ -1,8 +1,10 @@
-"""The notebooks: committed clean, stop at the first exercise in student mode, and nbval
-really compares the checked numbers (strictly on the real data, masked on the demo subject).
+"""The notebooks: committed without any output, their checked cells' expected outputs kept in
+tests/notebook_outputs/, stop at the first exercise in student mode, and nbval really compares
+the checked numbers (strictly on the real data, masked on the demo subject).
 
-The solution-mode run of every notebook under nbval is not here: ``python -m pytest``
-collects ``notebooks/*.ipynb`` itself (see pyproject.toml and notebooks/conftest.py).
+nbval runs each notebook in a temporary copy with the expected outputs merged in
+(``test_nbval``, slow: ``python -m pytest -m slow tests/test_notebooks.py -k "nbval and 03"``
+runs one), so outputs that JupyterLab autosaved into a student's notebook never reach it.
 """
 
 import os
@@ -48,32 +50,141 @@ def code_cells(notebook):
     return [cell for cell in notebook.cells if cell.cell_type == "code"]
 
 
+CHECK_IMPORT = "from workshop_lib.checks import check"
+
+
+def is_check_cell(cell, function):
+    """The check cell of ``function``: it imports check itself, so after Kernel > Restart
+    running it alone prints the check's line, not a NameError."""
+    return cell.cell_type == "code" and cell.source.strip() == \
+        f'{CHECK_IMPORT}\n\ncheck("{function}")'
+
+
 def test_every_notebook_is_there():
     assert sorted(path.name for path in NOTEBOOK_DIR.glob("*.ipynb")) == sorted(NOTEBOOKS)
 
 
-@pytest.mark.parametrize("name", sorted(NOTEBOOKS))
-def test_committed_clean_with_only_checked_outputs(name):
-    from workshop_lib.teaching.notebook_files import is_checked_cell
+def test_the_students_folder_holds_only_notebooks():
+    """The file browser opens in notebooks/: no test set-up there (it is in tests/nbval/)."""
+    committed = subprocess.run(["git", "ls-files", "notebooks"], cwd=REPO_ROOT,
+                               capture_output=True, text=True)
+    names = (committed.stdout.split() if committed.returncode == 0 else
+             [f"notebooks/{path.name}" for path in NOTEBOOK_DIR.iterdir()])
+    assert sorted(names) == sorted(f"notebooks/{name}" for name in NOTEBOOKS)
 
-    notebook = read(name)
-    checked = [cell for cell in code_cells(notebook) if is_checked_cell(cell)]
-    assert checked, f"{name}: no cell marked # NBVAL_CHECK_OUTPUT"
+
+@pytest.mark.parametrize("name", sorted(NOTEBOOKS))
+def test_opens_with_objectives_and_time(name):
+    first = read(name).cells[0]
+    assert first.cell_type == "markdown" and "objectives" in first.metadata.get("tags", [])
+    assert re.match(r"\*\*In this notebook\*\* \(about \d+ min\)\. You will:\n\n\* ",
+                    first.source), first.source
+    assert first.source.count("\n* ") >= 2
+
+
+@pytest.mark.parametrize("name", sorted(NOTEBOOKS))
+def test_each_check_is_followed_by_what_right_looks_like(name):
+    """After the check of each exercise: the reference's figure on the notebook's dataset,
+    made by teaching/expected.py (numbers of the reference, not its code)."""
+    from workshop_lib.teaching.expected import SHOWN
+
+    cells = read(name).cells
+    for index, cell in enumerate(cells):
+        for function in SHOWN:
+            if is_check_cell(cell, function):
+                note, figure = cells[index + 1], cells[index + 2]
+                assert note.cell_type == "markdown" and "What right looks like" in note.source
+                assert figure.source.endswith(f'expected_output(dataset, "{function}")')
+
+
+def committed_text(name):
+    """The notebook as committed: git's index when this is a git checkout (a student's
+    JupyterLab autosaves outputs into the working copy), else the file."""
+    relative = f"notebooks/{name}"
+    result = subprocess.run(["git", "show", f":{relative}"], cwd=REPO_ROOT,
+                            capture_output=True, text=True)
+    return result.stdout if result.returncode == 0 else (NOTEBOOK_DIR / name).read_text()
+
+
+@pytest.mark.parametrize("name", sorted(NOTEBOOKS))
+def test_committed_without_any_output(name):
+    """What a student opens shows no answer: no output, no execution count, no widget state."""
+    notebook = nbformat.reads(committed_text(name), as_version=4)
     for cell in code_cells(notebook):
-        if is_checked_cell(cell):
-            texts = [output.get("text", "") for output in cell.outputs]
-            assert any(texts), f"{name}: checked cell has no stored output:\n{cell.source}"
-            assert all(output.output_type == "stream" for output in cell.outputs)
-            # nbval refuses stored outputs on a cell without an execution count.
-            assert cell.execution_count == 1, \
-                f"{name}: checked cell stored without execution count 1 (use " \
-                f"python -m workshop_lib.teaching.notebook store-outputs):\n{cell.source}"
-        else:
-            assert cell.outputs == [] and cell.execution_count is None, \
-                f"{name}: an unchecked cell carries outputs:\n{cell.source}"
+        assert cell.outputs == [] and cell.execution_count is None, \
+            f"{name}: a cell carries outputs (python -m workshop_lib.teaching.notebook_files " \
+            f"strip notebooks/{name}):\n{cell.source}"
     assert "widgets" not in notebook.metadata
     assert not any("execution" in cell.metadata for cell in code_cells(notebook)), \
         f"{name}: execution timestamps stored in cell metadata"
+
+
+@pytest.mark.parametrize("name", sorted(NOTEBOOKS))
+def test_every_checked_cell_has_its_expected_output(name):
+    """tests/notebook_outputs/NAME.json holds one expected output per checked cell, and none
+    for a cell that no longer exists (store-outputs rewrites it whole)."""
+    from workshop_lib.teaching.notebook_files import (
+        is_checked_cell,
+        read_expected_outputs,
+        with_expected_outputs,
+    )
+
+    notebook = with_expected_outputs(NOTEBOOK_DIR / name)
+    checked = [cell for cell in code_cells(notebook) if is_checked_cell(cell)]
+    assert checked, f"{name}: no cell marked # NBVAL_CHECK_OUTPUT"
+    for cell in checked:
+        assert any(output.get("text") for output in cell.outputs), cell.source
+        assert all(output.output_type == "stream" for output in cell.outputs), cell.source
+    assert sorted(read_expected_outputs(NOTEBOOK_DIR / name)) == \
+        sorted(cell.source for cell in checked), f"{name}: stale expected outputs"
+
+
+def test_autosaved_outputs_do_not_reach_nbval(tmp_path):
+    """After a session in JupyterLab the working notebook holds whatever the student ran: the
+    copy nbval runs has only the expected outputs, in the checked cells."""
+    from workshop_lib.teaching.notebook_files import (
+        expected_outputs_path,
+        is_checked_cell,
+        read_expected_outputs,
+        with_expected_outputs,
+    )
+
+    (tmp_path / "notebooks").mkdir()
+    target = tmp_path / "notebooks" / PROBE
+    notebook = read(PROBE)
+    for cell in code_cells(notebook):
+        cell.outputs = [nbformat.v4.new_output("stream", name="stdout", text="student's run\n")]
+        cell.execution_count = 7
+    nbformat.write(notebook, target)
+    expected_outputs_path(target).parent.mkdir(parents=True)
+    shutil.copy(expected_outputs_path(NOTEBOOK_DIR / PROBE), expected_outputs_path(target))
+
+    merged = with_expected_outputs(target)
+    expected = read_expected_outputs(target)
+    for cell in code_cells(merged):
+        if is_checked_cell(cell):
+            assert [dict(o) for o in cell.outputs] == expected[cell.source]
+            assert cell.execution_count == 1
+        else:
+            assert cell.outputs == [] and cell.execution_count is None
+
+
+def test_a_changed_checked_cell_is_named(tmp_path):
+    from workshop_lib.errors import WorkshopError
+    from workshop_lib.teaching.notebook_files import expected_outputs_path, with_expected_outputs
+
+    (tmp_path / "notebooks").mkdir()
+    target = tmp_path / "notebooks" / PROBE
+    notebook = read(PROBE)
+    for cell in code_cells(notebook):
+        cell.source = cell.source.replace('"ECRL"', '"ECRU"')
+    nbformat.write(notebook, target)
+    with pytest.raises(WorkshopError, match="no expected outputs for 02_fibre_length"):
+        with_expected_outputs(target)   # no tests/notebook_outputs/ beside it either
+    expected_outputs_path(target).parent.mkdir(parents=True)
+    shutil.copy(expected_outputs_path(NOTEBOOK_DIR / PROBE), expected_outputs_path(target))
+    with pytest.raises(WorkshopError, match=r"ECRU.*store-outputs"):
+        with_expected_outputs(target)
 
 
 @pytest.mark.parametrize("name", sorted(NOTEBOOKS))
@@ -101,7 +212,7 @@ def test_structure_follows_the_workshop(name):
         exercise_text = next(cell.source for cell in notebook.cells
                              if cell.cell_type == "markdown" and f"**`{function}`**" in cell.source)
         assert links in exercise_text, f"{name}: the exercise has no link to exercises.py"
-        assert any(cell.source.strip() == f'check("{function}")' for cell in cells)
+        assert any(is_check_cell(cell, function) for cell in cells)
     # Plotting lives in workshop_lib.teaching.plots, not in the notebooks.
     assert not any("plt." in cell.source or "matplotlib.pyplot" in cell.source
                    for cell in cells)
@@ -161,38 +272,51 @@ def test_student_mode_stops_at_the_first_exercise(name):
     # The check cell before it (when there is one) already said so, without a traceback.
     function, _ = NOTEBOOKS[name]
     if function is not None:
-        (check_cell,) = [cell for cell in cells if cell.source.strip() == f'check("{function}")']
+        (check_cell,) = [cell for cell in cells if is_check_cell(cell, function)]
         text = "".join(str(o.get("data", {}).get("text/plain", "")) for o in check_cell.outputs)
         assert "not implemented yet" in text and "Traceback" not in text
 
 
 # ---------------------------------------------------------------------------------------------
-# nbval compares the checked numbers: prove it on a copy of a notebook with a planted change.
+# nbval: each notebook, with its expected outputs merged in, in a temporary folder with the
+# nbval set-up of tests/nbval/ as its conftest.py; and proof that it really compares.
 
 PROBE = "02_fibre_length.ipynb"
+NBVAL_SUPPORT = REPO_ROOT / "tests" / "nbval"
 
 
-def nbval_copy(tmp_path, change):
-    """Copy notebooks/ (conftest and sanitizers included) with ``change`` applied to PROBE."""
-    from workshop_lib.teaching.notebook_files import is_checked_cell
+def nbval_copy(tmp_path, name, change=None):
+    """``tmp_path/notebooks/NAME`` with its expected outputs (``change`` applied to the first
+    checked cell's text), beside the nbval set-up; returns the folder."""
+    from workshop_lib.teaching.notebook_files import is_checked_cell, with_expected_outputs
 
     folder = tmp_path / "notebooks"
     folder.mkdir(parents=True)
-    for path in NOTEBOOK_DIR.iterdir():
-        if path.suffix in (".py", ".cfg"):
-            shutil.copy(path, folder / path.name)
-    notebook = read(PROBE)
-    checked = next(cell for cell in code_cells(notebook) if is_checked_cell(cell))
-    checked.outputs[0].text = change(checked.outputs[0].text)
-    nbformat.write(notebook, folder / PROBE)
+    shutil.copy(NBVAL_SUPPORT / "nbval_conftest.py", folder / "conftest.py")
+    for path in NBVAL_SUPPORT.glob("*.cfg"):
+        shutil.copy(path, folder / path.name)
+    notebook = with_expected_outputs(NOTEBOOK_DIR / name)
+    if change is not None:
+        checked = next(cell for cell in code_cells(notebook) if is_checked_cell(cell))
+        checked.outputs[0].text = change(checked.outputs[0].text)
+    nbformat.write(notebook, folder / name)
     return folder
 
 
-def run_nbval(folder, env):
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(NOTEBOOKS))
+def test_nbval(tmp_path, name):
+    """Every cell runs in solution mode; the checked cells print their expected outputs."""
+    folder = nbval_copy(tmp_path, name)
+    result = run_nbval(folder, dict(os.environ), name)
+    assert result.returncode == 0, result.stdout[-6000:]
+
+
+def run_nbval(folder, env, name=PROBE):
     return subprocess.run(
         [sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "--nbval-lax",
-         "--nbval-current-env", "-q", str(folder / PROBE)],
-        cwd=folder, env=env, capture_output=True, text=True, timeout=300)
+         "--nbval-current-env", "-q", str(folder / name)],
+        cwd=folder, env=env, capture_output=True, text=True, timeout=900)
 
 
 def change_first_number(text):
@@ -203,7 +327,7 @@ def change_first_number(text):
 
 @pytest.mark.slow
 def test_nbval_fails_when_a_checked_number_changes_on_real_data(tmp_path, real_data_dir):
-    folder = nbval_copy(tmp_path, change_first_number)
+    folder = nbval_copy(tmp_path, PROBE, change_first_number)
     result = run_nbval(folder, dict(os.environ, WORKSHOP_DATA=str(real_data_dir)))
     assert result.returncode == 1, result.stdout[-3000:]
     assert "1 failed" in result.stdout and "EDCL l_norm" in result.stdout
@@ -217,12 +341,12 @@ def test_demo_subject_masks_numbers_but_still_checks_lines(tmp_path):
     if any((PROJECT_DATA_DIR / name).exists() for name in REQUIRED_FILES):
         pytest.skip("Input_data/ holds the workshop's files, so the demo subject is not used")
     env = {key: value for key, value in os.environ.items() if key != "WORKSHOP_DATA"}
-    folder = nbval_copy(tmp_path, change_first_number)
+    folder = nbval_copy(tmp_path, PROBE, change_first_number)
     result = run_nbval(folder, env)
     assert result.returncode == 0, result.stdout[-3000:]
     assert "synthetic demo subject" in result.stdout and "masked" in result.stdout
 
-    renamed = nbval_copy(tmp_path / "renamed", lambda text: text.replace("EDCL", "EDCX", 1))
+    renamed = nbval_copy(tmp_path / "renamed", PROBE, lambda text: text.replace("EDCL", "EDCX", 1))
     result = run_nbval(renamed, env)
     assert result.returncode == 1 and "1 failed" in result.stdout, result.stdout[-3000:]
 

@@ -99,3 +99,45 @@ def recordings_dir() -> tuple[Path | None, str]:
     ``<project>/Day2_recordings/``. Returns (folder or None, one line as
     :func:`opensim_model_file`)."""
     return _optional_place(RECORDINGS_ENV_VAR, RECORDINGS_RELATIVE, want_dir=True)
+
+
+#: What a cell that needs OpenSim says where it cannot have it.
+OPENSIM_NOT_INSTALLED = "opensim is not installed: pip install -r requirements-msk.txt"
+OPENSIM_NOT_IN_BROWSER = ("OpenSim is not available in the browser (JupyterLite): run this "
+                          "part in JupyterLab on your own computer")
+
+
+def opensim_missing() -> str | None:
+    """None when OpenSim's Python package imports here, else the one line saying why not (the
+    JupyterLite site, where no OpenSim build exists, or no install). It is imported, not just
+    looked up: an install that is there but cannot load is as missing as none."""
+    import sys
+
+    if sys.platform == "emscripten":
+        return OPENSIM_NOT_IN_BROWSER
+    try:
+        import opensim  # noqa: F401
+    except ImportError:
+        return OPENSIM_NOT_INSTALLED
+    return None
+
+
+def missing(*, opensim: bool = False, model: bool = False,
+            recordings: bool = False) -> str | None:
+    """What a notebook cell needs and does not have, as one line; None when all is there.
+
+    ``opensim``: the package; ``model``: the wrist model file (:func:`opensim_model_file`);
+    ``recordings``: the teams' recordings (:func:`recordings_dir`). The first missing one is
+    named, in that order (installing OpenSim comes before fetching its model).
+    """
+    if opensim and (reason := opensim_missing()) is not None:
+        return reason
+    if model:
+        path, where = opensim_model_file()
+        if path is None:
+            return f"the OpenSim wrist model is missing: {where}"
+    if recordings:
+        path, where = recordings_dir()
+        if path is None:
+            return f"the teams' recordings are missing: {where}"
+    return None

@@ -24,8 +24,6 @@ from __future__ import annotations
 import multiprocessing
 import os
 import sys
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 
 import numpy as np
 
@@ -112,6 +110,11 @@ class _Workers:
                 if done is not None:
                     done(part)
             return results
+        # Imported here, not at the top: Pyodide (the JupyterLite site) has no process pools,
+        # and the one-process path above is all it runs.
+        from concurrent.futures import ProcessPoolExecutor
+        from concurrent.futures.process import BrokenProcessPool
+
         if self._pool is None:
             self._pool = ProcessPoolExecutor(self.workers,
                                              mp_context=multiprocessing.get_context("fork"))

@@ -77,9 +77,9 @@ PIPELINE_STAGES = (
     ("raw EMG\n12 channels", "data"),
     ("EMG envelope\ne (flexors, extensors)", "data"),
     ("activation a\n§1 activation_increment", "exercise"),
-    ("force-length F_FL(l̄, a)\n§3 force_length_factor", "exercise"),
-    ("muscle force\nF^M = F0M·a·F_FL  (§4)", "pipeline"),
-    ("joint torque T = Σ L·F^M\n§5 muscle_torques", "exercise"),
+    ("force-length $F_{FL}(\\bar l, a)$\n§3 force_length_factor", "exercise"),
+    ("muscle force\n$F^M = F_0^M\\,a\\,F_{FL}$  (§4)", "pipeline"),
+    ("joint torque $T = \\sum L\\,F^M$\n§5 muscle_torques", "exercise"),
     ("stiffness K\n§6 (three estimates)", "pipeline"),
 )
 #: Side inputs feeding the chain: (label, index of the stage they feed).
@@ -87,8 +87,9 @@ PIPELINE_INPUTS = (
     ("joint angles → OpenSim\nlMT, L (moment arms)", "data"),
     ("fibre length l̄\n§2 normalized_fibre_length", "exercise"),
 )
-_BOX_COLOURS = {"data": "#e8eef7", "exercise": "#fff1cc", "pipeline": "#e6f4e6",
-                "model": "#f3e8f7"}
+# Four kinds told apart at a glance (and in the legends): blue, yellow, green, orange.
+_BOX_COLOURS = {"data": "#cfe0f5", "exercise": "#fff1cc", "pipeline": "#e6f4e6",
+                "model": "#fbdcb8"}
 
 
 class _Diagram:
@@ -96,7 +97,10 @@ class _Diagram:
 
     width, height = 0.9, 0.62
 
-    def __init__(self, size, xlim, ylim):
+    def __init__(self, size, xlim, ylim, fontsize=7.5, height=None):
+        self.fontsize = fontsize
+        if height is not None:
+            self.height = height
         self.figure = blank_figure(size)
         self.axis = self.figure.add_subplot()
         self.axis.set_xlim(*xlim)
@@ -109,7 +113,7 @@ class _Diagram:
         self.axis.add_patch(FancyBboxPatch(
             (x - self.width / 2, y - self.height / 2), self.width, self.height,
             boxstyle="round,pad=0.03", facecolor=_BOX_COLOURS[kind], edgecolor="0.3"))
-        self.axis.text(x, y, text, ha="center", va="center", fontsize=7.5)
+        self.axis.text(x, y, text, ha="center", va="center", fontsize=self.fontsize)
 
     def arrow(self, start, end):
         from matplotlib.patches import FancyArrowPatch
@@ -131,24 +135,25 @@ class _Diagram:
 
         handles = [FancyBboxPatch((0, 0), 1, 1, facecolor=_BOX_COLOURS[kind], edgecolor="0.3",
                                   label=label) for label, kind in entries]
-        self.axis.legend(handles=handles, loc="upper right", fontsize=8, frameon=False)
+        self.axis.legend(handles=handles, loc="upper right", fontsize=max(8, self.fontsize),
+                         frameon=False, ncols=len(handles))
 
 
 #: From the nervous system to motion: what is measured, what the model stands in for.
 PHYSIOLOGY_CHAIN = (
-    ("neural drive\nmotor neurons fire", "model"),
-    ("excitation e\nsurface EMG: recorded", "data"),
-    ("activation a\ncalcium, cross-bridges", "model"),
-    ("muscle force F^M\nforce-length, (velocity)", "model"),
-    ("tendon\ncarries F^M (rigid here)", "model"),
-    ("joint torque\nT = Σ L·F^M", "model"),
-    ("motion\nthe wrist turns", "model"),
+    ("neural drive\nmotor neurons\nfire", "model"),
+    ("excitation e\nsurface EMG:\nrecorded", "data"),
+    ("activation a\ncalcium,\ncross-bridges", "model"),
+    ("muscle force\n$F^M$: force-length,\n(velocity)", "model"),
+    ("tendon\ncarries $F^M$\n(rigid here)", "model"),
+    ("joint torque\n$T = \\sum L\\,F^M$", "model"),
+    ("motion\nthe wrist\nturns", "model"),
 )
 
 
 def physiology_chain():
     """Neural drive → EMG → activation → force → tendon → torque → motion, as boxes."""
-    diagram = _Diagram((11, 2.3), (0, 7), (0, 1.4))
+    diagram = _Diagram((11, 2.6), (0, 7), (0, 1.45), fontsize=9.5, height=0.82)
     diagram.row(PHYSIOLOGY_CHAIN, 0.55)
     diagram.legend((("measured in this task", "data"), ("not measurable in vivo: modelled",
                                                         "model")))
@@ -261,7 +266,7 @@ def normalised_length(results, muscle=LENGTH_MUSCLE):
     axis.plot(results.time, results.l_norm[:, column],
               color=GROUP_COLOURS[muscle_group(muscle)], lw=2, label=muscle)
     axis.axhline(1.0, color="k", ls=":", lw=0.8)
-    axis.set_ylabel("normalised fibre length l̄ (l^M / l0M)")
+    axis.set_ylabel(r"normalised fibre length $\bar l = l^M / l_0^M$")
     # The title names what is drawn, not what happens: notebook 02 asks that as a question.
     group = muscle_group(muscle)
     axis.set_title(f"{muscle} (a{'n' if group[0] in 'aeiou' else ''} {group}) over the task; "
@@ -310,7 +315,7 @@ def muscle_force(results, muscle=FORCE_MUSCLE):
     top.set_title(f"{muscle}: the force is activation × force-length factor × F0M")
     top.legend(fontsize=8)
     bottom.plot(results.time, results.muscle_force[:, column], color=colour)
-    bottom.set_ylabel(f"F^M of {muscle} (N)")
+    bottom.set_ylabel(f"$F^M$ of {muscle} (N)")
     bottom.set_title(f"{muscle} pulls when its group is active, less where F_FL is low")
     _time_axis(bottom)
     return figure
@@ -392,8 +397,8 @@ def chain(results, muscle=FORCE_MUSCLE):
         (results.muscle_activation[:, column], "a", "activation (fraction of MVC)"),
         (results.l_norm[:, column], "l̄", "normalised fibre length"),
         (results.force_length[:, column], "F_FL", "force-length factor"),
-        (results.muscle_force[:, column], "F^M (N)", "muscle force F0M·a·F_FL"),
-        (results.torque_flexion_muscles[:, column], "T (N·m)", "torque about flexion L·F^M"),
+        (results.muscle_force[:, column], "$F^M$ (N)", r"muscle force $F_0^M\,a\,F_{FL}$"),
+        (results.torque_flexion_muscles[:, column], "T (N·m)", r"torque about flexion $L\,F^M$"),
     )
     figure, axes = new_figure(len(rows), 1, sharex=True, height=1.35, width=9)
     for axis, (values, label, title) in zip(axes[:, 0], rows):

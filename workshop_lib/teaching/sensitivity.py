@@ -178,11 +178,15 @@ def tornado_figure(study):
                                 (axes[0, 1], 3, "pointwise RMS change of the torque (N·m)")):
         for y, parameter in enumerate(names):
             ends = [r for r in study.rows if r[0] is parameter]
-            for (_, value, *metrics), colour in zip(ends, ("tab:blue", "tab:orange")):
+            # The two ends side by side (low below, high above), each with its own label:
+            # drawn on one row, two ends on the same side hid each other's bar and label.
+            for (_, value, *metrics), colour, offset in zip(ends, ("tab:blue", "tab:orange"),
+                                                            (-0.19, 0.19)):
                 width = metrics[column - 2]
-                axis.barh(y, width, color=colour, height=0.6, alpha=0.85)
-                axis.text(width, y, f" {_value_text(parameter, value)}", va="center",
-                          fontsize=7, ha="left" if width >= 0 else "right")
+                axis.barh(y + offset, width, color=colour, height=0.36, alpha=0.9)
+                text = _value_text(parameter, value)
+                axis.text(width, y + offset, f" {text} " if width >= 0 else f"{text} ",
+                          va="center", fontsize=8, ha="left" if width >= 0 else "right")
         axis.axvline(0, color="k", lw=0.8)
         axis.set_yticks(range(len(names)), [p.label for p in names])
         axis.set_xlabel(title)

@@ -1,4 +1,7 @@
-"""nbval set-up for the notebooks (collected by ``python -m pytest`` through testpaths).
+"""nbval set-up for a notebook's run: tests/test_notebooks.py copies this file, as
+``conftest.py``, with the two sanitizers into the temporary folder that holds the notebook with
+its expected outputs merged in (``teaching/notebook_files.with_expected_outputs``), then runs
+``pytest --nbval-lax`` there. It is not a conftest of tests/ (pytest never loads it there).
 
 * Kernels start in solution mode (``WORKSHOP_MODEL=solution``) with matplotlib's inline
   backend, whatever the caller's environment says (CI exports ``MPLBACKEND=Agg``); the
@@ -8,6 +11,8 @@
   (``./Input_data``, ``$WORKSHOP_DATA``, ``../shared/Input_data``) and exported it. The
   stored outputs of the ``# NBVAL_CHECK_OUTPUT`` cells were computed on it, so there they are
   compared strictly (only memory addresses are sanitized, ``nbval_sanitize.cfg``).
+  The copy's kernel reads the data folder from ``WORKSHOP_DATA``, which the session's root
+  conftest.py exported.
 * Without the real data the loader falls back on the synthetic demo subject: every cell must
   still run without error and the checked cells must print the same lines, but their numbers
   are masked (``nbval_sanitize_demo_data.cfg`` is added) and the run says so.
@@ -20,9 +25,9 @@ from pathlib import Path
 
 import pytest
 
-NOTEBOOK_DIR = Path(__file__).resolve().parent
-SANITIZE_FILE = NOTEBOOK_DIR / "nbval_sanitize.cfg"
-DEMO_SANITIZE_FILE = NOTEBOOK_DIR / "nbval_sanitize_demo_data.cfg"
+HERE = Path(__file__).resolve().parent
+SANITIZE_FILE = HERE / "nbval_sanitize.cfg"
+DEMO_SANITIZE_FILE = HERE / "nbval_sanitize_demo_data.cfg"
 #: Environment of every notebook kernel that nbval starts.
 KERNEL_ENVIRONMENT = {
     "WORKSHOP_MODEL": "solution",
@@ -31,7 +36,6 @@ KERNEL_ENVIRONMENT = {
 DEMO_MESSAGE = ("notebooks: the workshop's dataset is absent, so they run on the synthetic demo "
                 "subject; every cell must run, but the numbers of the checked cells are masked "
                 "(their stored outputs hold the real data's values)")
-
 
 
 def real_data_for_kernels():
