@@ -22,6 +22,9 @@ def test_the_stub_says_not_implemented_and_the_solution_passes():
     solution = check("excitation_from_emg", functions="solution")
     assert solution.passed, str(solution)
     assert "7 hand-made cases" in str(solution)
+    # Its full-dataset check is skipped: the line says so, not "on  of the full dataset".
+    assert str(solution).startswith("✓ excitation_from_emg matches the reference on 7 "
+                                    "hand-made cases (full dataset skipped"), str(solution)
 
 
 @pytest.mark.parametrize("mistake, implementation, words", OPTIONAL_MISTAKES,
@@ -81,3 +84,11 @@ def test_the_solution_is_lloyd_and_besier():
         u = excitation_from_emg(e, A)
         np.testing.assert_allclose(u, (np.exp(A * e) - 1) / (np.exp(A) - 1), rtol=1e-12)
         assert u[0] == 0 and abs(u[-1] - 1) < 1e-12 and np.all(u[1:-1] > e[1:-1])
+
+
+def test_its_section_reads_as_one_parenthesis():
+    from workshop_lib.model.functions import EXERCISE_SECTIONS, exercise_error
+
+    message = str(exercise_error("excitation_from_emg", "returned None"))
+    assert f"(section {EXERCISE_SECTIONS['excitation_from_emg']}," in message
+    assert "((" not in message and "(optional))" not in message

@@ -2,6 +2,7 @@
 shape factor A needs the optional exercise and is skipped, saying so, without it."""
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -55,3 +56,31 @@ def test_the_explorer_updates_and_reset(dataset, solution_functions):
     assert explorer.image.value != png and u.shape == (dataset.n_samples, 2)
     explorer.reset()
     assert explorer.values() == {"delay_ms": 0.0, "A": 0.0}
+
+
+def test_the_study_catches_up_once_the_optional_exercise_passes(dataset, tmp_path,
+                                                               monkeypatch):
+    """Notebook 08 says the check is enough: after the student writes excitation_from_emg and
+    saves, the study's text and figure (not the study cell, run earlier) include A."""
+    from workshop_lib.data.places import EXERCISES_ENV_VAR
+    from workshop_lib.model.functions import get_model_functions
+    from workshop_lib.teaching.sensitivity import (
+        sensitivity_study,
+        sensitivity_text,
+        tornado_figure,
+    )
+
+    solved = (Path(__file__).resolve().parents[1] / "solutions" / "exercises.py").read_text()
+    head, _, _ = solved.partition("def excitation_from_emg(emg, A):")
+    file = tmp_path / "exercises.py"
+    file.write_text(head + "def excitation_from_emg(emg, A):\n    raise NotImplementedError\n")
+    monkeypatch.setenv(EXERCISES_ENV_VAR, str(file))
+    student = get_model_functions("student")
+    study = sensitivity_study(dataset, student)
+    assert [p.name for p, _ in study.skipped] == ["A"]
+
+    file.write_text(solved)           # the student saves the finished function
+    text = sensitivity_text(study)
+    assert "skipped" not in text and text.count("EMG shape factor A") == 2
+    figure = tornado_figure(study)
+    assert figure._suptitle is None                   # no "skipped: ..." line any more

@@ -72,7 +72,8 @@ class CheckReport:
             failed = [r for r in results if not r.passed and r.status != CheckStatus.SKIPPED]
             if not failed and hand is not None:
                 n_cases = hand.details.get("n_cases", 0)
-                if full is not None and full.passed:
+                # A skipped check (the optional exercise's full dataset) counts as passed.
+                if full is not None and full.passed and full.status != CheckStatus.SKIPPED:
                     headline = (f"{function} matches the reference on "
                                 f"{full.details.get('shape', '')} of the full dataset and "
                                 f"{n_cases} hand-made cases: {full.details.get('figure', '')}")

@@ -47,7 +47,7 @@ EXERCISE_SECTIONS = {
     "normalized_fibre_length": "2",
     "force_length_factor": "3",
     "muscle_torques": "5",
-    "excitation_from_emg": "8 (optional)",
+    "excitation_from_emg": "8, optional",
 }
 #: Optional exercises (notebook 08): not graded, not in :data:`EXERCISE_NAMES` (so no
 #: gradebook column, visible check or release stub check iterates them); a module may lack

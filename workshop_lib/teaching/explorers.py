@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import html
 import io
+import textwrap
 
 import ipywidgets
 import numpy as np
@@ -175,15 +176,19 @@ class _Explorer:
 
         Without a reference torque (an exercise not ready) the panel says why instead.
         """
+        self.torque_line = None
+        if reference_torque is None:
+            # No axes to read, so no axis labels or ticks for the text to run over; wrapped
+            # here to the panel's width (matplotlib's wrap=True wraps to the figure's).
+            axis.set_xticks([])
+            axis.set_yticks([])
+            lines = textwrap.fill(f"torque not available yet: {self.torque_note}", 55)
+            axis.text(0.5, 0.5, lines, ha="center", va="center", fontsize=8,
+                      transform=axis.transAxes)
+            return
         axis.set_xlabel("time (s)")
         axis.set_ylabel("flexion torque (N·m)")
         axis.margins(x=0)
-        self.torque_line = None
-        if reference_torque is None:
-            axis.text(0.5, 0.5, f"torque not available yet:\n{self.torque_note}",
-                      ha="center", va="center", wrap=True, fontsize=8,
-                      transform=axis.transAxes)
-            return
         time = self.muscles.time
         axis.plot(time, reference_torque, color="0.6", ls="--", lw=1, label=reference_label)
         self.torque_line, = axis.plot(time, reference_torque, color="k", lw=1.2,

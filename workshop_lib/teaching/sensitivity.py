@@ -20,7 +20,7 @@ delayed or curved excitation). :class:`DelayShapeExplorer` puts the delay and A 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -126,6 +126,30 @@ class Sensitivity:
     rows: list            # (Parameter, end value, Δ peak, RMS change)
     baseline_peak: float
     skipped: list         # (Parameter, why)
+    #: What :meth:`catch_up` needs to compute a skipped parameter later (None: never).
+    runs: SensitivityRuns | None = field(default=None, repr=False, compare=False)
+    baseline: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    def catch_up(self):
+        """Compute the rows of the parameters skipped because the optional exercise was not
+        ready, if it is now: the notebook says its check is enough, so the text and the
+        figure made after it must not keep saying "skipped" from an earlier run."""
+        if not self.skipped or self.runs is None or not optional_ready(self.runs.model)[0]:
+            return self
+        for parameter, _ in self.skipped:
+            self.rows.extend(_rows(self.runs, self.baseline, parameter))
+        self.skipped = []
+        return self
+
+
+def _rows(runs, baseline, parameter):
+    rows = []
+    for value in (parameter.low, parameter.high):
+        with guard():
+            torque = runs.flexion_torque(**{parameter.name: value})
+        rows.append((parameter, value, float(torque.max() - baseline.max()),
+                     float(np.sqrt(np.mean((torque - baseline) ** 2)))))
+    return rows
 
 
 def sensitivity_study(dataset, model, parameters=PARAMETERS):
@@ -139,12 +163,8 @@ def sensitivity_study(dataset, model, parameters=PARAMETERS):
         if parameter.name == "A" and not ready:
             skipped.append((parameter, why))
             continue
-        for value in (parameter.low, parameter.high):
-            with guard():
-                torque = runs.flexion_torque(**{parameter.name: value})
-            rows.append((parameter, value, float(torque.max() - baseline.max()),
-                         float(np.sqrt(np.mean((torque - baseline) ** 2)))))
-    return Sensitivity(rows, float(baseline.max()), skipped)
+        rows.extend(_rows(runs, baseline, parameter))
+    return Sensitivity(rows, float(baseline.max()), skipped, runs, baseline)
 
 
 def _value_text(parameter, value):
@@ -155,6 +175,7 @@ def _value_text(parameter, value):
 
 def sensitivity_text(study):
     """The study as aligned plain text (the notebook's checked cell)."""
+    study.catch_up()
     lines = [f"peak flexion torque at the handout's values: {study.baseline_peak:.2f} N·m",
              f"{'parameter':26s} {'value':>8s} {'Δ peak':>8s} {'RMS change':>11s}  (N·m)"]
     for parameter, value, peak, rms in study.rows:
@@ -167,6 +188,7 @@ def sensitivity_text(study):
 
 def tornado_figure(study):
     """Two tornado panels: Δ peak flexion torque and pointwise RMS change, per parameter."""
+    study.catch_up()
     names = []
     for parameter, *_ in study.rows:
         if parameter not in names:
