@@ -278,6 +278,57 @@ def test_student_mode_stops_at_the_first_exercise(name):
 
 
 # ---------------------------------------------------------------------------------------------
+# Where the student is: without OpenSim, its model or the teams' recordings, notebooks 06-08
+# run to the end, and each cell that needs what is missing says so in one line.
+
+#: Each notebook run without what it can do without, and the line its cells must print.
+WITHOUT_OPTIONAL = {
+    "06_stiffness.ipynb": ("no-opensim", "opensim is not installed: pip install -r "
+                                         "requirements-msk.txt"),
+    "07_own_recording.ipynb": ("no-model", "the OpenSim wrist model is missing: "
+                                           "$WORKSHOP_OSIM_MODEL is "),
+    "08_how_good_is_the_model.ipynb": ("no-opensim", "opensim is not installed: pip install "
+                                                     "-r requirements-msk.txt"),
+}
+
+
+def without_optional_env(tmp_path, kind):
+    """A kernel's environment with the model file missing, no recordings and, for
+    ``no-opensim``, ``import opensim`` failing as it does where it is not installed."""
+    env = {key: value for key, value in os.environ.items()
+           if key not in ("WORKSHOP_RECORDINGS", "WORKSHOP_OSIM_MODEL")}
+    env.update(KERNEL_ENV, WORKSHOP_MODEL="solution",
+               WORKSHOP_OSIM_MODEL=str(tmp_path / "absent" / "Wrist_Model.osim"))
+    if kind == "no-opensim":
+        blocker = tmp_path / "no_opensim"
+        blocker.mkdir()
+        # None in sys.modules makes `import opensim` raise ImportError, as without the wheel.
+        (blocker / "sitecustomize.py").write_text('import sys\nsys.modules["opensim"] = None\n')
+        env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(blocker),
+                                                          env.get("PYTHONPATH")]))
+    return env
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(WITHOUT_OPTIONAL))
+def test_runs_to_the_end_without_opensim_or_its_files(tmp_path, name):
+    kind, line = WITHOUT_OPTIONAL[name]
+    notebook, error = run_with_nbclient(name, without_optional_env(tmp_path, kind))
+    assert error is None, f"{name} stopped without {kind}: {error}"
+    guarded = [cell for cell in code_cells(notebook) if "reason" in cell.source]
+    assert guarded, f"{name}: no cell checks what is missing"
+    for cell in guarded:
+        text = "".join(output.get("text", "") for output in cell.outputs)
+        said = [row for row in text.splitlines() if line in row]
+        assert len(said) == 1 and "Traceback" not in text, \
+            f"{name}: a cell that needs OpenSim or its files did not say so in one line:\n" \
+            f"{cell.source}\n---\n{text}"
+    # Where the model is looked for is named: the variable, the file, what was expected.
+    if kind == "no-model":
+        assert "which is not a file" in said[0] and str(tmp_path / "absent") in said[0]
+
+
+# ---------------------------------------------------------------------------------------------
 # nbval: each notebook, with its expected outputs merged in, in a temporary folder with the
 # nbval set-up of tests/nbval/ as its conftest.py; and proof that it really compares.
 

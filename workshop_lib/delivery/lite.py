@@ -64,20 +64,28 @@ SITE_WHEELS = ("ipywidgets", "comm", "jupyterlab_widgets")
 #: Pyodide packages loaded when the kernel starts (numpy, scipy, matplotlib and their deps).
 KERNEL_PACKAGES = ("numpy", "scipy", "matplotlib")
 #: JupyterLab settings of the site: no news toasts; every cell rendered (a figure or a slider
-#: below the fold is drawn when its cell runs, not when it is scrolled to).
+#: below the fold is drawn when its cell runs, not when it is scrolled to); closing a
+#: notebook's tab shuts its kernel (each is a whole Python in the page, hundreds of MB).
 LAB_SETTINGS = {
     "@jupyterlab/apputils-extension:notification": {"fetchNews": "false",
                                                     "checkForUpdates": False},
-    "@jupyterlab/notebook-extension:tracker": {"windowingMode": "none"},
+    "@jupyterlab/notebook-extension:tracker": {"windowingMode": "none", "kernelShutdown": True},
 }
-#: The first code cell of every notebook of the site.
+#: The line that lets a cell import the workbook from the site's files, in a kernel where
+#: nothing ran yet (after Kernel > Restart): the browser's Python has no installed copy.
+PATH_LINE = f"import sys; {DRIVE!r} in sys.path or sys.path.append({DRIVE!r})"
+#: The first code cell of every notebook of the site. The font-cache warning is silenced:
+#: every new kernel builds matplotlib's cache (its files live in the page's memory only),
+#: and the warning came as a pink stderr block at the first figure of every notebook.
 LITE_CELL = (
     "# In the browser (JupyterLite): ipywidgets from this site, and the workbook's files\n"
     "%pip install -q ipywidgets\n"
-    "import sys\n"
-    f"if {DRIVE!r} not in sys.path:\n"
-    f"    sys.path.append({DRIVE!r})"
+    "import logging\n"
+    'logging.getLogger("matplotlib.font_manager").setLevel(logging.ERROR)\n'
+    f"{PATH_LINE}"
 )
+#: What a check cell starts with; in the site the path line goes before it.
+CHECK_IMPORT = "from workshop_lib.checks import check"
 #: Markdown added to the first notebook: handing in from the browser, and resetting.
 SUBMIT_TEXT = """\
 ### Working in the browser, and handing in
@@ -90,12 +98,19 @@ and nothing you type leaves your computer.
   in the same browser on the same computer. Another browser, a private window or clearing the
   site's data starts from the original files.
 - *Hand in*: in the file browser on the left, open `workshop_lib/`, right-click
-  `exercises.py` and choose **Download** (or, with the file open, **File > Download**). Hand in
+  `exercises.py` and choose **Download** (this site's File menu has no Download). Hand in
   that `exercises.py` as it is: the grader reads it unchanged.
+- *A check that never ends* (an endless loop): **Kernel > Interrupt** does nothing in the
+  browser. Use **Kernel > Restart Kernel** (or reload the page), fix the loop, save, and run
+  the check cell again: it works on its own after a restart.
+- *One Python per notebook*: every notebook you open starts its own Python in the page (up to
+  a minute or two to start, and several hundred MB of memory each). Keep one or two open;
+  closing a notebook's tab shuts its Python.
 - *Start again*: right-click `exercises.py` and choose **Delete**, then reload the page: the
   original stubs come back (download your version first if you want to keep it). To reset
   everything, clear this site's data in the browser's settings.
-- *Limits*: grading and the OpenSim rebuild (notebook 07) need a real Python installation.
+- *Limits*: grading, and OpenSim (notebooks 06, 07 and 08 say so where they would use it),
+  need a real Python installation.
 """
 
 
@@ -145,6 +160,9 @@ def _lite_notebook(source, target, first):
     if first:
         new.insert(0, nbformat.v4.new_markdown_cell(SUBMIT_TEXT))
     cells[index:index] = new
+    for cell in cells:
+        if cell.cell_type == "code" and cell.source.startswith(CHECK_IMPORT):
+            cell.source = f"{PATH_LINE}\n{cell.source}"
     nbformat.write(notebook, os.fspath(target))
 
 
