@@ -85,4 +85,34 @@ OUTPUT="$($RUN_COMMAND 2>&1)" || { echo "$OUTPUT"; fail "$RUN_COMMAND"; }
 echo "$OUTPUT"
 grep -qF "$DEMO_LINE" <<<"$OUTPUT" || fail "run did not say it used the demo subject"
 [ -s x.npz ] || fail "run wrote no x.npz"
+# The JupyterLite build as the README writes it, in a virtual environment of its own: its
+# install command alone must bring everything the build imports (it once lacked numpy).
+mapfile -t LITE_COMMANDS < <(awk '
+    /^## No install: the workbook in a browser/ { section = 1; next }
+    section && /^## /     { exit }
+    section && /^```bash/ { inside = 1; next }
+    inside && /^```/      { exit }
+    inside && NF          { print }
+' README.md)
+[ "${#LITE_COMMANDS[@]}" -eq 2 ] || fail "expected 2 commands in README.md's first bash block under '## No install', found ${#LITE_COMMANDS[@]}"
+deactivate
+step "new virtual environment for the JupyterLite build"
+"$PYTHON" -m venv "$WORK/lite-venv"
+# shellcheck disable=SC1091
+source "$WORK/lite-venv/bin/activate"
+run_readme "${LITE_COMMANDS[0]}"
+# The clone has no data (the demo subject goes in) and no pyodide/ folder of its own.
+LITE_BUILD="${LITE_COMMANDS[1]/--data Input_data /}"
+if [ -n "${WORKSHOP_PYODIDE:-}" ]; then
+    LITE_BUILD="${LITE_BUILD/--pyodide pyodide/--pyodide $WORKSHOP_PYODIDE}"
+    step "README command (paths of this machine): $LITE_BUILD"
+    OUTPUT="$(bash -c "$LITE_BUILD" 2>&1)" || { echo "$OUTPUT"; fail "$LITE_BUILD"; }
+    [ -f site/lab/index.html ] || fail "the JupyterLite build wrote no site/lab/index.html"
+    step "the JupyterLite site was built from requirements-lite.txt alone"
+else
+    step "README command: $LITE_BUILD (no WORKSHOP_PYODIDE: it must stop at the missing Pyodide)"
+    OUTPUT="$(bash -c "$LITE_BUILD" 2>&1)" && fail "built a site without a Pyodide folder"
+    grep -q "Pyodide folder not found" <<<"$OUTPUT" \
+        || { echo "$OUTPUT"; fail "the JupyterLite build did not get as far as its Pyodide folder"; }
+fi
 step "passed: the README's commands and run work on a clone with no data"

@@ -60,14 +60,24 @@ class _QuietHandler(http.server.SimpleHTTPRequestHandler):
                       ".wasm": "application/wasm", ".mjs": "text/javascript",
                       ".js": "text/javascript", ".json": "application/json"}
 
+    #: (path, bytes) of every file sent, when the server was given a list to record in.
+    served = None
+
     def log_message(self, *args):
         pass
 
+    def copyfile(self, source, outputfile):
+        if self.served is not None:
+            self.served.append((self.path, os.fstat(source.fileno()).st_size))
+        super().copyfile(source, outputfile)
+
 
 @contextmanager
-def serve_site(site):
-    """Serve ``site`` on a free port of 127.0.0.1; yield its base URL."""
-    handler = functools.partial(_QuietHandler, directory=str(site))
+def serve_site(site, served=None):
+    """Serve ``site`` on a free port of 127.0.0.1; yield its base URL. With a list as
+    ``served``, each file sent is appended to it as (path, bytes): what a visit downloads."""
+    handler = functools.partial(type("_Handler", (_QuietHandler,), {"served": served}),
+                                directory=str(site))
     server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
     thread = threading.Thread(target=server.serve_forever, daemon=True)
     thread.start()

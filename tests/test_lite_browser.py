@@ -64,3 +64,129 @@ def test_exercise_1_end_to_end_offline(site):
     assert seen["figure_changed"], "moving the slider did not change its figure"
     assert times["page_open_to_kernel_idle_s"] <= KERNEL_IDLE_TARGET_S, times
     assert times["check_after_fix_s"] <= CHECK_TARGET_S, times
+
+
+#: What the README says the first visit downloads (bytes the server sent until notebook 01's
+#: kernel is idle): 62 MB when measured. A site that grows or shrinks by more than this
+#: fraction makes the README's figure wrong.
+FIRST_VISIT_BYTES, FIRST_VISIT_SPREAD = 62e6, 0.12
+#: What the site must never show a student (it came at the first figure of every kernel).
+FONT_CACHE_WARNING = "building the font cache"
+
+
+def open_workbook_file(page, folder, name):
+    """In the file browser: go to the site's root, open ``folder``, select ``name``."""
+    page.locator(".jp-BreadCrumbs-home").first.click()
+    page.locator(".jp-DirListing-item", has_text=folder).first.dblclick()
+    item = page.locator(".jp-DirListing-item", has_text=name).first
+    item.wait_for(timeout=60_000)
+    return item
+
+
+def running_kernels(page):
+    """The number of running kernels the status bar shows (its running-sessions item)."""
+    return page.evaluate("""() => {
+        const bar = '.jp-StatusBar-Item';
+        const item = [...document.querySelectorAll(bar + ' [title], ' + bar)]
+            .find(e => /kernel/i.test(e.getAttribute('title') || ''));
+        return item ? parseInt(item.innerText.replace(/\\D+/g, ' ').trim().split(' ').pop()) : -1;
+    }""")
+
+
+def test_hand_in_restart_and_closing_offline(site, tmp_path):
+    """As a student in the site: the first visit's size, the whole exercises.py written in
+    the editor, Kernel > Restart then the check cell alone (one line), hand-in by
+    right-click > Download graded by the real grader, no font-cache warning, and closing the
+    notebook's tab shuts its kernel."""
+    import subprocess
+    import sys
+
+    from lite_support import (
+        NOTEBOOK,
+        cell_with,
+        output_text,
+        run_all,
+        run_cell,
+        wait_for_kernel_idle,
+        wait_for_output,
+        write_exercises_in_editor,
+    )
+    from playwright.sync_api import sync_playwright
+
+    out, _ = site
+    timeout_ms = 600_000      # two shared cores: a kernel took up to 220 s to start here
+    served = []
+    solved = (ROOT / "solutions" / "exercises.py").read_text(encoding="utf-8")
+    shots = ROOT / "screenshots"
+    shots.mkdir(exist_ok=True)
+    with sync_playwright() as playwright, serve_site(out, served) as url:
+        with offline_page(playwright.chromium) as (page, outside):
+            page.goto(f"{url}/lab/index.html?path={NOTEBOOK}", wait_until="domcontentloaded")
+            page.locator(".jp-Notebook .jp-Cell").first.wait_for(timeout=timeout_ms)
+            wait_for_kernel_idle(page, timeout_ms)
+            first_visit = sum(size for _, size in served)
+
+            write_exercises_in_editor(page, solved)
+            page.locator(".lm-TabBar-tab", has_text="01_activation_dynamics").first.click()
+            page.locator(".lm-MenuBar-itemLabel", has_text="Kernel").first.click()
+            page.locator(".lm-Menu-item:not(.lm-mod-disabled) .lm-Menu-itemLabel",
+                         has_text="Restart Kernel").first.click()
+            page.locator(".jp-Dialog .jp-mod-accept").first.click()
+            page.wait_for_timeout(2000)
+            wait_for_kernel_idle(page, timeout_ms)
+            code = 'check("activation_increment")'
+            check_cell = cell_with(page, code)
+            run_cell(page, check_cell)           # nothing else ran in this kernel
+            wait_for_output(page, code, r"^[✓✗] activation_increment", timeout_ms)
+            wait_for_kernel_idle(page, timeout_ms)
+            after_restart = output_text(check_cell)
+            page.screenshot(path=str(shots / "lite_5_check_after_restart.png"))
+
+            run_all(page)
+            figure_cell = cell_with(page, "plots.activations(results)")
+            figure_cell.locator(".jp-OutputArea-output img").first.wait_for(timeout=timeout_ms)
+            wait_for_kernel_idle(page, timeout_ms)
+            notebook_text = page.locator(".jp-Notebook").first.inner_text()
+
+            item = open_workbook_file(page, "workshop_lib", "exercises.py")
+            item.click(button="right")
+            page.screenshot(path=str(shots / "lite_6_download_menu.png"))
+            with page.expect_download(timeout=60_000) as download:
+                page.locator(".lm-Menu-item:not(.lm-mod-disabled) .lm-Menu-itemLabel",
+                             has_text="Download").first.click()
+            handed_in = tmp_path / "submissions" / "student_a" / "exercises.py"
+            handed_in.parent.mkdir(parents=True)
+            download.value.save_as(handed_in)
+
+            kernels_open = running_kernels(page)
+            page.locator(".lm-TabBar-tab", has_text="01_activation_dynamics").locator(
+                ".lm-TabBar-tabCloseIcon").first.click()
+            dialog = page.locator(".jp-Dialog")
+            page.wait_for_timeout(1000)
+            if dialog.count():                   # unsaved outputs: the student discards them
+                dialog.locator("button", has_text="Discard").first.click()
+            deadline = time.monotonic() + 60
+            while running_kernels(page) != 0 and time.monotonic() < deadline:
+                page.wait_for_timeout(500)
+            kernels_closed = running_kernels(page)
+            page.screenshot(path=str(shots / "lite_7_tab_closed.png"))
+
+    print(f"\nfirst visit {first_visit / 1e6:.1f} MB; check after restart: {after_restart!r}")
+    assert outside == [], f"the page asked for something off 127.0.0.1: {outside[:5]}"
+    assert abs(first_visit - FIRST_VISIT_BYTES) <= FIRST_VISIT_SPREAD * FIRST_VISIT_BYTES, \
+        f"the first visit downloads {first_visit / 1e6:.1f} MB; the README says 62 MB"
+    lines = after_restart.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("✓ activation_increment"), after_restart
+    assert FONT_CACHE_WARNING not in notebook_text
+    assert handed_in.read_text(encoding="utf-8") == solved
+    graded = tmp_path / "graded"
+    result = subprocess.run([sys.executable, "-m", "workshop_lib", "grade",
+                             str(handed_in.parents[1]), "--out", str(graded), "--no-progress"],
+                            capture_output=True, text=True, timeout=900)
+    assert result.returncode == 0, result.stderr[-3000:]
+    import csv
+
+    with open(graded / "gradebook.csv", newline="") as handle:
+        (row,) = list(csv.DictReader(handle))
+    assert row["student"] == "student_a" and float(row["percent"]) == 100, row
+    assert kernels_open == 1 and kernels_closed == 0, (kernels_open, kernels_closed)

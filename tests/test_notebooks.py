@@ -424,3 +424,5 @@ def test_jupyterlab_starts_at_the_root_so_the_students_file_is_reachable():
     for path in sorted((REPO_ROOT / "notebooks").glob("*.ipynb")):
         for link in re.findall(r"\]\((\.\./[^)]+)\)", path.read_text()):
             assert (path.parent / link).resolve().is_file(), (path.name, link)
+        # A link whose text is `code` renders as code, not as something to click.
+        assert not re.findall(r"\[`[^\]]*`\]\(", path.read_text()), path.name
