@@ -91,3 +91,25 @@ def test_missing_dataset_file_is_one_line(tmp_path):
     with pytest.raises(DataError, match=r"L_dev\.mat: file not found"):
         build_site(tmp_path / "site", pyodide_dir=PYODIDE_DIR, data_dir=tmp_path / "data")
     assert not (tmp_path / "site").exists()
+
+
+def test_the_opensim_notebooks_import_where_there_are_no_process_pools():
+    """Pyodide has no _multiprocessing, so no concurrent.futures.process: notebooks 06 and 07
+    import the osim modules anyway (the pool is imported where it is used), and what needs
+    OpenSim says in one line that the browser has none."""
+    code = (
+        "import sys\n"
+        "sys.modules['_multiprocessing'] = None\n"
+        "sys.modules['concurrent.futures.process'] = None\n"
+        "from workshop_lib.osim import msk, slopes\n"
+        "from workshop_lib.teaching import opensim_comparison\n"
+        "from workshop_lib.data import places\n"
+        "sys.platform = 'emscripten'\n"
+        "print(places.missing(opensim=True, model=True))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=ROOT, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    from workshop_lib.data.places import OPENSIM_NOT_IN_BROWSER
+
+    assert done.stdout.strip() == OPENSIM_NOT_IN_BROWSER

@@ -37,7 +37,7 @@ def test_release_leaves_out_the_instructor_side(release):
     assert not any("hidden" in f for f in files)
     for needed in ("README.md", "requirements.txt", "pyproject.toml", "Input_data/README.md",
                    "workshop_lib/exercises.py", "workshop_lib/_reference.npz",
-                   "workshop_lib/checks/report.py", "MANIFEST.txt"):
+                   "workshop_lib/checks/report.py", "MANIFEST.txt", "requirements-msk.txt"):
         assert needed in files, needed
     assert sorted(files) == (release / "MANIFEST.txt").read_text().split()
     assert {p.name for p in NOTEBOOKS} == {Path(f).name for f in files
