@@ -90,7 +90,7 @@ class ExerciseSpec:
     name : str
         The function's name in ``workshop_lib/exercises.py`` and ``solutions/exercises.py``.
     section : str
-        The handout's section (``"1.2"``; ``"8 (optional)"``).
+        The handout's section (``"1.2"``; ``"8, optional"``).
     parameters : tuple of Parameter
         The function's parameters in order: Python name, symbol and unit in messages.
     output : Quantity
@@ -252,7 +252,7 @@ MUSCLE_TORQUES = ExerciseSpec(
 #: (the student release has no solutions/ and its baked reference holds the graded ones only).
 EXCITATION_FROM_EMG = ExerciseSpec(
     name="excitation_from_emg",
-    section="8 (optional)",
+    section="8, optional",
     parameters=(Parameter("emg", "e"), Parameter("A", "A")),
     output=Quantity("u"),
     hint=("u = (e^(A·e) − 1)/(e^A − 1) with np.exp (or np.expm1), and u = e at A = 0, where "

@@ -25,7 +25,7 @@ delayed or curved excitation). :class:`DelayShapeExplorer` puts the delay and A 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -135,6 +135,30 @@ class Sensitivity:
     rows: list            # (Parameter, end value, Δ peak, RMS change)
     baseline_peak: float
     skipped: list         # (Parameter, why)
+    #: What :meth:`catch_up` needs to compute a skipped parameter later (None: never).
+    runs: SensitivityRuns | None = field(default=None, repr=False, compare=False)
+    baseline: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    def catch_up(self):
+        """Compute the rows of the parameters skipped because the optional exercise was not
+        ready, if it is now: the notebook says its check is enough, so the text and the
+        figure made after it must not keep saying "skipped" from an earlier run."""
+        if not self.skipped or self.runs is None or not optional_ready(self.runs.model)[0]:
+            return self
+        for parameter, _ in self.skipped:
+            self.rows.extend(_rows(self.runs, self.baseline, parameter))
+        self.skipped = []
+        return self
+
+
+def _rows(runs, baseline, parameter):
+    rows = []
+    for value in (parameter.low, parameter.high):
+        with guard():
+            torque = runs.flexion_torque(**{parameter.name: value})
+        rows.append((parameter, value, float(torque.max() - baseline.max()),
+                     float(np.sqrt(np.mean((torque - baseline) ** 2)))))
+    return rows
 
 
 def sensitivity_study(dataset, model, parameters=PARAMETERS):
@@ -148,12 +172,8 @@ def sensitivity_study(dataset, model, parameters=PARAMETERS):
         if parameter.name == "A" and not ready:
             skipped.append((parameter, why))
             continue
-        for value in (parameter.low, parameter.high):
-            with guard():
-                torque = runs.flexion_torque(**{parameter.name: value})
-            rows.append((parameter, value, float(torque.max() - baseline.max()),
-                         float(np.sqrt(np.mean((torque - baseline) ** 2)))))
-    return Sensitivity(rows, float(baseline.max()), skipped)
+        rows.extend(_rows(runs, baseline, parameter))
+    return Sensitivity(rows, float(baseline.max()), skipped, runs, baseline)
 
 
 def _value_text(parameter, value):
@@ -164,6 +184,7 @@ def _value_text(parameter, value):
 
 def sensitivity_text(study):
     """The study as aligned plain text (the notebook's checked cell)."""
+    study.catch_up()
     lines = [f"peak flexion torque at the handout's values: {study.baseline_peak:.2f} N·m",
              f"{'parameter':26s} {'value':>8s} {'Δ peak':>8s} {'RMS change':>11s}  (N·m)"]
     for parameter, value, peak, rms in study.rows:
@@ -176,6 +197,7 @@ def sensitivity_text(study):
 
 def tornado_figure(study):
     """Two tornado panels: Δ peak flexion torque and pointwise RMS change, per parameter."""
+    study.catch_up()
     names = []
     for parameter, *_ in study.rows:
         if parameter not in names:
@@ -187,11 +209,15 @@ def tornado_figure(study):
                                 (axes[0, 1], 3, "pointwise RMS change of the torque (N·m)")):
         for y, parameter in enumerate(names):
             ends = [r for r in study.rows if r[0] is parameter]
-            for (_, value, *metrics), colour in zip(ends, ("tab:blue", "tab:orange")):
+            # The two ends side by side (low below, high above), each with its own label:
+            # drawn on one row, two ends on the same side hid each other's bar and label.
+            for (_, value, *metrics), colour, offset in zip(ends, ("tab:blue", "tab:orange"),
+                                                            (-0.19, 0.19)):
                 width = metrics[column - 2]
-                axis.barh(y, width, color=colour, height=0.6, alpha=0.85)
-                axis.text(width, y, f" {_value_text(parameter, value)}", va="center",
-                          fontsize=7, ha="left" if width >= 0 else "right")
+                axis.barh(y + offset, width, color=colour, height=0.36, alpha=0.9)
+                text = _value_text(parameter, value)
+                axis.text(width, y + offset, f" {text} " if width >= 0 else f"{text} ",
+                          va="center", fontsize=8, ha="left" if width >= 0 else "right")
         axis.axvline(0, color="k", lw=0.8)
         axis.set_yticks(range(len(names)), [p.label for p in names])
         axis.set_xlabel(title)

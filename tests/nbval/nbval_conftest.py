@@ -1,4 +1,7 @@
-"""nbval set-up for the notebooks (collected by ``python -m pytest`` through testpaths).
+"""nbval set-up for a notebook's run: tests/test_notebooks.py copies this file, as
+``conftest.py``, with the two sanitizers into the temporary folder that holds the notebook with
+its expected outputs merged in (``teaching/notebook_files.with_expected_outputs``), then runs
+``pytest --nbval-lax`` there. It is not a conftest of tests/ (pytest never loads it there).
 
 * Kernels start in solution mode (``WORKSHOP_MODEL=solution``) with matplotlib's inline
   backend, whatever the caller's environment says (CI exports ``MPLBACKEND=Agg``); the
@@ -11,6 +14,8 @@
   The stored outputs of the ``# NBVAL_CHECK_OUTPUT`` cells were computed on that posed
   subject, so there they are compared strictly (only memory addresses are sanitized,
   ``nbval_sanitize.cfg``); on the workshop's own files their numbers are masked.
+  The copy's kernel reads the data folder from ``WORKSHOP_DATA``, which the session's root
+  conftest.py exported.
 * Without the real data the loader falls back on the synthetic demo subject: every cell must
   still run without error and the checked cells must print the same lines, but their numbers
   are masked (``nbval_sanitize_demo_data.cfg`` is added) and the run says so.
@@ -23,10 +28,10 @@ from pathlib import Path
 
 import pytest
 
-NOTEBOOK_DIR = Path(__file__).resolve().parent
-SANITIZE_FILE = NOTEBOOK_DIR / "nbval_sanitize.cfg"
-DEMO_SANITIZE_FILE = NOTEBOOK_DIR / "nbval_sanitize_demo_data.cfg"
-WORKSHOP_POSE_SANITIZE_FILE = NOTEBOOK_DIR / "nbval_sanitize_workshop_pose.cfg"
+HERE = Path(__file__).resolve().parent
+SANITIZE_FILE = HERE / "nbval_sanitize.cfg"
+DEMO_SANITIZE_FILE = HERE / "nbval_sanitize_demo_data.cfg"
+WORKSHOP_POSE_SANITIZE_FILE = HERE / "nbval_sanitize_workshop_pose.cfg"
 #: Environment of every notebook kernel that nbval starts.
 KERNEL_ENVIRONMENT = {
     "WORKSHOP_MODEL": "solution",
