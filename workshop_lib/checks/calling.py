@@ -10,9 +10,11 @@ import numpy as np
 
 from ..model.student_code import (
     CallTimeout,
+    call_on_copies,
     describe_exception,
     not_implemented_message,
     quiet_numerics,
+    returned_none,
 )
 from .cases import PARAMETERS
 
@@ -41,12 +43,10 @@ def call_student(name, function, args):
     Returns a :class:`Call`: the value as a float64 array, or the problem in one line, and
     which inputs the function changed in place.
     """
-    originals = [np.array(value, dtype=np.float64, copy=True) for value in args]
-    working = [np.array(value, copy=True) if isinstance(value, np.ndarray) else value
-               for value in args]
+    working: list = []
     try:
         with quiet_numerics():
-            raw = function(*working)
+            raw, working = call_on_copies(function, args)
     except NotImplementedError:
         return Call(kind="not_implemented", problem=not_implemented_message(name))
     except (KeyboardInterrupt, CallTimeout):
@@ -55,12 +55,12 @@ def call_student(name, function, args):
         problem, hint = describe_exception(function, error)
         return Call(kind="error", problem=problem, hint=hint)
     modified = tuple(PARAMETERS[name][i] for i, (before, after) in
-                     enumerate(zip(originals, working))
+                     enumerate(zip(args, working))
                      if isinstance(after, np.ndarray) and i < len(PARAMETERS[name])
                      and not _same_array(before, after))
     if raw is None:
-        return Call(kind="error", problem="returned None: did you forget `return`?",
-                    hint="end the function with `return <the result>`", modified=modified)
+        problem, hint = returned_none(name, function)
+        return Call(kind="error", problem=problem, hint=hint, modified=modified)
     if isinstance(raw, tuple):
         return Call(kind="error", problem=f"returned a tuple of {len(raw)} values: return a "
                     f"single array", hint="`return x, y` returns a tuple: return only the "
@@ -75,7 +75,9 @@ def call_student(name, function, args):
 
 
 def _same_array(before, after):
+    """True when the copy ``after`` still holds the caller's ``before`` (shape and values)."""
     try:
+        before = np.asarray(before, dtype=np.float64)
         after = np.asarray(after, dtype=np.float64)
     except (TypeError, ValueError):
         return False

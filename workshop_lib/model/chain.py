@@ -25,7 +25,7 @@ from ..errors import WorkshopError
 from . import stiffness as stiff
 from .functions import ModelFunctions, call_exercise, exercise_error
 from .signal_cache import emg_and_cue_angle
-from .student_code import describe_exception
+from .student_code import describe_exception, unprotected
 
 #: Active state of both groups at t = 0 (dimensionless).
 INITIAL_ACTIVATION = 0.01
@@ -114,6 +114,9 @@ def integrate_activation(increment, emg, time, initial=INITIAL_ACTIVATION,
             problem, _ = describe_exception(increment, error)
             raise exercise_error(name, f"{problem} (in the Euler loop)") from None
 
+    # Plain floats cannot be changed in place: the loop calls the function without the
+    # copying wrapper of student_code.protected (16 000 calls).
+    increment = unprotected(increment)
     # Flat lists of floats: nested lists would be tracked by the garbage collector.
     e_flexor = emg[:, 0].tolist()
     e_extensor = emg[:, 1].tolist()

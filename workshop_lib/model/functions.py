@@ -32,7 +32,16 @@ import numpy as np
 
 from ..data.places import student_exercises_path
 from ..errors import ExerciseError
-from .student_code import STUDENT_FILE, CallTimeout, describe_exception, not_implemented_message
+from .student_code import (
+    STUDENT_FILE,
+    CallTimeout,
+    call_on_copies,
+    closest_name,
+    describe_exception,
+    not_implemented_message,
+    protected,
+    returned_none,
+)
 
 #: The four functions students write, in the order of the workshop's sections.
 EXERCISE_NAMES = (
@@ -84,12 +93,15 @@ def functions_from_module(module, origin=None):
     for name in EXERCISE_NAMES:
         function = getattr(module, name, None)
         if not callable(function):
+            typo = closest_name(name, [key for key, value in vars(module).items()
+                                       if callable(value)])
+            meant = f": is `{typo}` a typo of {name}?" if typo else ""
             raise ExerciseError(f"{origin or module.__name__}: no function named {name} "
-                                f"(section {EXERCISE_SECTIONS[name]})")
-        found[name] = function
+                                f"(section {EXERCISE_SECTIONS[name]}){meant}")
+        found[name] = protected(function)
     for name in OPTIONAL_EXERCISES:
         function = getattr(module, name, None)
-        found[name] = function if callable(function) else None
+        found[name] = protected(function) if callable(function) else None
     return ModelFunctions(origin=origin or module.__name__, **found)
 
 
@@ -240,7 +252,7 @@ def call_exercise(name: str, function: Callable, *args: Any,
     with what was expected. Returns the result as a float64 array.
     """
     try:
-        result = function(*args)
+        result, _ = call_on_copies(function, args)
     except NotImplementedError:
         raise ExerciseError(f"{not_implemented_message(name)} "
                             f"(section {EXERCISE_SECTIONS[name]})") from None
@@ -249,7 +261,7 @@ def call_exercise(name: str, function: Callable, *args: Any,
     except Exception as error:  # noqa: BLE001  (student code may raise anything)
         raise exercise_error(name, describe_exception(function, error)[0]) from None
     if result is None:
-        raise exercise_error(name, "returned None: did you forget `return`?")
+        raise exercise_error(name, returned_none(name, function)[0])
     try:
         result = np.asarray(result, dtype=np.float64)
     except (TypeError, ValueError):

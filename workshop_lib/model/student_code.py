@@ -1,15 +1,26 @@
-"""The one translator of what a student's code does into one line, and the guards around it.
+"""The one place where a student's code is called, the one translator of what it does into
+one line, and the guards around it.
 
-Whoever runs a student's function (the chain, the explorers, the instant checks, loading
-``exercises.py``) goes through :func:`describe_exception` to turn what it raised into a message
-and a hint, so a mistake reads the same wherever it shows. The raising form the chain uses is
-:func:`workshop_lib.model.functions.call_exercise`; the checks build their non-raising calls on
-the same translator (``workshop_lib.checks.calling``).
+What this module trusts: nothing a student's function does to its arguments. Every call of a
+student's function passes through :func:`call_on_copies`, which hands it private copies of
+its array (and list) arguments, so no in-place mistake (``emg -= a``) can change an array the
+workbook keeps: the dataset, the envelopes, the checks' reference, an explorer's curve. The
+functions loaded from a module are wrapped by :func:`protected` when they are loaded, so a
+direct call (a plot's curve, the stiffness' central difference) is covered too; the chain's
+raising form :func:`workshop_lib.model.functions.call_exercise` and the checks' non-raising
+``workshop_lib.checks.calling.call_student`` call the unwrapped function on their own copies
+(the checks compare them afterwards to name the parameter changed in place).
+
+Whoever runs a student's function goes through :func:`describe_exception` to turn what it
+raised into a message and a hint, so a mistake reads the same wherever it shows.
 """
 
 from __future__ import annotations
 
+import builtins
 import contextlib
+import difflib
+import functools
 import io
 import signal
 import sys
@@ -17,14 +28,73 @@ import threading
 import traceback
 import warnings
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 
 #: The file a student edits, as messages name it.
 STUDENT_FILE = "workshop_lib/exercises.py"
-#: Wall-clock limit for one call of a student's function inside a check (s).
-CALL_TIME_LIMIT_S = 60.0
+#: Wall-clock limit (s) of one exercise's check, every call of the student's function in it
+#: included: a right answer takes well under a second here, and a class waits for this long at
+#: most before an endless loop becomes a message (the README says so).
+CALL_TIME_LIMIT_S = 15.0
+
+
+# ---------------------------------------------------------------------------------------------
+# The one call path: private copies of every mutable argument
+
+
+def _private(value: Any) -> Any:
+    """A copy the student may change at will of an ndarray or a list; anything else as it is
+    (floats, ints and numpy scalars are immutable)."""
+    if isinstance(value, np.ndarray):
+        return value.copy()
+    if isinstance(value, list):
+        return [_private(item) for item in value]
+    return value
+
+
+def unprotected(function: Callable) -> Callable:
+    """The student's own function behind a :func:`protected` wrapper (else ``function``)."""
+    return getattr(function, "__workbook_unprotected__", function)
+
+
+def call_on_copies(function: Callable, args: Sequence[Any],
+                   kwargs: dict[str, Any] | None = None) -> tuple[Any, list[Any]]:
+    """Call ``function`` on private copies of its array and list arguments.
+
+    Returns (what it returned, the copies it received, in argument order), so a caller can
+    compare them with ``args`` to see what the function changed in place. The caller's own
+    arrays are never handed over.
+    """
+    working = [_private(value) for value in args]
+    named = {key: _private(value) for key, value in (kwargs or {}).items()}
+    return unprotected(function)(*working, **named), working
+
+
+def protected(function: Callable) -> Callable:
+    """``function`` wrapped so that each call receives copies of its array arguments.
+
+    Applied to every exercise function loaded from a module
+    (:func:`workshop_lib.model.functions.functions_from_module`): whoever calls it, even
+    directly, cannot hand it an array the workbook keeps.
+    """
+    if not callable(function) or hasattr(function, "__workbook_unprotected__"):
+        return function
+
+    @functools.wraps(function)
+    def on_copies(*args: Any, **kwargs: Any) -> Any:
+        # Plain floats need no copy: the Euler loop's 16 000 calls take the short way.
+        if not kwargs:
+            for value in args:
+                if type(value) is not float:
+                    break
+            else:
+                return function(*args)
+        return call_on_copies(function, args, kwargs)[0]
+
+    on_copies.__workbook_unprotected__ = function  # type: ignore[attr-defined]
+    return on_copies
 
 
 class CallTimeout(BaseException):
@@ -144,9 +214,10 @@ def quiet_numerics(printed: PrintCounter | None = None) -> Iterator[None]:
         yield
 
 
-def _where_in_student_code(function: Callable, error: BaseException) -> str:
+def _where_in_student_code(function: Callable | None, error: BaseException) -> str:
     """' (line 42 of exercises.py: `return x`)' for the last frame in the function's file."""
-    filename = getattr(getattr(function, "__code__", None), "co_filename", None)
+    code = getattr(unprotected(function), "__code__", None) if function is not None else None
+    filename = getattr(code, "co_filename", None)
     if filename is None:
         return ""
     frames = [frame for frame in traceback.extract_tb(error.__traceback__)
@@ -154,38 +225,98 @@ def _where_in_student_code(function: Callable, error: BaseException) -> str:
     if not frames:
         return ""
     frame = frames[-1]
-    code = f": `{frame.line.strip()}`" if frame.line else ""
-    return f" (line {frame.lineno} of {Path(filename).name}{code})"
+    line = f": `{frame.line.strip()}`" if frame.line else ""
+    return f" (line {frame.lineno} of {Path(filename).name}{line})"
 
 
 def _seconds(value: float) -> str:
     return f"{value:.4g}"
 
 
-def describe_exception(function: Callable, error: BaseException) -> tuple[str, str]:
-    """(message, hint) for an exception raised by an exercise function, one line each."""
+def closest_name(name: str, candidates: Any) -> str | None:
+    """The candidate ``name`` is most probably a typo of (difflib's ratio ≥ 0.75), or None."""
+    matches = difflib.get_close_matches(name, [str(c) for c in candidates if c != name], n=1,
+                                        cutoff=0.75)
+    return matches[0] if matches else None
+
+
+def _notebook_variables() -> set[str]:
+    """The names defined in the running notebook's kernel (empty outside IPython)."""
+    shell = getattr(sys.modules.get("IPython"), "get_ipython", lambda: None)()
+    names = getattr(shell, "user_ns", None) or {}
+    return {name for name in names if not name.startswith("_")}
+
+
+def _name_not_defined(function: Callable | None, error: NameError,
+                      where: str) -> tuple[str, str]:
+    name = getattr(error, "name", None) or str(error).split("'")[1 if "'" in str(error) else 0]
+    student = unprotected(function) if function is not None else None
+    code = getattr(student, "__code__", None)
+    known = set(getattr(student, "__globals__", {})) | set(dir(builtins)) | set(
+        getattr(code, "co_varnames", ()))
+    typo = closest_name(name, known)
+    if name in _notebook_variables():
+        return (f"uses `{name}`, a variable of your notebook, but {Path(STUDENT_FILE).name} "
+                f"cannot see the notebook's variables{where}",
+                f"compute `{name}` inside the function from its parameters, or define it at "
+                f"the top of {STUDENT_FILE}")
+    if typo is not None:
+        return (f"`{name}` is not defined{where}: did you mean `{typo}`?",
+                "check the spelling: Python names are case-sensitive")
+    return (f"`{name}` is not defined in {Path(STUDENT_FILE).name}{where}",
+            f"{STUDENT_FILE} cannot see the notebook's variables: use the function's "
+            f"parameters, or define `{name}` in the function (or at the top of the file, like "
+            f"`import numpy as np`)")
+
+
+def _no_such_attribute(error: AttributeError, text: str, where: str) -> tuple[str, str]:
+    name, owner = getattr(error, "name", None), getattr(error, "obj", None)
+    typo = closest_name(name, dir(owner)) if name and owner is not None else None
+    if typo is None:
+        return (f"raised AttributeError: {text}{where}",
+                "check the spelling of the name after the dot")
+    what = getattr(owner, "__name__", type(owner).__name__)
+    return (f"{what} has no `{name}`{where}: did you mean `{typo}`?",
+            "check the spelling of the name after the dot")
+
+
+#: (exception types, words in its message, message, hint) of the mistakes recognised by what
+#: the exception says; ``{text}`` is the exception's first line.
+_BY_MESSAGE: tuple[tuple[tuple[type, ...], tuple[str, ...], str, str], ...] = (
+    ((ValueError,), ("truth value of an array",), "your function uses `if` on an array: use "
+     "np.where", "`if x > y:` needs one True/False, but comparing arrays gives one value per "
+     "element: np.where(condition, value_if_true, value_if_false) chooses per element"),
+    ((ValueError,), ("could not be broadcast",), "broadcasting failed: {text}",
+     "the arrays' shapes must match or broadcast (e.g. (N, 43) with (43,)): do not reshape, "
+     "transpose or index the inputs, work on them as they come"),
+    ((ValueError, TypeError), ("matmul", "not aligned", "for @"),
+     "uses a matrix product (@, np.dot or np.matmul): {text}",
+     "the model is elementwise: use * (and /) between arrays, not @ or np.dot"),
+    ((TypeError,), ("for ^", "bitwise_xor"), "uses `^`, which is bitwise xor in Python, not a "
+     "power", "use `**` for powers: x**2 squares x (MATLAB's .^ is ** in Python)"),
+    ((TypeError,), ("converted to Python scalars",), "uses a function of the `math` module "
+     "(math.exp, math.sqrt, ...), which takes one number only, on an array",
+     "use NumPy's functions, which work on whole arrays: np.exp, np.sqrt, np.log"),
+    ((TypeError,), ("'ellipsis'",), "a `...` placeholder is still in your code",
+     "replace each `...` with the value it stands for"),
+)
+
+
+def describe_exception(function: Callable | None, error: BaseException) -> tuple[str, str]:
+    """(message, hint) for an exception raised by an exercise function, one line each.
+
+    ``function`` (None when unknown) locates the line in the student's file and the names
+    it could have meant.
+    """
     text = str(error).splitlines()[0] if str(error) else ""
     where = _where_in_student_code(function, error)
-    if isinstance(error, ValueError) and "truth value of an array" in text:
-        return (f"your function uses `if` on an array: use np.where{where}",
-                "`if x > y:` needs one True/False, but comparing arrays gives one value per "
-                "element: np.where(condition, value_if_true, value_if_false) chooses per "
-                "element")
-    if isinstance(error, ValueError) and "could not be broadcast" in text:
-        return (f"broadcasting failed: {text}{where}",
-                "the arrays' shapes must match or broadcast (e.g. (N, 43) with (43,)): do not "
-                "reshape, transpose or index the inputs, work on them as they come")
-    if isinstance(error, (ValueError, TypeError)) and (
-            "matmul" in text or "not aligned" in text or "for @" in text):
-        return (f"uses a matrix product (@, np.dot or np.matmul): {text}{where}",
-                "the model is elementwise: use * (and /) between arrays, not @ or np.dot")
-    if isinstance(error, TypeError) and ("for ^" in text or "bitwise_xor" in text):
-        return (f"uses `^`, which is bitwise xor in Python, not a power{where}",
-                "use `**` for powers: x**2 squares x (MATLAB's .^ is ** in Python)")
-    if isinstance(error, TypeError) and "converted to Python scalars" in text:
-        return (f"uses a function of the `math` module (math.exp, math.sqrt, ...), which takes "
-                f"one number only, on an array{where}",
-                "use NumPy's functions, which work on whole arrays: np.exp, np.sqrt, np.log")
+    for types, words, message, hint in _BY_MESSAGE:
+        if isinstance(error, types) and any(word in text for word in words):
+            return message.format(text=text) + where, hint
+    if isinstance(error, NameError):
+        return _name_not_defined(function, error, where)
+    if isinstance(error, AttributeError):
+        return _no_such_attribute(error, text, where)
     if isinstance(error, ZeroDivisionError):
         return (f"divides by zero ({text}){where}",
                 "look for a division by an input that can be 0")
@@ -194,14 +325,50 @@ def describe_exception(function: Callable, error: BaseException) -> tuple[str, s
                 "compute the result directly instead of calling the function again")
     if isinstance(error, CallTimeout):
         return (f"did not finish within {_seconds(error.seconds)} s: is there a loop that "
-                f"never ends?{where}", "the function needs no loop: arithmetic on whole "
-                                       "arrays does every element at once")
+                f"never ends?{where}",
+                f"a check stops after {_seconds(error.seconds)} s; the function needs no "
+                f"loop: arithmetic on whole arrays does every element at once")
     if isinstance(error, SystemExit):
         return (f"calls sys.exit() or exit(){where}", "return the result instead of exiting")
     # numpy's private subclasses (_UFuncNoLoopError) read better as their public base.
     name = next(cls.__name__ for cls in type(error).__mro__ if not cls.__name__.startswith("_"))
     return (f"raised {name}: {text}{where}" if text else f"raised {name}{where}",
             "run the function by hand on the inputs above to see the error")
+
+
+def _body_is_a_placeholder(function: Callable | None) -> bool:
+    """True when the function's body (after its docstring) is only `...` or `pass`."""
+    code = getattr(unprotected(function), "__code__", None) if function is not None else None
+    if code is None:
+        return False
+    import ast
+    import linecache
+
+    source = "".join(linecache.getlines(code.co_filename))
+    try:
+        tree = ast.parse(source)
+    except (SyntaxError, ValueError):
+        return False
+    for node in ast.walk(tree):
+        first = node.decorator_list[0].lineno if isinstance(node, ast.FunctionDef) and \
+            node.decorator_list else getattr(node, "lineno", None)
+        if isinstance(node, ast.FunctionDef) and node.name == code.co_name and \
+                first == code.co_firstlineno:
+            body = node.body[1:] if ast.get_docstring(node) is not None else node.body
+            return all(isinstance(statement, ast.Pass) or (
+                isinstance(statement, ast.Expr) and isinstance(statement.value, ast.Constant)
+                and statement.value.value is Ellipsis) for statement in body)
+    return False
+
+
+def returned_none(name: str, function: Callable | None) -> tuple[str, str]:
+    """(message, hint) for a function that returned None: a body left as `...`, or a
+    forgotten `return`."""
+    if _body_is_a_placeholder(function):
+        return (f"the body of {name} is still `...`: write its computation there",
+                "replace the `...` with your code and end it with `return <the result>`")
+    return ("returned None: did you forget `return`?",
+            "end the function with `return <the result>`")
 
 
 def not_implemented_message(name: str) -> str:
