@@ -325,14 +325,22 @@ def test_python_habits_from_matlab_get_their_own_hint(dataset, implementation, h
     assert any(hint in r.hint for r in results if not r.passed), _report_text(results)
 
 
-def test_a_negative_envelope_in_an_example_is_explained(real_dataset):
-    """The first sample of the workshop's flexor envelope is -0.003772: say why it can be."""
-    from workshop_lib.checks.exercise_checks import NEGATIVE_ENVELOPE
+def test_a_negative_envelope_is_explained_only_where_it_is_the_difference(real_dataset):
+    """The workshop's flexor envelope dips below 0 (-0.003772 at sample 0): the aside that
+    says why is given when the differences are all there (issue 24: not added to every
+    failure whose example sample happens to be negative)."""
+    from workshop_lib.checks.diagnoses import NEGATIVE_ENVELOPE
 
     results = run_checks("activation_increment", mistakes.activation_returns_new_state,
                          real_dataset)
     full = next(r for r in results if r.kind == "full_dataset")
-    assert "emg = -0.003772" in full.message and NEGATIVE_ENVELOPE in full.message, full.message
+    assert "emg = -0.003772" in full.message and NEGATIVE_ENVELOPE not in full.message, \
+        full.message
+    results = run_checks("activation_increment", mistakes.activation_clamps_negative_emg,
+                         real_dataset)
+    full = next(r for r in results if r.kind == "full_dataset")
+    assert "differs only where the EMG envelope is below 0" in full.message, full.message
+    assert NEGATIVE_ENVELOPE in full.message and "np.maximum(emg, 0)" in full.hint
 
 
 def test_counting_prints_in_two_threads_at_once_restores_stdout():

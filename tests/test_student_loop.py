@@ -57,6 +57,9 @@ def test_a_stub_then_its_solution_without_restarting(tmp_path, dataset):
     ("import not_a_module_anyone_has\n",
      "workshop_lib/exercises.py fails on import: raised ModuleNotFoundError"),
     ("x = 1\n", "no function named activation_increment"),
+    (SOLUTION.replace("def force_length_factor(", "def force_lenght_factor("),
+     "no function named force_length_factor (section 3): is `force_lenght_factor` a typo of "
+     "force_length_factor?"),
 ])
 def test_a_broken_file_is_one_line(tmp_path, source, words):
     student_file = tmp_path / "exercises.py"

@@ -193,6 +193,57 @@ def activation_returns_new_state(emg, a, dt):
     return a + (emg - a) / tau * dt
 
 
+# --- mistakes that were named wrong (issue 24) -------------------------------------------------
+
+def fibre_floor_division(lMT, lsT, l0M):
+    return (lMT - lsT) // l0M
+
+
+def fl_integer_array(l_norm, a):
+    out = np.zeros_like(l_norm, dtype=int)
+    out[...] = np.exp(-(((l_norm - (1 + 0.15 * (1 - a))) / 0.45) ** 2))
+    return out
+
+
+def fibre_clipped(lMT, lsT, l0M):
+    # "l̄ stays between 0.5 and 1.5 anyway"
+    return np.clip((lMT - lsT) / l0M, 0.5, 1.5)
+
+
+def fl_list_comprehension(l_norm, a):
+    l_norm, a = np.broadcast_arrays(l_norm, a)
+    return [math.exp(-(((x - (1 + 0.15 * (1 - y))) / 0.45) ** 2))
+            for x, y in zip(np.ravel(l_norm), np.ravel(a))]
+
+
+def activation_body_left_as_ellipsis(emg, a, dt):
+    ...
+
+
+def activation_placeholder_left(emg, a, dt):
+    tau = ...
+    return (emg - a) / tau * dt
+
+
+def activation_notebook_global(emg, a, dt):
+    # tau_act is a variable of the student's notebook, not of exercises.py
+    shape = 0.5 + 1.5 * a
+    return (emg - a) / np.where(emg > a, tau_act * shape, 0.04 / shape) * dt  # noqa: F821
+
+
+def fl_typo_numpy_function(l_norm, a):
+    return np.exps(-(((l_norm - (1 + 0.15 * (1 - a))) / 0.45) ** 2))
+
+
+def torques_typo_parameter(L, F_M):
+    return L * F_m  # noqa: F821
+
+
+def activation_clamps_negative_emg(emg, a, dt):
+    # "an envelope below 0 is noise": right wherever emg >= 0
+    return _increment(np.maximum(emg, 0.0), a, dt)
+
+
 MISTAKES = [
     ("activation_increment", "wrong constant (tau_act = 0.04 s)",
      activation_tau_swapped_constant,
@@ -256,4 +307,27 @@ MISTAKES = [
      "uses a function of the `math` module"),
     ("activation_increment", "returns a + da", activation_returns_new_state,
      "returns the new active state a + Δa instead of the increment Δa"),
+    # Named wrong before issue 24: each with the words that name it now.
+    ("normalized_fibre_length", "floor division", fibre_floor_division,
+     "rounds down to whole numbers (expected l̄ = 1, got 0): `//` is floor division"),
+    ("force_length_factor", "an integer result array", fl_integer_array,
+     "returns whole numbers (an array of dtype int64: the fractional part is cut off"),
+    ("normalized_fibre_length", "np.clip(l, 0.5, 1.5)", fibre_clipped,
+     "limits l̄ to at least 0.5 and at most 1.5 (like np.clip, np.minimum or np.maximum)"),
+    ("force_length_factor", "a list comprehension", fl_list_comprehension,
+     "returns a Python list of 18 values (a loop or a list comprehension?), not an array of "
+     "shape (6, 3)"),
+    ("activation_increment", "the body left as `...`", activation_body_left_as_ellipsis,
+     "the body of activation_increment is still `...`"),
+    ("activation_increment", "a `...` left as a value", activation_placeholder_left,
+     "a `...` placeholder is still in your code"),
+    ("activation_increment", "a notebook variable", activation_notebook_global,
+     "cannot see the notebook's variables"),
+    ("force_length_factor", "np.exps", fl_typo_numpy_function, "numpy has no `exps`"),
+    ("force_length_factor", "np.exps: did you mean", fl_typo_numpy_function,
+     "did you mean `exp`?"),
+    ("muscle_torques", "F_m for F_M", torques_typo_parameter, "`F_m` is not defined"),
+    ("muscle_torques", "F_m: did you mean", torques_typo_parameter, "did you mean `F_M`?"),
+    ("activation_increment", "clamps a negative EMG to 0", activation_clamps_negative_emg,
+     "differs only where the EMG envelope is below 0"),
 ]

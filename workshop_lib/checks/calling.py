@@ -5,6 +5,7 @@ raising, noticing inputs changed in place; failures described by the one transla
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -31,13 +32,15 @@ class Call:
     hint: str = ""
     kind: str = "ok"          # ok | not_implemented | error
     modified: tuple = ()      # parameter names changed in place
+    container: str = ""       # "list" when the function returned a Python list
+    dtype: str = ""           # the numpy dtype of what it returned, e.g. "int64", "float64"
 
     @property
     def ok(self):
         return self.kind == "ok"
 
 
-def call_student(name, function, args):
+def call_student(name: str, function: Callable, args: Sequence[Any]) -> Call:
     """Call ``function(*args)`` on copies of ``args``; never raises (except KeyboardInterrupt).
 
     Returns a :class:`Call`: the value as a float64 array, or the problem in one line, and
@@ -67,11 +70,13 @@ def call_student(name, function, args):
                     "result", modified=modified)
     try:
         with quiet_numerics():
-            value = np.array(raw, dtype=np.float64)
+            returned = np.asarray(raw)
+            value = np.array(returned, dtype=np.float64)
     except (TypeError, ValueError):
         return Call(kind="error", problem=f"returned a {type(raw).__name__}, expected numbers",
                     hint="return a NumPy array (or a float) of numbers", modified=modified)
-    return Call(value=value, modified=modified)
+    return Call(value=value, modified=modified,
+                container="list" if isinstance(raw, list) else "", dtype=str(returned.dtype))
 
 
 def _same_array(before, after):

@@ -1,43 +1,221 @@
-"""Recognising typical mistakes from a function's outputs on the hand-made cases.
+"""Recognising typical mistakes from a function's outputs, as :class:`Advice` (message, hint).
 
-Each diagnosis returns a list of (message, hint), most specific first; :data:`DIAGNOSE` is the
-table of one diagnosis per exercise."""
+What the returned value itself shows is named first, whatever the exercise (a Python list,
+whole numbers, a clipped range, differences only where an EMG envelope is below 0):
+:func:`explain_value`, :func:`explain_difference`. Then each exercise's own diagnosis
+(:data:`DIAGNOSE`, one per exercise) reads the hand-made cases for the signature of a
+mistake in its equation; :func:`diagnose` runs both, most specific first. Messages are built
+with an explicit ``+`` (ruff's ISC rules, see pyproject.toml).
+"""
 
 from __future__ import annotations
 
+from typing import Any, Callable, NamedTuple, Sequence
+
 import numpy as np
 
-from .cases import A_GRID, GENERAL_HINT, HAND_CASES, L_CURVE, PARAMETERS
-from .compare import all_close, describe_inputs, fmt, fmt_array, nearly, nearly_array
+from .calling import Call
+from .cases import A_GRID, GENERAL_HINT, HAND_CASES, L_CURVE, OUTPUT_SYMBOL, PARAMETERS
+from .compare import (
+    all_close,
+    close_mask,
+    describe_inputs,
+    fmt,
+    fmt_array,
+    fmt_shape,
+    nearly,
+    nearly_array,
+)
+
+
+class Advice(NamedTuple):
+    """What a check says about a mistake: one line naming it, one line towards the fix."""
+
+    message: str
+    hint: str
 
 
 class HandOutputs:
     """Student outputs and expected values of the hand-made cases, by case id."""
 
-    def __init__(self, name, calls, expected):
+    def __init__(self, name: str, calls: dict[str, Call], expected: dict[str, Any]) -> None:
         self.name, self.calls, self.expected = name, calls, expected
         self.args = {case.case_id: case.args for case in HAND_CASES[name]}
 
-    def got(self, case_id):
+    def got(self, case_id: str) -> np.ndarray | None:
         """The student's value, or None if the call failed or has the wrong shape."""
         call = self.calls[case_id]
-        if not call.ok or call.value.shape != np.shape(self.expected[case_id]):
+        if not call.ok or call.value is None or \
+                call.value.shape != np.shape(self.expected[case_id]):
             return None
         return call.value
 
-    def exp(self, case_id):
+    def exp(self, case_id: str) -> Any:  # the expected value
         return self.expected[case_id]
 
-    def inputs(self, case_id):
+    def inputs(self, case_id: str) -> str:
         return describe_inputs(self.name, self.args[case_id], (), ())
 
+
 # ---------------------------------------------------------------------------------------------
-# Diagnostics: recognise typical mistakes from the outputs on the hand-made cases.
-# Each returns a list of (message, hint), most specific first.
+# What the returned value shows, whatever the exercise
+
+#: Why the EMG envelope can be negative, for when it matters: students rightly find it odd.
+NEGATIVE_ENVELOPE = "an EMG envelope can dip slightly below 0: the 6 Hz low-pass that " \
+    + "smooths the rectified EMG undershoots after a burst ends"
 
 
-def _returns_the_new_state(cases):
-    """(message, hint) when the function returns a + Δa (the next active state), not Δa."""
+def explain_value(name: str, call: Call, expected: Any) -> Advice | None:
+    """Advice when the value is a list of the wrong shape, or whole numbers where the
+    expected values are not (an integer array, ``//``, rounding); None otherwise."""
+    got, expected = call.value, np.asarray(expected, dtype=np.float64)
+    if not call.ok or got is None:
+        return None
+    if call.container == "list" and got.shape != expected.shape:
+        values = f"{got.size} value{'s' * (got.size != 1)}"
+        return Advice(f"returns a Python list of {values} (a loop or a list comprehension?), "
+                      + f"not an array of shape {fmt_shape(expected.shape)}",
+                      "write the formula once on the whole input arrays, without a loop: "
+                      + "NumPy's operators and functions (*, /, np.exp, np.where) work on "
+                      + "every element and keep the shape")
+    if got.shape != expected.shape or all_close(got, expected):
+        return None
+    finite = np.isfinite(got) & np.isfinite(expected)
+    fractional = finite & (expected != np.round(expected))
+    # All zeros is whole too, but says nothing about rounding (a = 0 times F_FL).
+    if not np.any(fractional) or not np.any(got[finite]) or \
+            not np.all(got[finite] == np.round(got[finite])):
+        return None
+    index = np.unravel_index(int(np.argmax(fractional)), got.shape) if got.ndim else ()
+    symbol, unit = OUTPUT_SYMBOL[name]
+    example = f"expected {symbol} = {fmt(expected[index])}{unit}, got {fmt(got[index])}{unit}"
+    rounded = {way: np.all(got[fractional] == cut(expected[fractional]))
+               for way, cut in (("floor", np.floor), ("trunc", np.trunc), ("round", np.round))}
+    if call.dtype.startswith(("int", "uint", "bool")) and any(rounded.values()):
+        return Advice(f"returns whole numbers (an array of dtype {call.dtype}: the fractional "
+                      + f"part is cut off; {example})",
+                      "an array made with dtype=int (np.zeros_like(x, dtype=int)) holds whole "
+                      + "numbers only: compute the result directly, or make the array with "
+                      + "dtype=float")
+    if rounded["floor"]:
+        return Advice(f"rounds down to whole numbers ({example}): `//` is floor division in "
+                      + "Python", "use `/` to divide: `//` keeps only the whole part")
+    if rounded["round"] or rounded["trunc"]:
+        return Advice(f"returns whole numbers only ({example}): something rounds the result",
+                      "remove round(), np.round or int(): the result has decimals")
+    return None
+
+
+def _clipped(name: str, got: np.ndarray, expected: np.ndarray) -> Advice | None:
+    """Advice when every wrong element sits at the result's own minimum or maximum while the
+    expected value lies beyond it (np.clip, np.minimum, np.maximum)."""
+    wrong = ~close_mask(got, expected)
+    if not np.any(wrong) or not np.all(np.isfinite(got)):
+        return None
+    low, high = float(got.min()), float(got.max())
+    below = wrong & (got == low) & (expected < low)
+    above = wrong & (got == high) & (expected > high)
+    if not np.array_equal(wrong, below | above):
+        return None
+    symbol = OUTPUT_SYMBOL[name][0]
+    limits = " and ".join(text for text, hit in ((f"at least {fmt(low)}", below.any()),
+                                                 (f"at most {fmt(high)}", above.any())) if hit)
+    return Advice(f"limits {symbol} to {limits} (like np.clip, np.minimum or np.maximum): "
+                  + f"the {int(wrong.sum())} of {wrong.size} values that differ are all where "
+                  + f"the expected {symbol} is beyond that limit",
+                  f"return the formula's value everywhere: the task's data reach {symbol} "
+                  + "beyond that limit, and the model takes them as they are")
+
+
+def _only_where_envelope_negative(name: str, args: Sequence[Any], got: np.ndarray,
+                                  expected: np.ndarray) -> Advice | None:
+    """Advice when the activation differs only at samples whose EMG envelope is below 0."""
+    if name != "activation_increment":
+        return None
+    emg = np.asarray(args[0], dtype=np.float64)
+    wrong = ~close_mask(got, expected)
+    if emg.shape != got.shape or not np.any(wrong) or not np.all(emg[wrong] < 0):
+        return None
+    return Advice(f"differs only where the EMG envelope is below 0 ({NEGATIVE_ENVELOPE})",
+                  "the equation holds for any e: do not treat e < 0 apart (no np.maximum(emg, "
+                  + "0), no square root or log of emg)")
+
+
+def explain_difference(name: str, call: Call, args: Sequence[Any],
+                       expected: Any) -> Advice | None:
+    """Advice for a full-dataset difference that the value itself explains; None otherwise."""
+    named = explain_value(name, call, expected)
+    if named is not None or call.value is None:
+        return named
+    expected = np.asarray(expected, dtype=np.float64)
+    if call.value.shape != expected.shape:
+        return None
+    return (_only_where_envelope_negative(name, args, call.value, expected)
+            or _clipped(name, call.value, expected))
+
+
+def returns_an_input(name: str, args: Sequence[Any], got: np.ndarray,
+                     expected: Any) -> str | None:
+    """The parameter name when the function hands back one of its inputs unchanged.
+
+    An input made only of 0s and 1s is no evidence (a zero result equals a = 0 by chance).
+    """
+    for parameter, value in zip(PARAMETERS[name], args):
+        value = np.asarray(value, dtype=np.float64)
+        if np.all((value == 0) | (value == 1)):
+            continue
+        if value.shape == got.shape and np.array_equal(value, got) and \
+                not all_close(value, expected):
+            return parameter
+    return None
+
+
+def diagnose(name: str, cases: HandOutputs) -> list[Advice]:
+    """What the hand-made cases show: the value's own problem, else the exercise's
+    diagnosis (most specific first)."""
+    # The largest case first: its shape says most about a list.
+    for case_id in sorted(cases.args, key=lambda case_id: -np.size(cases.exp(case_id))):
+        named = explain_value(name, cases.calls[case_id], cases.exp(case_id))
+        if named is not None:
+            return [named]
+    return DIAGNOSE[name](cases)
+
+
+# ---------------------------------------------------------------------------------------------
+# activation_increment
+
+
+def _activation_sign(cases: HandOutputs) -> Advice | None:
+    rising, falling = cases.got("rising"), cases.got("falling")
+    if rising is None or falling is None:
+        return None
+    if np.sign(rising) == -np.sign(cases.exp("rising")) and \
+            np.sign(falling) == -np.sign(cases.exp("falling")):
+        return Advice("wrong sign: da must have the sign of emg − a: for "
+                      + f"{cases.inputs('rising')} expected da = {fmt(cases.exp('rising'))}, "
+                      + f"got {fmt(rising)}",
+                      "Δa = (e − a)/τ·Δt: the active state moves towards the EMG")
+    return None
+
+
+def _activation_time_step(cases: HandOutputs) -> tuple[Advice | None, list[Advice]]:
+    """(the decisive finding, further findings) about how da scales with dt."""
+    rising, doubled = cases.got("rising"), cases.got("rising_dt2")
+    if rising is None or doubled is None or rising == 0:
+        return None, []
+    ratio = float(doubled / rising)
+    if nearly(ratio, cases.exp("rising_dt2") / cases.exp("rising")):
+        return None, []
+    if nearly(ratio, 1.0):
+        return Advice("da does not scale with dt: for dt = 0.002 s it must be twice the value "
+                      + f"for dt = 0.001 s, yours is the same ({fmt(rising)})",
+                      "multiply by the time step: Δa = (e − a)/τ·Δt"), []
+    return None, [Advice("da does not scale like dt: doubling dt multiplied da by "
+                         + f"{fmt(ratio)}, expected 2", "Δa = (e − a)/τ·Δt")]
+
+
+def _returns_the_new_state(cases: HandOutputs) -> Advice | None:
+    """Advice when the function returns a + Δa (the next active state), not Δa."""
     right = [case_id for case_id in cases.args if cases.got(case_id) is not None]
     if not right:
         return None
@@ -46,35 +224,23 @@ def _returns_the_new_state(cases):
         if not nearly_array(cases.got(case_id), a + cases.exp(case_id)):
             return None
     case_id = right[0]
-    return (f"returns the new active state a + Δa instead of the increment Δa: for "
-            f"{cases.inputs(case_id)} expected da = {fmt_array(cases.exp(case_id))}, got "
-            f"{fmt_array(cases.got(case_id))}",
-            "return only the increment (e − a)/τ·Δt: the Euler loop adds it to a itself")
+    return Advice("returns the new active state a + Δa instead of the increment Δa: for "
+                  + f"{cases.inputs(case_id)} expected da = {fmt_array(cases.exp(case_id))}, "
+                  + f"got {fmt_array(cases.got(case_id))}",
+                  "return only the increment (e − a)/τ·Δt: the Euler loop adds it to a itself")
 
 
-def _diagnose_activation(cases):
-    findings = []
-    rising, falling = cases.got("rising"), cases.got("falling")
-    if rising is not None and falling is not None:
-        if np.sign(rising) == -np.sign(cases.exp("rising")) and \
-                np.sign(falling) == -np.sign(cases.exp("falling")):
-            return [(f"wrong sign: da must have the sign of emg − a: for "
-                     f"{cases.inputs('rising')} expected da = {fmt(cases.exp('rising'))}, got "
-                     f"{fmt(rising)}",
-                     "Δa = (e − a)/τ·Δt: the active state moves towards the EMG")]
-    doubled = cases.got("rising_dt2")
-    if rising is not None and doubled is not None and rising != 0:
-        ratio = float(doubled / rising)
-        if not nearly(ratio, cases.exp("rising_dt2") / cases.exp("rising")):
-            if nearly(ratio, 1.0):
-                return [("da does not scale with dt: for dt = 0.002 s it must be twice the "
-                         f"value for dt = 0.001 s, yours is the same ({fmt(rising)})",
-                         "multiply by the time step: Δa = (e − a)/τ·Δt")]
-            findings.append((f"da does not scale like dt: doubling dt multiplied da by "
-                             f"{fmt(ratio)}, expected 2", "Δa = (e − a)/τ·Δt"))
-    returned_state = _returns_the_new_state(cases)
-    if returned_state:
-        return [returned_state]
+#: The time constant of each branch, as a hint.
+_TAU_FORMULA = {
+    "emg > a": "τ = τ_act·(0.5 + 1.5a) with τ_act = 0.01 s (activation is fast, and slows as "
+               + "a grows)",
+    "emg <= a": "τ = τ_deact/(0.5 + 1.5a) with τ_deact = 0.04 s (deactivation is slow): "
+                + "divide by (0.5 + 1.5a)",
+}
+
+
+def _time_constants(cases: HandOutputs) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Per branch, (a, the τ the student's da implies, the expected τ) on the a grids."""
     taus = {}
     for branch, case_id in (("emg > a", "rising_grid"), ("emg <= a", "falling_grid")):
         got = cases.got(case_id)
@@ -83,25 +249,27 @@ def _diagnose_activation(cases):
         emg, a, dt = (np.broadcast_to(np.asarray(x, float), got.shape)
                       for x in cases.args[case_id])
         with np.errstate(all="ignore"):
-            tau_got = (emg - a) * dt / got
-            tau_expected = (emg - a) * dt / cases.exp(case_id)
-        taus[branch] = (a, tau_got, tau_expected)
-    formula = {"emg > a": "τ = τ_act·(0.5 + 1.5a) with τ_act = 0.01 s (activation is fast, "
-                          "and slows as a grows)",
-               "emg <= a": "τ = τ_deact/(0.5 + 1.5a) with τ_deact = 0.04 s (deactivation is "
-                           "slow): divide by (0.5 + 1.5a)"}
-    if len(taus) == 2:
-        a_up, tau_up, _ = taus["emg > a"]
-        a_down, _, expected_down = taus["emg <= a"]
-        common = [(i, j) for i, x in enumerate(a_up) for j, y in enumerate(a_down) if x == y]
-        if common and all(nearly(tau_up[i], expected_down[j]) for i, j in common):
-            i, j = common[0]
-            return findings + [(f"the two branches are swapped: for emg > a and a = "
-                                f"{fmt(a_up[i])} expected tau = "
-                                f"{fmt(taus['emg > a'][2][i])} s, got {fmt(tau_up[i])} s "
-                                f"(the deactivation value)",
-                                "use the activation time constant when emg > a: "
-                                + formula["emg > a"])]
+            taus[branch] = (a, (emg - a) * dt / got, (emg - a) * dt / cases.exp(case_id))
+    return taus
+
+
+def _branches_swapped(taus: dict) -> Advice | None:
+    if len(taus) != 2:
+        return None
+    a_up, tau_up, expected_up = taus["emg > a"]
+    a_down, _, expected_down = taus["emg <= a"]
+    common = [(i, j) for i, x in enumerate(a_up) for j, y in enumerate(a_down) if x == y]
+    if not common or not all(nearly(tau_up[i], expected_down[j]) for i, j in common):
+        return None
+    i = common[0][0]
+    return Advice(f"the two branches are swapped: for emg > a and a = {fmt(a_up[i])} expected "
+                  + f"tau = {fmt(expected_up[i])} s, got {fmt(tau_up[i])} s (the deactivation "
+                  + "value)",
+                  "use the activation time constant when emg > a: " + _TAU_FORMULA["emg > a"])
+
+
+def _wrong_time_constants(taus: dict) -> list[Advice]:
+    findings = []
     for branch, (a, tau_got, tau_expected) in taus.items():
         bad = [i for i in range(a.size) if not nearly(tau_got[i], tau_expected[i])]
         if not bad:
@@ -110,78 +278,104 @@ def _diagnose_activation(cases):
         finite = np.isfinite(tau_got)
         if np.all(finite) and np.ptp(tau_got) <= 1e-9 * abs(tau_got[0]) and \
                 np.ptp(tau_expected) > 0:
-            findings.append((f"tau for {branch} does not change with a: for a = {fmt(a[i])} "
-                             f"expected {fmt(tau_expected[i])} s, got {fmt(tau_got[i])} s",
-                             formula[branch]))
+            findings.append(Advice(f"tau for {branch} does not change with a: for a = "
+                                   + f"{fmt(a[i])} expected {fmt(tau_expected[i])} s, got "
+                                   + f"{fmt(tau_got[i])} s", _TAU_FORMULA[branch]))
         elif finite[i]:
-            findings.append((f"tau for {branch} is wrong: for a = {fmt(a[i])} expected "
-                             f"{fmt(tau_expected[i])} s, got {fmt(tau_got[i])} s",
-                             formula[branch]))
-    groups = cases.got("groups")
-    if not findings and groups is not None and not all_close(groups, cases.exp("groups")) and \
-            rising is not None and falling is not None and all_close(rising, cases.exp("rising")) \
-            and all_close(falling, cases.exp("falling")):
-        findings.append((f"wrong when one group rises and the other falls: for "
-                         f"{cases.inputs('groups')} expected da = "
-                         f"{fmt_array(cases.exp('groups'))}, got {fmt_array(groups)}",
-                         "each element picks its own τ: np.where(emg > a, τ_rising, "
-                         "τ_falling), not one choice for the whole array"))
+            findings.append(Advice(f"tau for {branch} is wrong: for a = {fmt(a[i])} expected "
+                                   + f"{fmt(tau_expected[i])} s, got {fmt(tau_got[i])} s",
+                                   _TAU_FORMULA[branch]))
     return findings
 
 
-def _diagnose_fibre_length(cases):
-    base, expected_base = cases.got("optimal"), cases.exp("optimal")
-    if base is None:
-        return []
+def _one_choice_for_both_groups(cases: HandOutputs) -> Advice | None:
+    groups, rising, falling = cases.got("groups"), cases.got("rising"), cases.got("falling")
+    if groups is None or rising is None or falling is None or \
+            all_close(groups, cases.exp("groups")) or \
+            not (all_close(rising, cases.exp("rising"))
+                 and all_close(falling, cases.exp("falling"))):
+        return None
+    return Advice("wrong when one group rises and the other falls: for "
+                  + f"{cases.inputs('groups')} expected da = "
+                  + f"{fmt_array(cases.exp('groups'))}, got {fmt_array(groups)}",
+                  "each element picks its own τ: np.where(emg > a, τ_rising, τ_falling), not "
+                  + "one choice for the whole array")
+
+
+def _diagnose_activation(cases: HandOutputs) -> list[Advice]:
+    sign = _activation_sign(cases)
+    if sign is not None:
+        return [sign]
+    decisive, findings = _activation_time_step(cases)
+    if decisive is not None:
+        return [decisive]
+    returned_state = _returns_the_new_state(cases)
+    if returned_state is not None:
+        return [returned_state]
+    taus = _time_constants(cases)
+    swapped = _branches_swapped(taus)
+    if swapped is not None:
+        return findings + [swapped]
+    findings += _wrong_time_constants(taus)
+    groups = None if findings else _one_choice_for_both_groups(cases)
+    return findings + ([groups] if groups is not None else [])
+
+
+def _fibre_scale_with_l0M(scale: float, expected_scale: float) -> Advice | None:
+    if nearly(scale, expected_scale, 1e-3):
+        return None
+    if nearly(scale, 1.0, 1e-3):
+        message = "l̄ does not change with l0M: divide by the optimal fibre length"
+    elif nearly(scale, 1 / expected_scale, 1e-3):
+        message = "multiplied by l0M: divide by the optimal fibre length instead"
+    elif nearly(scale, expected_scale ** 2, 1e-3):
+        message = "divided by l0M twice"
+    else:
+        message = ("l̄ does not scale as 1/l0M: doubling l0M must halve l̄, yours changed by a "
+                   + f"factor of {fmt(scale)}")
+    return Advice(message, "divide (once) by the optimal fibre length l0M")
+
+
+def _diagnose_fibre_length(cases: HandOutputs) -> list[Advice]:
     scalars = ("optimal", "long", "lMT_up", "lsT_up", "l0M_up")
-    got = {case_id: cases.got(case_id) for case_id in scalars}
-    if any(value is None for value in got.values()):
+    values = {case_id: cases.got(case_id) for case_id in scalars}
+    if any(value is None for value in values.values()):
         return []
-    exp = {case_id: cases.exp(case_id) for case_id in scalars}
+    got = {case_id: float(np.asarray(value)) for case_id, value in values.items()}
+    exp = {case_id: float(cases.exp(case_id)) for case_id in scalars}
+    base, expected_base = got["optimal"], exp["optimal"]
     step = 0.02  # m: lMT_up and lsT_up differ from optimal by 2 cm
     l0M = cases.args["optimal"][2]
+    example = f"for {cases.inputs('optimal')} expected l̄ = {fmt(expected_base)}, got {fmt(base)}"
     if all(nearly(got[c], -exp[c]) for c in scalars):
-        return [(f"wrong sign: for {cases.inputs('optimal')} expected l̄ = "
-                 f"{fmt(expected_base)}, got {fmt(base)}",
-                 "l̄ is positive: the fibre is the muscle-tendon length lMT minus the tendon "
-                 "slack length lsT")]
+        return [Advice(f"wrong sign: {example}", "l̄ is positive: the fibre is the muscle-tendon "
+                       + "length lMT minus the tendon slack length lsT")]
     if nearly(base, expected_base * l0M) and nearly(got["l0M_up"], exp["l0M_up"] * 0.16):
-        return [(f"not divided by l0M: for {cases.inputs('optimal')} expected l̄ = "
-                 f"{fmt(expected_base)}, got {fmt(base)} (a length in m; l̄ is "
-                 f"dimensionless)", "divide the fibre length by the optimal fibre length l0M")]
-    slope_lMT = (got["lMT_up"] - base) / step
-    slope_lsT = (got["lsT_up"] - base) / step
-    expected_lMT = (exp["lMT_up"] - expected_base) / step
-    expected_lsT = (exp["lsT_up"] - expected_base) / step
+        return [Advice(f"not divided by l0M: {example} (a length in m; l̄ is dimensionless)",
+                       "divide the fibre length by the optimal fibre length l0M")]
+    slope_lMT, slope_lsT = ((got[c] - base) / step for c in ("lMT_up", "lsT_up"))
+    expected_lMT, expected_lsT = ((exp[c] - expected_base) / step for c in ("lMT_up", "lsT_up"))
     if nearly(slope_lMT, expected_lMT * l0M, 1e-3) and nearly(slope_lsT, expected_lsT, 1e-3):
-        return [(f"only lsT is divided by l0M (operator precedence): for "
-                 f"{cases.inputs('optimal')} expected l̄ = {fmt(expected_base)}, got "
-                 f"{fmt(base)}", "/ binds tighter than −: put the difference in parentheses "
-                                  "before dividing by l0M")]
+        return [Advice(f"only lsT is divided by l0M (operator precedence): {example}",
+                       "/ binds tighter than −: put the difference in parentheses before "
+                       + "dividing by l0M")]
     if nearly(slope_lsT, -expected_lsT, 1e-3):
-        return [(f"lsT has the wrong sign: a longer tendon must give a shorter fibre (for "
-                 f"{cases.inputs('lsT_up')} expected l̄ = {fmt(exp['lsT_up'])}, got "
-                 f"{fmt(got['lsT_up'])})", "subtract the tendon slack length lsT from lMT")]
+        return [Advice("lsT has the wrong sign: a longer tendon must give a shorter fibre (for "
+                       + f"{cases.inputs('lsT_up')} expected l̄ = {fmt(exp['lsT_up'])}, got "
+                       + f"{fmt(got['lsT_up'])})", "subtract the tendon slack length lsT from lMT")]
     if abs(slope_lsT) <= 1e-9 * max(abs(expected_lsT), 1):
-        return [("l̄ does not change with lsT: the tendon slack length must be subtracted "
-                 "from lMT", "subtract the tendon slack length lsT from lMT")]
+        return [Advice("l̄ does not change with lsT: the tendon slack length must be subtracted "
+                       + "from lMT", "subtract the tendon slack length lsT from lMT")]
     scale = got["l0M_up"] / base if base != 0 else float("nan")
-    expected_scale = exp["l0M_up"] / expected_base
-    if not nearly(scale, expected_scale, 1e-3):
-        if nearly(scale, 1.0, 1e-3):
-            message = "l̄ does not change with l0M: divide by the optimal fibre length"
-        elif nearly(scale, 1 / expected_scale, 1e-3):
-            message = "multiplied by l0M: divide by the optimal fibre length instead"
-        elif nearly(scale, expected_scale ** 2, 1e-3):
-            message = "divided by l0M twice"
-        else:
-            message = (f"l̄ does not scale as 1/l0M: doubling l0M must halve l̄, yours "
-                       f"changed by a factor of {fmt(scale)}")
-        return [(message, "divide (once) by the optimal fibre length l0M")]
-    return []
+    named = _fibre_scale_with_l0M(scale, exp["l0M_up"] / expected_base)
+    return [named] if named is not None else []
 
 
-def _curve_peak(values):
+# ---------------------------------------------------------------------------------------------
+# force_length_factor
+
+
+def _curve_peak(values: np.ndarray | None) -> float | None:
     """l̄ of the interior maximum of a curve on L_CURVE, or None at an end or not finite."""
     if values is None or not np.all(np.isfinite(values)):
         return None
@@ -189,69 +383,7 @@ def _curve_peak(values):
     return float(L_CURVE[i]) if 0 < i < values.size - 1 else None
 
 
-def _diagnose_force_length(cases):
-    grid, curve0, curve1 = cases.got("grid"), cases.got("curve_a0"), cases.got("curve_a1")
-    if grid is not None and not all_close(grid, cases.exp("grid")) and \
-            nearly_array(grid, cases.exp("grid") * A_GRID):
-        return [("F_FL is multiplied by a: the pipeline computes F^M = F0M·a·F_FL itself, "
-                 "F_FL has no factor a", "remove the factor a: a only moves the optimum")]
-    if curve1 is None or curve0 is None:
-        return []
-    expected0, expected1 = cases.exp("curve_a0"), cases.exp("curve_a1")
-    optimum0, optimum1 = _curve_peak(expected0), _curve_peak(expected1)
-    lowest = int(np.argmin(curve1))
-    if 0 < lowest < curve1.size - 1 and abs(L_CURVE[lowest] - optimum1) < 0.02:
-        return [(f"F_FL has a minimum instead of a maximum at the optimum (got "
-                 f"{fmt(curve1[lowest])} at l̄ = {fmt(L_CURVE[lowest])}, a = 1): a minus "
-                 f"sign is missing in the exponent", "F_FL = exp(−x²), x = (l̄ − l0(a))/0.45")]
-    # Symmetry about the student's own peak when the curve has one: a curve that is merely
-    # shifted (e.g. l0 = 1 + 0.15·a) is symmetric about its peak and is diagnosed below.
-    centre = _curve_peak(curve1) or optimum1
-    left, right = (int(np.argmin(np.abs(L_CURVE - (centre + d)))) for d in (-0.3, 0.3))
-    if np.all(np.isfinite(curve1)) and not nearly(curve1[left], curve1[right], 1e-3):
-        return [(f"F_FL is not symmetric about its optimum: at a = 1, l̄ = "
-                 f"{fmt(L_CURVE[left])} gives {fmt(curve1[left])} but l̄ = "
-                 f"{fmt(L_CURVE[right])} gives {fmt(curve1[right])}: did you forget the "
-                 f"square?", "F_FL = exp(−x²) with x = (l̄ − l0(a))/0.45: square x")]
-    both = np.concatenate([curve0, curve1])
-    if np.all(np.isfinite(both)) and both.max() > 1 + 1e-9:
-        i = int(np.argmax(both)) % curve0.size
-        a = 0 if np.argmax(both) < curve0.size else 1
-        return [(f"F_FL exceeds 1 (got {fmt(both.max())} for l̄ = {fmt(L_CURVE[i])}, "
-                 f"a = {a}): it must peak at 1 at the optimum",
-                 GENERAL_HINT["force_length_factor"])]
-    peak0, peak1 = _curve_peak(curve0), _curve_peak(curve1)
-    if peak0 is not None and peak1 is not None:
-        step = 1.5 * (L_CURVE[1] - L_CURVE[0])
-        if abs(peak0 - optimum0) > step or abs(peak1 - optimum1) > step:
-            if abs(peak0 - peak1) < step:
-                message = (f"the optimum does not move with activation: at a = 0 it should be "
-                           f"at l̄ = {fmt(optimum0)} and at a = 1 at l̄ = {fmt(optimum1)}, "
-                           f"yours stays at {fmt(peak0)}")
-            elif (peak0 - peak1) * (optimum0 - optimum1) < 0:
-                # Name both ends: one of them may be right (e.g. 1 + 0.15·(1 + a) is right
-                # at a = 0 and wrong at a = 1).
-                message = (f"the optimum moves the wrong way with activation: expected l̄ = "
-                           f"{fmt(optimum0)} at a = 0 falling to {fmt(optimum1)} at a = 1, "
-                           f"yours goes from {fmt(peak0)} to {fmt(peak1)}")
-            else:
-                message = (f"the optimum is at the wrong length: at a = 0 expected l̄ = "
-                           f"{fmt(optimum0)}, yours is at {fmt(peak0)}; at a = 1 expected "
-                           f"{fmt(optimum1)}, yours {fmt(peak1)}")
-            return [(message, "l0(a) = 1 + 0.15·(1 − a): longer at low activation, 1 at "
-                              "a = 1")]
-        if not nearly(curve1.max(), expected1.max(), 1e-3):
-            return [(f"the peak of F_FL is {fmt(curve1.max())}, expected "
-                     f"{fmt(expected1.max())}", "F_FL = exp(−x²) is 1 at the optimum")]
-        width, expected_width = _width(curve1, peak1), _width(expected1, optimum1)
-        if width is not None and not nearly(width, expected_width, 1e-2):
-            return [(f"the curve's width is wrong: F_FL must fall to 1/e = 0.37 at "
-                     f"{fmt(expected_width)} from the optimum, yours does at {fmt(width)}",
-                     "divide (l̄ − l0(a)) by 0.45 before squaring")]
-    return []
-
-
-def _width(values, optimum):
+def _width(values: np.ndarray, optimum: float) -> float | None:
     """Distance from the optimum where a Gaussian-like curve falls to 1/e (median estimate)."""
     inside = (values > 0.05) & (values < 0.95)
     if not np.any(inside):
@@ -262,90 +394,128 @@ def _width(values, optimum):
     return float(np.median(widths)) if widths.size else None
 
 
-def _diagnose_torques(cases):
+def _fl_times_activation(cases: HandOutputs) -> Advice | None:
+    grid = cases.got("grid")
+    if grid is None or all_close(grid, cases.exp("grid")) or \
+            not nearly_array(grid, cases.exp("grid") * A_GRID):
+        return None
+    return Advice("F_FL is multiplied by a: the pipeline computes F^M = F0M·a·F_FL itself, "
+                  + "F_FL has no factor a", "remove the factor a: a only moves the optimum")
+
+
+def _fl_shape(curve0: np.ndarray, curve1: np.ndarray, optimum1: float) -> Advice | None:
+    """A minimum at the optimum, an asymmetric curve or one above 1."""
+    lowest = int(np.argmin(curve1))
+    if 0 < lowest < curve1.size - 1 and abs(L_CURVE[lowest] - optimum1) < 0.02:
+        return Advice("F_FL has a minimum instead of a maximum at the optimum (got "
+                      + f"{fmt(curve1[lowest])} at l̄ = {fmt(L_CURVE[lowest])}, a = 1): a minus "
+                      + "sign is missing in the exponent",
+                      "F_FL = exp(−x²), x = (l̄ − l0(a))/0.45")
+    # Symmetry about the student's own peak when the curve has one: a curve that is merely
+    # shifted (e.g. l0 = 1 + 0.15·a) is symmetric about its peak and is diagnosed later.
+    centre = _curve_peak(curve1) or optimum1
+    left, right = (int(np.argmin(np.abs(L_CURVE - (centre + d)))) for d in (-0.3, 0.3))
+    if np.all(np.isfinite(curve1)) and not nearly(curve1[left], curve1[right], 1e-3):
+        return Advice("F_FL is not symmetric about its optimum: at a = 1, l̄ = "
+                      + f"{fmt(L_CURVE[left])} gives {fmt(curve1[left])} but l̄ = "
+                      + f"{fmt(L_CURVE[right])} gives {fmt(curve1[right])}: did you forget the "
+                      + "square?", "F_FL = exp(−x²) with x = (l̄ − l0(a))/0.45: square x")
+    both = np.concatenate([curve0, curve1])
+    if np.all(np.isfinite(both)) and both.max() > 1 + 1e-9:
+        i = int(np.argmax(both)) % curve0.size
+        a = 0 if np.argmax(both) < curve0.size else 1
+        return Advice(f"F_FL exceeds 1 (got {fmt(both.max())} for l̄ = {fmt(L_CURVE[i])}, "
+                      + f"a = {a}): it must peak at 1 at the optimum",
+                      GENERAL_HINT["force_length_factor"])
+    return None
+
+
+def _fl_optimum(peaks: tuple[float, float], optima: tuple[float, float]) -> Advice | None:
+    """Advice when the peaks at a = 0 and a = 1 are not at the expected optima."""
+    (peak0, peak1), (optimum0, optimum1) = peaks, optima
+    step = 1.5 * (L_CURVE[1] - L_CURVE[0])
+    if abs(peak0 - optimum0) <= step and abs(peak1 - optimum1) <= step:
+        return None
+    if abs(peak0 - peak1) < step:
+        message = ("the optimum does not move with activation: at a = 0 it should be at l̄ = "
+                   + f"{fmt(optimum0)} and at a = 1 at l̄ = {fmt(optimum1)}, yours stays at "
+                   + f"{fmt(peak0)}")
+    elif (peak0 - peak1) * (optimum0 - optimum1) < 0:
+        # Name both ends: one of them may be right (e.g. 1 + 0.15·(1 + a) is right at a = 0
+        # and wrong at a = 1).
+        message = ("the optimum moves the wrong way with activation: expected l̄ = "
+                   + f"{fmt(optimum0)} at a = 0 falling to {fmt(optimum1)} at a = 1, yours "
+                   + f"goes from {fmt(peak0)} to {fmt(peak1)}")
+    else:
+        message = ("the optimum is at the wrong length: at a = 0 expected l̄ = "
+                   + f"{fmt(optimum0)}, yours is at {fmt(peak0)}; at a = 1 expected "
+                   + f"{fmt(optimum1)}, yours {fmt(peak1)}")
+    return Advice(message, "l0(a) = 1 + 0.15·(1 − a): longer at low activation, 1 at a = 1")
+
+
+def _fl_peak_and_width(curve1: np.ndarray, expected1: np.ndarray, peak1: float,
+                       optimum1: float) -> Advice | None:
+    if not nearly(curve1.max(), expected1.max(), 1e-3):
+        return Advice(f"the peak of F_FL is {fmt(curve1.max())}, expected "
+                      + f"{fmt(expected1.max())}", "F_FL = exp(−x²) is 1 at the optimum")
+    width, expected_width = _width(curve1, peak1), _width(expected1, optimum1)
+    if width is not None and expected_width is not None and \
+            not nearly(width, expected_width, 1e-2):
+        return Advice("the curve's width is wrong: F_FL must fall to 1/e = 0.37 at "
+                      + f"{fmt(expected_width)} from the optimum, yours does at {fmt(width)}",
+                      "divide (l̄ − l0(a)) by 0.45 before squaring")
+    return None
+
+
+def _diagnose_force_length(cases: HandOutputs) -> list[Advice]:
+    times_a = _fl_times_activation(cases)
+    if times_a is not None:
+        return [times_a]
+    curve0, curve1 = cases.got("curve_a0"), cases.got("curve_a1")
+    if curve1 is None or curve0 is None:
+        return []
+    expected0, expected1 = cases.exp("curve_a0"), cases.exp("curve_a1")
+    optimum0, optimum1 = _curve_peak(expected0), _curve_peak(expected1)
+    if optimum0 is None or optimum1 is None:
+        return []
+    named = _fl_shape(curve0, curve1, optimum1)
+    peak0, peak1 = _curve_peak(curve0), _curve_peak(curve1)
+    if named is None and peak0 is not None and peak1 is not None:
+        named = (_fl_optimum((peak0, peak1), (optimum0, optimum1))
+                 or _fl_peak_and_width(curve1, expected1, peak1, optimum1))
+    return [named] if named is not None else []
+
+
+def _diagnose_torques(cases: HandOutputs) -> list[Advice]:
     findings = []
     zero = cases.calls["zero_arm"]
-    divided = zero.problem.startswith("divides by zero") or (
-        zero.ok and zero.value.size == 1 and not np.isfinite(zero.value).all())
-    if divided:
-        what = f"returns {fmt(zero.value.ravel()[0])}" if zero.ok else "divides by zero"
-        findings.append((f"{what} for {cases.inputs('zero_arm')}: multiply L by F^M, don't "
-                         f"divide", GENERAL_HINT["muscle_torques"]))
+    value = zero.value if zero.ok and zero.value is not None else None
+    if zero.problem.startswith("divides by zero") or (
+            value is not None and value.size == 1 and not np.isfinite(value).all()):
+        what = f"returns {fmt(value.ravel()[0])}" if value is not None else "divides by zero"
+        findings.append(Advice(f"{what} for {cases.inputs('zero_arm')}: multiply L by F^M, "
+                               + "don't divide", GENERAL_HINT["muscle_torques"]))
     flexor, extensor = cases.got("flexor"), cases.got("extensor")
     if flexor is None or extensor is None:
         return findings
     ratio = flexor / cases.exp("flexor")
     if nearly(extensor / cases.exp("extensor"), ratio) and not nearly(ratio, 1.0):
+        example = (f"for {cases.inputs('flexor')} expected T = {fmt(cases.exp('flexor'))} N·m, "
+                   + f"got {fmt(flexor)} N·m")
         if nearly(ratio, -1.0):
-            findings.append((f"wrong sign: for {cases.inputs('flexor')} expected T = "
-                             f"{fmt(cases.exp('flexor'))} N·m, got {fmt(flexor)} N·m",
-                             "a positive (flexion) moment arm gives a positive (flexion) "
-                             "torque: T = L·F^M"))
+            findings.append(Advice(f"wrong sign: {example}", "a positive (flexion) moment arm "
+                                   + "gives a positive (flexion) torque: T = L·F^M"))
         else:
-            findings.append((f"off by a factor of {fmt(ratio)}: for {cases.inputs('flexor')} "
-                             f"expected T = {fmt(cases.exp('flexor'))} N·m, got "
-                             f"{fmt(flexor)} N·m",
-                             "L is in m and F^M in N, so L·F^M is already in N·m: no unit "
-                             "conversion"))
+            findings.append(Advice(f"off by a factor of {fmt(ratio)}: {example}",
+                                   "L is in m and F^M in N, so L·F^M is already in N·m: no "
+                                   + "unit conversion"))
     return findings
 
 
-DIAGNOSE = {
+#: Each exercise's own diagnosis of its hand-made cases.
+DIAGNOSE: dict[str, Callable[[HandOutputs], list[Advice]]] = {
     "activation_increment": _diagnose_activation,
     "normalized_fibre_length": _diagnose_fibre_length,
     "force_length_factor": _diagnose_force_length,
     "muscle_torques": _diagnose_torques,
 }
-
-
-def returns_an_input(name, args, got, expected):
-    """The parameter name when the function hands back one of its inputs unchanged."""
-    for parameter, value in zip(PARAMETERS[name], args):
-        value = np.asarray(value, dtype=np.float64)
-        if value.shape == got.shape and np.array_equal(value, got) and \
-                not all_close(value, expected):
-            return parameter
-    return None
-
-
-
-# ---------------------------------------------------------------------------------------------
-# The optional exercise (notebook 08)
-
-
-def _diagnose_excitation(args, got, expected):
-    """(message, hint) for typical mistakes in u = (e^(A·e) − 1)/(e^A − 1); None otherwise.
-
-    ``args``, ``got`` (None when the call failed) and ``expected`` are dicts by case id.
-    """
-    wrong = {"no_minus_one": lambda e, A: np.exp(A * e) / np.expm1(A),
-             "sign_of_A": lambda e, A: np.expm1(-A * e) / np.expm1(-A),
-             "upside_down": lambda e, A: np.expm1(A) / np.expm1(A * e),
-             "always_linear": lambda e, A: e + 0.0}
-    words = {"no_minus_one": ("the numerator lacks its − 1: e^(A·e)/(e^A − 1) instead of "
-                              "(e^(A·e) − 1)/(e^A − 1), so u(0) is not 0",
-                              "subtract 1 in the numerator too (np.expm1(x) is e^x − 1)"),
-             "sign_of_A": ("uses −A: the curve bends the wrong way (u below e for A < 0)",
-                           "A is negative already: write np.exp(A * emg), not np.exp(-A * emg)"),
-             "upside_down": ("numerator and denominator are swapped",
-                             "u = (e^(A·e) − 1)/(e^A − 1): the part with e on top"),
-             "always_linear": ("returns e unchanged: that is only right at A = 0",
-                               "for A ≠ 0 compute u = (e^(A·e) − 1)/(e^A − 1)")}
-    for mistake, formula in wrong.items():
-        with np.errstate(all="ignore"):
-            wrong_values = {c: formula(np.asarray(args[c][0], dtype=float), args[c][1])
-                            for c, value in got.items()
-                            if value is not None and args[c][1] != 0}
-        matches = [c for c, value in wrong_values.items() if np.all(np.isfinite(value))]
-        if matches and all(nearly_array(got[c], wrong_values[c]) for c in matches):
-            return words[mistake]
-    linear = got.get("linear")
-    if linear is None or not np.all(np.isfinite(linear)):
-        return ("returns NaN (or fails) at A = 0, where the formula is 0/0",
-                "at A = 0 return e itself (its limit, the linear map): test the scalar A with "
-                "`if A == 0:` before dividing")
-    return None
-
-
-#: Diagnoses of the optional exercises, by name.
-DIAGNOSE_OPTIONAL = {"excitation_from_emg": _diagnose_excitation}

@@ -25,7 +25,7 @@ from ..model.student_code import (
 from .calling import call_student
 from .cases import GENERAL_HINT, HAND_CASES
 from .compare import close_mask, compare_values, describe_inputs, fmt
-from .diagnoses import DIAGNOSE, HandOutputs, returns_an_input
+from .diagnoses import HandOutputs, diagnose, explain_difference, returns_an_input
 from .outcome import (
     CHECK_KINDS,
     POINTS,
@@ -82,7 +82,7 @@ def _check_hand_cases(name, calls, reference):
     # Exceptions name the problem better than the values they prevented.
     problems.sort(key=lambda problem: not problem[0].startswith(_EXCEPTION_PREFIXES))
     with np.errstate(all="ignore"):
-        findings = DIAGNOSE[name](HandOutputs(name, calls, expected)) + problems
+        findings = diagnose(name, HandOutputs(name, calls, expected)) + problems
     # The most specific finding first, then one more of another kind if there is.
     message, hint = findings[0]
     others = [m for m, _ in findings[1:] if m.split(":")[0] != message.split(":")[0]
@@ -116,14 +116,10 @@ def _compare_on_dataset(name, call, args, expected, where):
         index = np.unravel_index(int(np.argmin(close_mask(call.value, expected))),
                                  expected.shape)
         message = f"{message} (inputs {describe_inputs(name, args, index, expected.shape)})"
-        if name == "activation_increment" and np.asarray(args[0])[index] < 0:
-            message += f"; {NEGATIVE_ENVELOPE}"
+    named = explain_difference(name, call, args, expected) if message else None
+    if named is not None:
+        message, hint = f"{named.message} ({message})", named.hint
     return message, hint, fraction
-
-
-#: Why a full-dataset example may quote a negative EMG: students rightly find it odd.
-NEGATIVE_ENVELOPE = ("an EMG envelope can dip slightly below 0: the 6 Hz low-pass that "
-                     "smooths the rectified EMG undershoots after a burst ends")
 
 
 class _FullDatasetParts:
@@ -420,7 +416,7 @@ def run_optional_check(name, function):
     points: the optional exercises are not graded and have no gradebook column.
     """
     from .cases import OPTIONAL_HAND_CASES
-    from .diagnoses import DIAGNOSE_OPTIONAL
+    from .optional_diagnoses import DIAGNOSE_OPTIONAL
 
     skipped = CheckResult(f"{name}.full_dataset", name, True, 1.0, 0.0,
                           "skipped: an optional exercise is checked on hand-made cases only",

@@ -28,7 +28,7 @@ import threading
 import traceback
 import warnings
 from pathlib import Path
-from typing import Any, Callable, Iterator, Sequence
+from typing import Any, Callable, Iterator, Sequence, TextIO
 
 import numpy as np
 
@@ -151,8 +151,8 @@ class _CountingStdout(io.TextIOBase):
     stdout that was there before."""
 
     def write(self, text: str) -> int:
-        counter = getattr(_counting, "counter", None)
-        return (counter or _swap.saved).write(text)
+        target = getattr(_counting, "counter", None) or _swap.saved
+        return target.write(text) if target is not None else len(text)
 
     def flush(self) -> None:
         if getattr(_counting, "counter", None) is None and _swap.saved is not None:
@@ -168,7 +168,7 @@ class _Swap:
 
     lock = threading.Lock()
     depth = 0
-    saved = None
+    saved: TextIO | None = None
 
 
 _swap = _Swap()
@@ -235,8 +235,9 @@ def _seconds(value: float) -> str:
 
 def closest_name(name: str, candidates: Any) -> str | None:
     """The candidate ``name`` is most probably a typo of (difflib's ratio ≥ 0.75), or None."""
-    matches = difflib.get_close_matches(name, [str(c) for c in candidates if c != name], n=1,
-                                        cutoff=0.75)
+    candidates = [str(c) for c in candidates if c != name]
+    same_letters = [c for c in candidates if c.lower() == name.lower()]   # F_m for F_M
+    matches = same_letters or difflib.get_close_matches(name, candidates, n=1, cutoff=0.75)
     return matches[0] if matches else None
 
 
@@ -263,10 +264,10 @@ def _name_not_defined(function: Callable | None, error: NameError,
     if typo is not None:
         return (f"`{name}` is not defined{where}: did you mean `{typo}`?",
                 "check the spelling: Python names are case-sensitive")
-    return (f"`{name}` is not defined in {Path(STUDENT_FILE).name}{where}",
-            f"{STUDENT_FILE} cannot see the notebook's variables: use the function's "
-            f"parameters, or define `{name}` in the function (or at the top of the file, like "
-            f"`import numpy as np`)")
+    return (f"`{name}` is not defined in {Path(STUDENT_FILE).name}, which cannot see the "
+            f"notebook's variables{where}",
+            f"use the function's parameters, or define `{name}` in the function (or at the "
+            f"top of {STUDENT_FILE}, like `import numpy as np`)")
 
 
 def _no_such_attribute(error: AttributeError, text: str, where: str) -> tuple[str, str]:
