@@ -152,3 +152,82 @@ def test_in_a_kernel_out_of_order_cells_and_edits_never_show_a_traceback(dataset
     assert "`results` is not defined yet: run the cells above" in shown[2]
     assert "has a syntax error on line" in shown[4] and "has a syntax error" in shown[5]
     assert f"({dataset.n_samples}, 43)" in shown[7], shown[7]
+
+
+# --- in-place mistakes cannot poison the session (issue 24, item 1) ---------------------------
+
+#: Each exercise written as a student who changes an input in place would write it: the values
+#: are right, the caller's array is not.
+IN_PLACE = {
+    "activation_increment": ("    tau = np.where(emg > a, 0.01 * (0.5 + 1.5 * a), "
+                             "0.04 / (0.5 + 1.5 * a))\n    emg -= a\n"
+                             "    return emg / tau * dt\n"),
+    "normalized_fibre_length": "    lMT -= lsT\n    lMT /= l0M\n    return lMT\n",
+    "force_length_factor": ("    l_norm -= 1 + 0.15 * (1 - a)\n    l_norm /= 0.45\n"
+                            "    return np.exp(-l_norm ** 2)\n"),
+    "muscle_torques": "    L *= F_M\n    return L\n",
+}
+
+
+def in_place_exercises(names=tuple(IN_PLACE)):
+    """The solution's exercises.py with the functions ``names`` changing an input in place."""
+    import ast
+
+    lines = SOLUTION.splitlines(keepends=True)
+    for node in sorted((node for node in ast.parse(SOLUTION).body
+                        if isinstance(node, ast.FunctionDef) and node.name in names),
+                       key=lambda node: -node.lineno):
+        body_start = node.body[1].lineno if ast.get_docstring(node) else node.body[0].lineno
+        lines[body_start - 1:node.end_lineno] = [IN_PLACE[node.name]]
+    return "".join(lines)
+
+
+def test_in_place_mistakes_then_the_fix_at_every_entry_point(tmp_path, dataset):
+    """check, run, both explorers and check_all, each after the in-place versions ran in the
+    same process: the fix then passes everything, and every result equals the solution's."""
+    from workshop_lib.checks import check, check_all
+    from workshop_lib.model.functions import solution_functions
+    from workshop_lib.teaching.explorers import ActivationExplorer, ForceLengthExplorer
+    from workshop_lib.teaching.notebook import run
+
+    student_file = tmp_path / "exercises.py"
+    write(student_file, in_place_exercises())
+    model = StudentModel(student_file)
+    for name in IN_PLACE:
+        report = check(name, model, dataset)
+        assert f"inputs unchanged: modifies its input `{_first(name)}` in place" in \
+            str(report), str(report)
+    run(dataset, model)
+    ActivationExplorer(dataset, model).update(0.02, 0.05, 1.0)
+    ForceLengthExplorer(dataset, model).update(0.5, 0.1, 0.7)
+    assert not check_all(model, dataset).passed
+
+    write(student_file, SOLUTION)
+    report = check_all(model, dataset)
+    assert report.passed, str(report)
+    for name in IN_PLACE:
+        assert check(name, model, dataset).passed
+    expected = simulate(dataset, solution_functions())
+    got = run(dataset, model)
+    for stage in ("activation", "l_norm", "force_length", "torque_flexion", "torque_deviation"):
+        np.testing.assert_array_equal(getattr(got, stage), getattr(expected, stage))
+    activation, torque = ActivationExplorer(dataset, model).compute(0.01, 0.04, 1.5)
+    np.testing.assert_array_equal(activation, expected.activation)
+    np.testing.assert_allclose(torque, expected.torque_flexion, rtol=1e-12)
+
+
+def _first(name):
+    """The parameter the in-place version of ``name`` changes."""
+    return {"activation_increment": "emg", "normalized_fibre_length": "lMT",
+            "force_length_factor": "l_norm", "muscle_torques": "L"}[name]
+
+
+def test_a_direct_call_of_a_loaded_function_gets_copies(tmp_path):
+    """Plots and the stiffness call the functions directly: the loaded function itself hands
+    the student copies, so the caller's array is unchanged."""
+    student_file = tmp_path / "exercises.py"
+    write(student_file, in_place_exercises())
+    arms, forces = np.full((3, 2), 0.02), np.full((3, 2), 100.0)
+    torques = StudentModel(student_file).muscle_torques(arms, forces)
+    np.testing.assert_array_equal(arms, 0.02)
+    np.testing.assert_allclose(torques, 2.0)

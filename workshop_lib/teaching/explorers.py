@@ -66,6 +66,14 @@ TORQUE_MARGIN = 0.1
 SCATTER_STEP = 80
 
 
+def _read_only(array):
+    """A read-only view of an array an explorer keeps between slider moves (the student's
+    functions receive copies anyway: ``workshop_lib.model.student_code.call_on_copies``)."""
+    view = np.asarray(array).view()
+    view.flags.writeable = False
+    return view
+
+
 class _ModelRuns:
     """The chain (:func:`workshop_lib.model.simulate`) as the explorers run it: what does
     not depend on a slider (the EMG, l̄) is computed once; a slider move reruns only the
@@ -74,7 +82,7 @@ class _ModelRuns:
     def __init__(self, dataset, model):
         self.dataset, self.model = dataset, model
         self.time = dataset.time
-        self.emg = dataset_geometry(dataset)["emg"]
+        self.emg = _read_only(dataset_geometry(dataset)["emg"])
         # The EMG-driven muscles, for the dots of the force-length figure.
         self.driven = [i for i, name in enumerate(dataset.muscles)
                        if muscle_group(name) != "intrinsic"]
@@ -90,7 +98,8 @@ class _ModelRuns:
     def l_norm(self):
         """(N, 43) l̄ from the model's normalized_fibre_length (computed once)."""
         if self._l_norm is None:
-            self._l_norm = simulate(self.dataset, self.model, "fibre_length").l_norm
+            self._l_norm = _read_only(simulate(self.dataset, self.model,
+                                               "fibre_length").l_norm)
         return self._l_norm
 
     def flexion_torque(self, group_activation, force_length=None):
@@ -353,7 +362,7 @@ class ForceLengthExplorer(_Explorer):
     """Sliders for the FL width, the activation shift and a; shows F_FL, the l̄ and the torque."""
 
     defaults = {"width": FL_WIDTH, "shift": FL_OPTIMUM_SHIFT, "activation": 0.5}
-    curve_l_norm = np.linspace(0.3, 1.8, 241)
+    curve_l_norm = _read_only(np.linspace(0.3, 1.8, 241))
 
     def __init__(self, dataset, model):
         self.muscles = _ModelRuns(dataset, model)
@@ -364,7 +373,8 @@ class ForceLengthExplorer(_Explorer):
                           self.curve_l_norm, np.full_like(self.curve_l_norm, 0.5),
                           expected_shape=self.curve_l_norm.shape)
         try:
-            self.group_activation = self.muscles.activation(model.activation_increment)
+            self.group_activation = _read_only(
+                self.muscles.activation(model.activation_increment))
         except WorkshopError as error:
             self.group_activation, self.torque_note = None, str(error)
             reference_torque = None
@@ -372,7 +382,7 @@ class ForceLengthExplorer(_Explorer):
             reference_torque, self.torque_note = self.muscles.try_flexion_torque(
                 self.group_activation)
         l_bar = self.muscles.l_norm()[::SCATTER_STEP, self.muscles.driven]
-        self.scatter_l_norm = l_bar.reshape(-1)
+        self.scatter_l_norm = _read_only(l_bar.reshape(-1))
         self.scatter_is_flexor = np.tile(self.muscles.driven_is_flexor, l_bar.shape[0])
         super().__init__()
         self._build_figure(reference_torque)
