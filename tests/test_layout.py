@@ -144,7 +144,8 @@ def test_pyproject_dependencies_match_requirements():
     declared = set(project["dependencies"]) | set(project["optional-dependencies"]["dev"])
     listed = {line.split("#")[0].strip() for line in
               (ROOT / "requirements.txt").read_text(encoding="utf-8").splitlines()}
-    listed = {line for line in listed if line and not line.startswith("-e")}
+    # Not pins: the workbook itself (-e .) and the folder of its JupyterLab settings (./).
+    listed = {line for line in listed if line and not line.startswith(("-e", "./"))}
     assert declared == listed
     msk = {line.strip() for line in (ROOT / "requirements-msk.txt").read_text().splitlines()
            if line.strip() and not line.startswith("#")}

@@ -71,7 +71,7 @@ def test_student_requirements_pin_what_the_workbook_pins():
         "dependencies"])
     template = REPO_ROOT / "workshop_lib" / "delivery" / "requirements_students.txt"
     lines = {line.strip() for line in template.read_text().splitlines()
-             if line.strip() and not line.startswith(("#", "-e"))}
+             if line.strip() and not line.startswith(("#", "-e", "./"))}
     assert lines <= pinned
 
 

@@ -53,7 +53,7 @@ class HandOutputs:
     def exp(self, case_id: str) -> Any:  # the expected value
         return self.expected[case_id]
 
-    def inputs(self, case_id: str) -> str:
+    def inputs(self, case_id: str) -> str:  # 'emg = 0.8, a = 0.2, dt = 0.001 s'
         return describe_inputs(self.name, self.args[case_id], (), ())
 
 
@@ -100,10 +100,9 @@ def explain_value(name: str, call: Call, expected: Any) -> Advice | None:
     if rounded["floor"]:
         return Advice(f"rounds down to whole numbers ({example}): `//` is floor division in "
                       + "Python", "use `/` to divide: `//` keeps only the whole part")
-    if rounded["round"] or rounded["trunc"]:
-        return Advice(f"returns whole numbers only ({example}): something rounds the result",
-                      "remove round(), np.round or int(): the result has decimals")
-    return None
+    return Advice(f"returns whole numbers only ({example}): something rounds the result",
+                  "remove round(), np.round or int(): the result has decimals") \
+        if rounded["round"] or rounded["trunc"] else None
 
 
 def _clipped(name: str, got: np.ndarray, expected: np.ndarray) -> Advice | None:

@@ -16,10 +16,11 @@ from ..model.functions import (
     StudentModel,
     get_model_functions,
 )
-from ..model.student_code import CallTimeout, describe_exception, time_limit
+from ..model.student_code import CallTimeout, describe_exception, saved_note, time_limit
 from .compare import fmt
 from .exercise_checks import CHECK_TIME_LIMIT_S, run_checks, run_optional_check
 from .outcome import CHECK_LABELS, CheckResult, CheckStatus, same_for_all_checks
+from .progress import RunningNotice
 from .reference import DatasetCase, Reference
 
 # ---------------------------------------------------------------------------------------------
@@ -204,7 +205,8 @@ def check(function_name: str | Callable | list[str], functions: Any = None,
         function = loaded.get(name) if not callable(function_name) or len(names) > 1 \
             else function_name
         try:
-            with time_limit(CHECK_TIME_LIMIT_S):
+            with RunningNotice(f"checking {name}", CHECK_TIME_LIMIT_S), \
+                    time_limit(CHECK_TIME_LIMIT_S):
                 if name in OPTIONAL_EXERCISES:     # hand-made cases only, not graded
                     results.extend(run_optional_check(name, function))
                     continue
@@ -219,7 +221,19 @@ def check(function_name: str | Callable | list[str], functions: Any = None,
                 "run the check cell again once the function returns quickly", CheckStatus.FAILED))
             notes.append("interrupted: the checks after this one were not run")
             break
+    student_file = _student_file(functions)
+    if student_file is not None:
+        notes.append(saved_note(student_file))
     return CheckReport(results, notes)
+
+
+def _student_file(functions: Any) -> Any:
+    """The student's exercises.py when ``functions`` means the student's model, else None."""
+    if functions is None:
+        functions = os.environ.get(MODEL_ENV_VAR) or "student"
+    if functions == "student":
+        functions = get_model_functions("student")
+    return functions.path if isinstance(functions, StudentModel) else None
 
 
 def check_all(functions: Any = None, dataset: Dataset | DatasetCase | None = None,

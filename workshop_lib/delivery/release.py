@@ -42,7 +42,9 @@ PROJECT_ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = "workshop_lib"
 #: Files copied as they are, relative to the project root (pyproject.toml with its package
 #: list narrowed: :func:`_narrow_packages`).
-COPIED_FILES = ("pyproject.toml", ".gitignore", "Input_data/README.md")
+COPIED_FILES = ("pyproject.toml", ".gitignore", "Input_data/README.md",
+                "jupyterlab_settings/pyproject.toml",
+                "jupyterlab_settings/wrist-torque-workbook.json")
 #: The packages a non-editable install of the release holds (``pip install DIR``).
 RELEASED_PACKAGES = f'include = ["{PACKAGE}*"]'
 #: The student README and requirements (what the notebooks need, none of the instructor's

@@ -22,9 +22,11 @@ import contextlib
 import difflib
 import functools
 import io
+import os
 import signal
 import sys
 import threading
+import time
 import traceback
 import warnings
 from pathlib import Path
@@ -135,14 +137,25 @@ def time_limit(seconds: float) -> Iterator[None]:
 
 class PrintCounter(io.TextIOBase):
     """Swallows what the student's function prints (a loop of 8240 prints would flood the
-    notebook); remembers how much."""
+    notebook); remembers how much, and the first ``keep`` characters."""
 
-    def __init__(self) -> None:
+    def __init__(self, keep: int = 0) -> None:
         self.characters = 0
+        self.lines = 0
+        self.keep = keep
+        self._head: list[str] = []
 
     def write(self, text: str) -> int:
+        if self.characters < self.keep:
+            self._head.append(text[:self.keep - self.characters])
         self.characters += len(text)
+        self.lines += text.count("\n")
         return len(text)
+
+    @property
+    def head(self) -> str:
+        """The first ``keep`` characters printed."""
+        return "".join(self._head)
 
 
 class _CountingStdout(io.TextIOBase):
@@ -175,7 +188,7 @@ _swap = _Swap()
 
 
 @contextlib.contextmanager
-def _count_prints(printed: PrintCounter) -> Iterator[None]:
+def count_prints(printed: PrintCounter) -> Iterator[None]:
     """Send this thread's prints to ``printed``.
 
     Not contextlib.redirect_stdout: with the grader's ``--jobs 2`` two threads swapped
@@ -210,7 +223,7 @@ def quiet_numerics(printed: PrintCounter | None = None) -> Iterator[None]:
         stack.enter_context(warnings.catch_warnings())
         warnings.simplefilter("ignore")
         if printed is not None:
-            stack.enter_context(_count_prints(printed))
+            stack.enter_context(count_prints(printed))
         yield
 
 
@@ -370,6 +383,26 @@ def returned_none(name: str, function: Callable | None) -> tuple[str, str]:
                 "replace the `...` with your code and end it with `return <the result>`")
     return ("returned None: did you forget `return`?",
             "end the function with `return <the result>`")
+
+
+def _ago(seconds: float) -> str:
+    if seconds < 90:
+        return f"{max(seconds, 0):.0f} s ago"
+    if seconds < 90 * 60:
+        return f"{seconds / 60:.0f} min ago"
+    return f"{seconds / 3600:.0f} h ago"
+
+
+def saved_note(path: str | os.PathLike, now: float | None = None) -> str:
+    """'exercises.py saved 3 s ago (10:42:07): ...' for the student's file, one line."""
+    try:
+        saved = os.stat(path).st_mtime
+    except OSError:
+        return f"{Path(path).name} cannot be read"
+    now = time.time() if now is None else now
+    clock = time.strftime("%H:%M:%S", time.localtime(saved))
+    return (f"{Path(path).name} saved {_ago(now - saved)} ({clock}): this is what was "
+            f"checked; an edit not saved yet (● on the editor's tab) is not: save with Ctrl+S")
 
 
 def not_implemented_message(name: str) -> str:

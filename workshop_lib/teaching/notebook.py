@@ -29,6 +29,7 @@ import traceback
 
 import numpy as np
 
+from ..checks.progress import RunningNotice
 from ..data.places import EXERCISES_ENV_VAR, project_dir
 from ..data.reading import Dataset, load_dataset
 from ..errors import WorkshopError
@@ -41,6 +42,7 @@ from ..model.functions import (
     get_model_functions,
 )
 from ..model.memory import keep_freed_memory
+from ..model.student_code import PrintCounter, count_prints
 
 #: Modes a notebook can run in.
 MODES = ("student", "solution")
@@ -164,8 +166,38 @@ def run(dataset: Dataset, model: ModelFunctions, until: str = "stiffness",
     Results
         With the stages after ``until`` left None.
     """
-    with guard():
-        return simulate(dataset, model, until, **options)
+    printed = PrintCounter(keep=PRINTED_SHOWN_CHARACTERS)
+    try:
+        with RunningNotice("running the model with your functions"), guard(), \
+                count_prints(printed):
+            return simulate(dataset, model, until, **options)
+    except KeyboardInterrupt:
+        raise ExerciseNotReady("interrupted (Kernel > Interrupt): did one of your functions "
+                               "loop without end? check(...) names it") from None
+    finally:
+        _summarise_prints(printed)
+
+
+#: How much of what the student's functions print while ``run`` runs is shown (characters).
+PRINTED_SHOWN_CHARACTERS = 600
+PRINTED_SHOWN_LINES = 10
+
+
+def _summarise_prints(printed: PrintCounter) -> None:
+    """Show the first lines the functions printed and one line that says how much in all
+    (a print inside activation_increment runs 16 000 times)."""
+    if not printed.characters:
+        return
+    head = printed.head
+    if printed.characters <= PRINTED_SHOWN_CHARACTERS:
+        print(head, end="" if head.endswith("\n") else "\n")
+        return
+    shown = "".join(head[:head.rfind("\n") + 1].splitlines(keepends=True)[:PRINTED_SHOWN_LINES])
+    shown = shown or head + "\n"
+    print(shown, end="")
+    print(f"… your functions printed {printed.lines} lines ({printed.characters} characters) "
+          f"while the model ran: only the first {shown.count(chr(10))} are shown (a print in "
+          f"an exercise function runs once per call, 16 000 times in the activation's loop)")
 
 
 def exercise(model, name):
