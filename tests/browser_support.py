@@ -329,19 +329,25 @@ def wait_for_kernel_idle(page, timeout_ms):
 
 
 def run_all_cells(page, timeout_ms):
-    """Run > Run All Cells from the menu bar, then wait for every cell to finish."""
-    page.locator(".lm-MenuBar-itemLabel", has_text="Run").first.click()
-    page.locator(".lm-Menu-item:not(.lm-mod-disabled) .lm-Menu-itemLabel",
-                 has_text="Run All Cells").first.click()
-    # The first prompts turn to [*] as soon as the cells are queued; wait for that, so that an
-    # idle kernel seen next means the run is over, not that it has not started.
-    try:
-        page.wait_for_function(
-            """panelSelector => [...document.querySelectorAll(panelSelector + ' .jp-InputPrompt')]
-                .some(p => p.textContent.includes('*'))""",
-            arg=CURRENT_NOTEBOOK, timeout=10_000, polling=100)
-    except Exception:  # noqa: BLE001 - a very fast notebook may already be done
-        pass
+    """Run > Run All Cells from the menu bar, then wait for every cell to finish.
+
+    On a busy machine the menu's first click can come before the notebook takes it: when no
+    prompt shows ``[*]`` or a number after 10 s, it is clicked once more."""
+    for _attempt in range(2):
+        page.locator(".lm-MenuBar-itemLabel", has_text="Run").first.click()
+        page.locator(".lm-Menu-item:not(.lm-mod-disabled) .lm-Menu-itemLabel",
+                     has_text="Run All Cells").first.click()
+        # The first prompts turn to [*] as soon as the cells are queued; wait for that, so
+        # that an idle kernel seen next means the run is over, not that it has not started.
+        try:
+            page.wait_for_function(
+                r"""panelSelector => [...document.querySelectorAll(
+                        panelSelector + ' .jp-InputPrompt')]
+                    .some(p => /[*\d]/.test(p.textContent))""",
+                arg=CURRENT_NOTEBOOK, timeout=10_000, polling=100)
+            break
+        except Exception:  # noqa: BLE001 - not started: try the menu once more
+            page.keyboard.press("Escape")
     wait_for_kernel_idle(page, timeout_ms)
 
 
@@ -656,3 +662,47 @@ def measure_slider_latency(page, slider, moves=10, timeout_ms=20_000):
         probe = page.evaluate("() => window.__sliderLatency")
         latencies.append(probe["paintedAt"] - probe["keyAt"])
     return latencies
+
+
+# --- JupyterLab's settings, the running cell, the kernel's stop button ---------------------------
+
+def lab_setting(server, plugin, key):
+    """The value JupyterLab's settings (defaults, installed overrides, the user's) give
+    ``key`` of ``plugin`` on ``server``, from its settings API."""
+    request = urllib.request.Request(f"{server.url}/lab/api/settings/{plugin}",
+                                     headers={"Authorization": f"token {server.token}"})
+    with urllib.request.urlopen(request, timeout=10) as response:
+        answer = json.loads(response.read())
+    # The user's own value, else the default as the installed overrides set it in the schema.
+    return answer["settings"].get(key, answer["schema"]["properties"][key]["default"])
+
+
+def start_cell(page, cell):
+    """Run ``cell`` (Ctrl+Enter on its prompt) without waiting for it to finish."""
+    cell.locator(".jp-InputPrompt").first.click()
+    page.keyboard.press("Control+Enter")
+
+
+def wait_for_output(cell, text, timeout_ms):
+    """Wait until one of ``cell``'s outputs shows ``text``; return everything it shows."""
+    cell.locator(".jp-OutputArea-output", has_text=text).first.wait_for(timeout=timeout_ms)
+    return cell_output_text(cell)
+
+
+def interrupt_button(page):
+    """The ■ (interrupt the kernel) button of the notebook on screen's toolbar."""
+    return page.locator(f"{CURRENT_NOTEBOOK} .jp-Toolbar [data-jp-item-name='interrupt']"
+                        ).first
+
+
+def wait_until_saved(page, title, timeout_ms):
+    """Wait until the tab ``title`` has no unsaved changes (its ● is gone)."""
+    page.wait_for_function(
+        """title => [...document.querySelectorAll('#jp-main-dock-panel .lm-TabBar-tab')]
+            .some(t => !t.classList.contains('jp-mod-dirty')
+                   && t.querySelector('.lm-TabBar-tabLabel').textContent.trim() === title)""",
+        arg=title, timeout=timeout_ms, polling=100)
+
+
+def tab_is_dirty(page, title):
+    return main_tab(page, title).evaluate("t => t.classList.contains('jp-mod-dirty')")

@@ -231,3 +231,178 @@ def test_a_direct_call_of_a_loaded_function_gets_copies(tmp_path):
     torques = StudentModel(student_file).muscle_torques(arms, forces)
     np.testing.assert_array_equal(arms, 0.02)
     np.testing.assert_allclose(torques, 2.0)
+
+
+class _Kernel:
+    """A real IPython kernel (jupyter_client) in ``workbook/notebooks``, in student mode,
+    importing that workbook's package: every iopub message of each execution is kept."""
+
+    def __init__(self, workbook):
+        from jupyter_client.manager import start_new_kernel
+
+        env = {k: v for k, v in os.environ.items() if k != "WORKSHOP_MODEL"}
+        env.update(MPLBACKEND="module://matplotlib_inline.backend_inline",
+                   PYTHONPATH=str(workbook))
+        self.manager, self.client = start_new_kernel(
+            kernel_name="python3", cwd=str(workbook / "notebooks"), env=env)
+
+    def execute(self, code, timeout_s=300, on_message=None):
+        """The iopub messages of one execution, in order, until the kernel is idle again."""
+        import time
+
+        msg_id = self.client.execute(code, store_history=False)
+        messages, deadline = [], time.monotonic() + timeout_s
+        while True:
+            message = self.client.get_iopub_msg(timeout=max(deadline - time.monotonic(), 1))
+            if message["parent_header"].get("msg_id") != msg_id:
+                continue
+            messages.append(message)
+            if on_message is not None:
+                on_message(message)
+            if message["msg_type"] == "status" and \
+                    message["content"]["execution_state"] == "idle":
+                return messages
+
+    def stop(self):
+        self.client.stop_channels()
+        self.manager.shutdown_kernel(now=True)
+
+
+def _texts(messages, kinds=("stream", "display_data", "update_display_data",
+                            "execute_result", "error")):
+    """What the messages show, as plain text, one string per message."""
+    out = []
+    for message in messages:
+        content = message["content"]
+        if message["msg_type"] not in kinds:
+            continue
+        if message["msg_type"] == "stream":
+            out.append(content["text"])
+        elif message["msg_type"] == "error":
+            out.append(re.sub(r"\x1b\[[0-9;]*m", "", "\n".join(content["traceback"])))
+        else:
+            out.append(content.get("data", {}).get("text/plain", ""))
+    return out
+
+
+def _edit(text):
+    return ("from pathlib import Path\nimport workshop_lib\n"
+            f"Path(workshop_lib.__file__).with_name('exercises.py').write_text({text!r})\n")
+
+
+@pytest.mark.slow
+def test_in_a_kernel_in_place_mistakes_then_the_fix_pass_everywhere(dataset, tmp_path):
+    """Issue 24, item 1, in a real kernel as a student works: the in-place versions run
+    through check, run, both explorers' sliders and check_all; then the fix, and check_all,
+    check, run and a slider all give the solution's answers (the envelopes, the dataset and
+    the reference were never changed)."""
+    from workshop_lib.model.functions import solution_functions
+
+    expected_peak = float(np.abs(simulate(dataset, solution_functions()).torque_flexion).max())
+    workbook = _copy_of_the_workbook(tmp_path)
+    kernel = _Kernel(workbook)
+    try:
+        def shown(code):
+            return "\n".join(_texts(kernel.execute(code)))
+
+        shown("from workshop_lib.teaching.notebook import run, setup\n"
+              "from workshop_lib.checks import check, check_all\n"
+              "from workshop_lib.teaching.explorers import activation_explorer, "
+              "force_length_explorer\ndataset, model = setup()")
+        shown(_edit(in_place_exercises()))
+        text = shown('check("activation_increment")')
+        assert "modifies its input `emg` in place" in text, text
+        shown("results = run(dataset, model)")
+        text = shown("explorer = activation_explorer(dataset, model)\n"
+                     "explorer.sliders['tau_act'].value = 0.02\n"
+                     "fl = force_length_explorer(dataset, model)\n"
+                     "fl.sliders['width'].value = 0.6\nprint(explorer.status.value, "
+                     "fl.status.value, 'moved')")
+        assert "moved" in text and "✗" not in text, text
+        text = shown("check_all()")
+        assert all(f"modifies its input `{_first(name)}` in place" in text
+                   for name in IN_PLACE), text
+
+        shown(_edit(SOLUTION))
+        text = shown("check_all()")
+        assert text.count("✓") == 4 and "✗" not in text, text
+        text = shown('print(check("activation_increment").passed)')
+        assert "True" in text, text
+        text = shown("import numpy as np\nresults = run(dataset, model)\n"
+                     "print(repr(float(np.abs(results.torque_flexion).max())))")
+        assert repr(expected_peak) in text, (expected_peak, text)
+        text = shown("explorer.sliders['tau_act'].value = 0.01\n"
+                     "a, _ = explorer.compute(0.01, 0.04, 1.5)\n"
+                     "print(bool(np.array_equal(a, results.activation)))")
+        assert "True" in text, text
+    finally:
+        kernel.stop()
+
+
+@pytest.mark.slow
+def test_in_a_kernel_an_endless_loop_says_it_runs_and_how_to_stop_it(tmp_path):
+    """Issue 24, item 5: the check's cell says at once that it runs, after 2 s for how long
+    and how to stop it, naming the function; Kernel > Interrupt (a real SIGINT from the
+    kernel manager) ends it with one line; left alone, the 15 s limit ends it."""
+    import threading
+
+    from workshop_lib.checks.exercise_checks import CHECK_TIME_LIMIT_S
+
+    workbook = _copy_of_the_workbook(tmp_path)
+    kernel = _Kernel(workbook)
+    endless = SOLUTION.replace("    return L * F_M", "    while True:\n        pass")
+    assert endless != SOLUTION
+    try:
+        kernel.execute("from workshop_lib.checks import check\n" + _edit(endless))
+        interrupted = threading.Event()
+
+        def interrupt_once_told(message):
+            texts = _texts([message])
+            if texts and "running for" in texts[0] and not interrupted.is_set():
+                interrupted.set()
+                kernel.manager.interrupt_kernel()
+
+        messages = kernel.execute('check("muscle_torques")', timeout_s=60,
+                                  on_message=interrupt_once_told)
+        texts = _texts(messages)
+        assert texts[0] == "checking muscle_torques …", texts
+        told = [t for t in texts if "running for" in t]
+        assert told and "checking muscle_torques: running for 2 s; the check stops it at " \
+            f"{CHECK_TIME_LIMIT_S:.0f} s" in told[0], texts
+        assert "Kernel > Interrupt (the ■ button" in told[0]
+        report = [t for t in texts if "✗" in t]
+        assert report and "the check was interrupted" in report[0], texts
+        assert not any("Traceback" in t or "KeyboardInterrupt" in t for t in texts), texts
+
+        messages = kernel.execute('check("muscle_torques")', timeout_s=60)
+        texts = _texts(messages)
+        report = [t for t in texts if "✗" in t]
+        assert report and (f"muscle_torques: did not finish within {CHECK_TIME_LIMIT_S:.0f} s: "
+                           "is there a loop that never ends?") in report[0], texts
+        assert "checked exercises.py as saved" in report[0]
+        assert "" in texts, texts   # the running line emptied when the check returned
+    finally:
+        kernel.stop()
+
+
+def test_the_check_says_when_the_file_was_saved(tmp_path, dataset):
+    """Issue 24, item 6: every check of the student's file ends with the time it was saved;
+    a save during the check (an autosave) is said too."""
+    import time
+
+    from workshop_lib.checks import check
+    from workshop_lib.model.student_code import saved_note
+
+    student_file = tmp_path / "exercises.py"
+    student_file.write_text(SOLUTION)
+    saved = time.time() - 42
+    os.utime(student_file, (saved, saved))
+    text = str(check("muscle_torques", StudentModel(student_file), dataset))
+    clock = time.strftime("%H:%M:%S", time.localtime(saved))
+    assert re.search(rf"note: checked exercises.py as saved 4[2-9] s ago \({clock}\); an edit "
+                     r"not saved yet \(● on its tab\) is not checked$", text), text
+    os.utime(student_file, (saved + 30, saved + 30))
+    note = saved_note(student_file, checked=saved, now=saved + 40)
+    assert note.startswith(f"checked exercises.py as saved 40 s ago ({clock})")
+    assert note.endswith("it was saved again while the check ran: run the check again to "
+                         "check that"), note

@@ -23,6 +23,7 @@ chromium, the playwright package or the real dataset.
 
 import ast
 import statistics
+import sys
 from pathlib import Path
 
 import browser_support as lab
@@ -223,4 +224,98 @@ def test_every_slider_redraws(page, server, workbook, notebook):
         print(f"{stem} slider {name!r}: {statistics.median(latencies):.0f} ms median "
               f"({', '.join(f'{t:.0f}' for t in latencies)} ms)")
     assert lab.error_outputs(page) == [], lab.error_outputs(page)
+    assert page.js_errors == [], page.js_errors
+
+
+ACTIVATION_NOTEBOOK = "notebooks/01_activation_dynamics.ipynb"
+SETTINGS_FILE = (Path(sys.prefix) / "share/jupyter/lab/settings/overrides.d"
+                 / "wrist-torque-workbook.json")
+AUTOSAVE_S = 5
+
+
+@pytest.mark.skipif(not SETTINGS_FILE.is_file(),
+                    reason=f"the workbook's JupyterLab settings are not installed in this "
+                           f"environment ({SETTINGS_FILE}): pip install -r requirements.txt")
+def test_mistakes_as_a_student_makes_them(page, server, workbook):
+    """Issue 24 in JupyterLab, typed into exercises.py in its editor, in notebook 01: an
+    in-place mistake then the fix (check, run and a slider), a mistake named right, an
+    endless loop stopped with the ■ button, and an edit left unsaved that the autosave of the
+    workbook's settings saves."""
+    assert lab.lab_setting(server, "@jupyterlab/docmanager-extension:plugin",
+                           "autosaveInterval") == AUTOSAVE_S
+    lab.open_notebook(page, server, ACTIVATION_NOTEBOOK)
+    lab.run_all_cells(page, RUN_ALL_TIMEOUT_MS)
+    lab.dismiss_notifications(page)
+    check_cell = lab.cell_with_source(page, 'check("activation_increment")')
+    run_cell = lab.cell_with_source(page, 'results = run(dataset, model, until="activation")')
+    check_cell.scroll_into_view_if_needed()
+    shot = screenshot(page, "mistakes-0-solved.png")
+    # .strip(): the check's running line stays as an empty first output.
+    assert lab.cell_output_text(check_cell).strip().startswith("✓ activation_increment"), shot
+    lab.open_link_in_cell(page, lab.cell_with_source(page, "Exercise (section 1.2)"),
+                          "workshop_lib/exercises.py")
+
+    def type_body(statements, text, name, save=True):
+        """Type ``text`` over the last ``statements`` lines of activation_increment."""
+        lab.switch_to_tab(page, "exercises.py")
+        below, lines = statement_position((workbook / EXERCISES).read_text(),
+                                          "activation_increment")
+        lab.type_over_statement(page, below, lines + statements - 1, text)
+        if save:
+            lab.save_editor(page, server, EXERCISES, text.split("\n")[-1])
+        screenshot(page, f"mistakes-{name}-editor.png")
+        lab.switch_to_tab(page, "01_activation_dynamics.ipynb")
+
+    def check(name):
+        lab.run_cell(page, check_cell, CELL_TIMEOUT_MS)
+        check_cell.scroll_into_view_if_needed()
+        screenshot(page, f"mistakes-{name}-check.png")
+        return lab.cell_output_text(check_cell).strip()
+
+    slider = lab.sliders(page).first
+
+    # 1. An in-place mistake, then the fix: the fix passes everywhere (nothing was poisoned).
+    type_body(1, "emg -= a\nreturn emg / tau * dt", "1-in-place")
+    says = check("1-in-place")
+    assert "modifies its input `emg` in place" in says, says
+    lab.run_cell(page, run_cell, CELL_TIMEOUT_MS)
+    lab.measure_slider_latency(page, slider, moves=1)
+    type_body(2, "return (emg - a) / tau * dt", "2-fixed")
+    says = check("2-fixed")
+    assert says.startswith("✓ activation_increment matches the reference on 8240×2 samples"), \
+        says
+    assert "checked exercises.py as saved" in says
+    lab.measure_slider_latency(page, slider, moves=1)
+    assert lab.error_outputs(page) == []
+
+    # 2. A mistake that was named wrong: a typo'd name gets "did you mean".
+    type_body(1, "return (emg - a) / tua * dt", "3-typo")
+    says = check("3-typo")
+    assert "`tua` is not defined" in says and "did you mean `tau`?" in says, says
+
+    # 3. An endless loop: the cell says so and how to stop it; the ■ button stops it.
+    type_body(1, "while True:\npass", "4-endless")
+    lab.start_cell(page, check_cell)
+    says = lab.wait_for_output(check_cell, "running for", 30_000)
+    check_cell.scroll_into_view_if_needed()
+    screenshot(page, "mistakes-4-endless-running.png")
+    assert "checking activation_increment: running for" in says and \
+        "Kernel > Interrupt (the ■ button" in says, says
+    lab.interrupt_button(page).click()
+    says = lab.wait_for_output(check_cell, "the check was interrupted", 30_000)
+    lab.wait_for_kernel_idle(page, CELL_TIMEOUT_MS)
+    screenshot(page, "mistakes-4-endless-interrupted.png")
+    assert "running for" not in lab.cell_output_text(check_cell)
+
+    # 4. An edit typed but not saved: the check says when the file was saved; the autosave
+    # (every 5 s, from the workbook's settings) saves it with no Ctrl+S, and the next check
+    # sees it.
+    type_body(1, "return (a - emg) / tau * dt", "5-unsaved", save=False)   # over the loop
+    says = check("5-unsaved-first")
+    assert "checked exercises.py as saved" in says, says
+    lab.wait_until_saved(page, "exercises.py", (AUTOSAVE_S + 10) * 1000)
+    says = check("5-unsaved-autosaved")
+    assert "wrong sign" in says and "checked exercises.py as saved" in says, says
+    everything = all_output_text(page)
+    assert "Traceback" not in everything, everything
     assert page.js_errors == [], page.js_errors

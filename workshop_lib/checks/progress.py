@@ -34,7 +34,7 @@ def _kernel_shell() -> Any:
 
 
 class RunningNotice:
-    """A context manager: the line ``⏳ <what> …`` in the cell while the block runs.
+    """A context manager: the line ``<what> …`` in the cell while the block runs.
 
     Parameters
     ----------
@@ -55,10 +55,10 @@ class RunningNotice:
     def text(self, elapsed_s: float) -> str:
         """The line after ``elapsed_s`` seconds."""
         if elapsed_s < SHOW_ELAPSED_AFTER_S:
-            return f"⏳ {self.what} …"
+            return f"{self.what} …"
         limit = (f"; the check stops it at {self.limit_s:.0f} s" if self.limit_s is not None
                  else "")
-        return (f"⏳ {self.what}: running for {elapsed_s:.0f} s{limit}. A loop that never "
+        return (f"{self.what}: running for {elapsed_s:.0f} s{limit}. A loop that never "
                 f"ends? Stop it with {HOW_TO_STOP}")
 
     def _show(self, text: str) -> None:

@@ -16,7 +16,13 @@ from ..model.functions import (
     StudentModel,
     get_model_functions,
 )
-from ..model.student_code import CallTimeout, describe_exception, saved_note, time_limit
+from ..model.student_code import (
+    CallTimeout,
+    describe_exception,
+    saved_note,
+    saved_time,
+    time_limit,
+)
 from .compare import fmt
 from .exercise_checks import CHECK_TIME_LIMIT_S, run_checks, run_optional_check
 from .outcome import CHECK_LABELS, CheckResult, CheckStatus, same_for_all_checks
@@ -200,6 +206,8 @@ def check(function_name: str | Callable | list[str], functions: Any = None,
     notes = []
     if functions is None and os.environ.get(MODEL_ENV_VAR, "student") != "student":
         notes.append(f"checked the {os.environ[MODEL_ENV_VAR]!r} model ({MODEL_ENV_VAR} is set)")
+    student_file = _student_file(functions)
+    checked = saved_time(student_file)     # the file as the functions were read from it
     results = []
     for name in names:
         function = loaded.get(name) if not callable(function_name) or len(names) > 1 \
@@ -221,9 +229,8 @@ def check(function_name: str | Callable | list[str], functions: Any = None,
                 "run the check cell again once the function returns quickly", CheckStatus.FAILED))
             notes.append("interrupted: the checks after this one were not run")
             break
-    student_file = _student_file(functions)
     if student_file is not None:
-        notes.append(saved_note(student_file))
+        notes.append(saved_note(student_file, checked))
     return CheckReport(results, notes)
 
 

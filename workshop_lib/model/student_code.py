@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import builtins
 import contextlib
-import difflib
 import functools
 import io
 import os
@@ -246,12 +245,29 @@ def _seconds(value: float) -> str:
     return f"{value:.4g}"
 
 
+def _typo_distance(a: str, b: str) -> int:
+    """Edits between two names (insert, delete, replace, swap two neighbours: `tua`/`tau`)."""
+    previous, current = None, list(range(len(b) + 1))
+    for i, x in enumerate(a, 1):
+        before, previous, current = previous, current, [i] + [0] * len(b)
+        for j, y in enumerate(b, 1):
+            current[j] = min(previous[j] + 1, current[j - 1] + 1, previous[j - 1] + (x != y))
+            if before is not None and i > 1 and j > 1 and x == b[j - 2] and a[i - 2] == y:
+                current[j] = min(current[j], before[j - 2] + 1)
+    return current[-1]
+
+
 def closest_name(name: str, candidates: Any) -> str | None:
-    """The candidate ``name`` is most probably a typo of (difflib's ratio ≥ 0.75), or None."""
-    candidates = [str(c) for c in candidates if c != name]
-    same_letters = [c for c in candidates if c.lower() == name.lower()]   # F_m for F_M
-    matches = same_letters or difflib.get_close_matches(name, candidates, n=1, cutoff=0.75)
-    return matches[0] if matches else None
+    """The candidate ``name`` is most probably a typo of, or None: the same letters in
+    another case (F_m, F_M), else one edit away (two for names longer than 4 letters)."""
+    candidates = sorted({str(c) for c in candidates if c != name})
+    same_letters = [c for c in candidates if c.lower() == name.lower()]
+    if same_letters:
+        return same_letters[0]
+    allowed = 1 if len(name) <= 4 else 2
+    scored = sorted((_typo_distance(name, c), c) for c in candidates
+                    if abs(len(c) - len(name)) <= allowed)
+    return scored[0][1] if scored and scored[0][0] <= allowed else None
 
 
 def _notebook_variables() -> set[str]:
@@ -393,16 +409,31 @@ def _ago(seconds: float) -> str:
     return f"{seconds / 3600:.0f} h ago"
 
 
-def saved_note(path: str | os.PathLike, now: float | None = None) -> str:
-    """'exercises.py saved 3 s ago (10:42:07): ...' for the student's file, one line."""
+def saved_time(path: str | os.PathLike | None) -> float | None:
+    """When ``path`` was last saved (its mtime, s since the epoch), or None."""
     try:
-        saved = os.stat(path).st_mtime
+        return os.stat(path).st_mtime if path is not None else None
     except OSError:
+        return None
+
+
+def saved_note(path: str | os.PathLike, checked: float | None = None,
+               now: float | None = None) -> str:
+    """'checked exercises.py as saved 3 s ago (10:42:07); ...', one line.
+
+    ``checked`` is the file's :func:`saved_time` when the check read it (default: now's); a
+    file saved again since (an autosave during a long check) is said so.
+    """
+    latest = saved_time(path)
+    saved = checked if checked is not None else latest
+    if saved is None:
         return f"{Path(path).name} cannot be read"
     now = time.time() if now is None else now
     clock = time.strftime("%H:%M:%S", time.localtime(saved))
-    return (f"{Path(path).name} saved {_ago(now - saved)} ({clock}): this is what was "
-            f"checked; an edit not saved yet (● on the editor's tab) is not: save with Ctrl+S")
+    again = ("; it was saved again while the check ran: run the check again to check that"
+             if latest is not None and latest != saved else "")
+    return (f"checked {Path(path).name} as saved {_ago(now - saved)} ({clock}); an edit not "
+            f"saved yet (● on its tab) is not checked{again}")
 
 
 def not_implemented_message(name: str) -> str:
