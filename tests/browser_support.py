@@ -550,8 +550,10 @@ def run_cell(page, cell, timeout_ms):
 
 
 def cell_output_text(cell):
-    """Every output of ``cell`` as the page shows it."""
-    return "\n".join(cell.locator(".jp-OutputArea-output").all_inner_texts())
+    """Every output of ``cell`` as the page shows it (an emptied one, such as a check's
+    running line once the check is done, shows nothing and is left out)."""
+    return "\n".join(text for text in cell.locator(".jp-OutputArea-output").all_inner_texts()
+                     if text.strip())
 
 
 def cell_images(cell):
