@@ -406,3 +406,14 @@ def test_the_check_says_when_the_file_was_saved(tmp_path, dataset):
     assert note.startswith(f"checked exercises.py as saved 40 s ago ({clock})")
     assert note.endswith("it was saved again while the check ran: run the check again to "
                          "check that"), note
+
+
+def test_mistakes_once_misread_are_not_told_the_old_words(dataset):
+    """Issue 24, item 2: each planted mistake that used to be named wrong is not told it."""
+    from mistakes import MISREAD
+
+    from workshop_lib.checks import CheckReport, run_checks
+
+    for name, implementation, words in MISREAD:
+        text = str(CheckReport(run_checks(name, implementation, dataset)))
+        assert "✗" in text and words not in text, (implementation.__name__, text)

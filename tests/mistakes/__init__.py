@@ -309,7 +309,7 @@ MISTAKES = [
      "returns the new active state a + Δa instead of the increment Δa"),
     # Named wrong before issue 24: each with the words that name it now.
     ("normalized_fibre_length", "floor division", fibre_floor_division,
-     "rounds down to whole numbers (expected l̄ = 1, got 0): `//` is floor division"),
+     "rounds down to whole numbers (expected l̄ = 1.333, got 1): `//` is floor division"),
     ("force_length_factor", "an integer result array", fl_integer_array,
      "returns whole numbers (an array of dtype int64: the fractional part is cut off"),
     ("normalized_fibre_length", "np.clip(l, 0.5, 1.5)", fibre_clipped,
@@ -330,4 +330,15 @@ MISTAKES = [
     ("muscle_torques", "F_m: did you mean", torques_typo_parameter, "did you mean `F_M`?"),
     ("activation_increment", "clamps a negative EMG to 0", activation_clamps_negative_emg,
      "differs only where the EMG envelope is below 0"),
+]
+
+#: What each of those was told before issue 24, which no message of its check may say now.
+MISREAD = [
+    ("normalized_fibre_length", fibre_floor_division,
+     "the tendon slack length must be subtracted"),
+    ("force_length_factor", fl_integer_array, "returns its input `a` unchanged"),
+    ("force_length_factor", fl_integer_array, "limits F_FL"),
+    ("activation_increment", activation_returns_new_state, "can dip slightly below 0"),
+    ("activation_increment", activation_tau_swapped_constant, "can dip slightly below 0"),
+    ("activation_increment", activation_body_left_as_ellipsis, "did you forget `return`"),
 ]

@@ -81,9 +81,11 @@ def explain_value(name: str, call: Call, expected: Any) -> Advice | None:
     if got.shape != expected.shape or all_close(got, expected):
         return None
     finite = np.isfinite(got) & np.isfinite(expected)
-    fractional = finite & (expected != np.round(expected))
-    # All zeros is whole too, but says nothing about rounding (a = 0 times F_FL).
-    if not np.any(fractional) or not np.any(got[finite]) or \
+    # Clearly not whole (0.9999999 from (0.31 - 0.23)/0.08 is 1 to the reader).
+    fractional = finite & (np.abs(expected - np.round(expected)) > 1e-6)
+    integers = call.dtype.startswith(("int", "uint", "bool"))
+    # All zeros is whole too, but says nothing (a = 0 times F_FL) unless the type is int.
+    if not np.any(fractional) or not (integers or np.any(got[finite])) or \
             not np.all(got[finite] == np.round(got[finite])):
         return None
     index = np.unravel_index(int(np.argmax(fractional)), got.shape) if got.ndim else ()
@@ -91,7 +93,7 @@ def explain_value(name: str, call: Call, expected: Any) -> Advice | None:
     example = f"expected {symbol} = {fmt(expected[index])}{unit}, got {fmt(got[index])}{unit}"
     rounded = {way: np.all(got[fractional] == cut(expected[fractional]))
                for way, cut in (("floor", np.floor), ("trunc", np.trunc), ("round", np.round))}
-    if call.dtype.startswith(("int", "uint", "bool")) and any(rounded.values()):
+    if integers and any(rounded.values()):
         return Advice(f"returns whole numbers (an array of dtype {call.dtype}: the fractional "
                       + f"part is cut off; {example})",
                       "an array made with dtype=int (np.zeros_like(x, dtype=int)) holds whole "
@@ -109,9 +111,9 @@ def _clipped(name: str, got: np.ndarray, expected: np.ndarray) -> Advice | None:
     """Advice when every wrong element sits at the result's own minimum or maximum while the
     expected value lies beyond it (np.clip, np.minimum, np.maximum)."""
     wrong = ~close_mask(got, expected)
-    if not np.any(wrong) or not np.all(np.isfinite(got)):
-        return None
     low, high = float(got.min()), float(got.max())
+    if not np.any(wrong) or not np.all(np.isfinite(got)) or low == high:   # a constant
+        return None
     below = wrong & (got == low) & (expected < low)
     above = wrong & (got == high) & (expected > high)
     if not np.array_equal(wrong, below | above):
@@ -180,9 +182,7 @@ def diagnose(name: str, cases: HandOutputs) -> list[Advice]:
     return DIAGNOSE[name](cases)
 
 
-# ---------------------------------------------------------------------------------------------
-# activation_increment
-
+# --- activation_increment ---------------------------------------------------------------------
 
 def _activation_sign(cases: HandOutputs) -> Advice | None:
     rising, falling = cases.got("rising"), cases.got("falling")
@@ -370,9 +370,7 @@ def _diagnose_fibre_length(cases: HandOutputs) -> list[Advice]:
     return [named] if named is not None else []
 
 
-# ---------------------------------------------------------------------------------------------
-# force_length_factor
-
+# --- force_length_factor ----------------------------------------------------------------------
 
 def _curve_peak(values: np.ndarray | None) -> float | None:
     """l̄ of the interior maximum of a curve on L_CURVE, or None at an end or not finite."""
