@@ -365,7 +365,7 @@ def test_in_a_kernel_an_endless_loop_says_it_runs_and_how_to_stop_it(tmp_path):
         messages = kernel.execute('check("muscle_torques")', timeout_s=60,
                                   on_message=interrupt_once_told)
         texts = _texts(messages)
-        assert texts[0] == "checking muscle_torques …", texts
+        assert "checking muscle_torques …" in texts[:3], texts   # at once, after the loading
         told = [t for t in texts if "running for" in t]
         assert told and "checking muscle_torques: running for 2 s; the check stops it at " \
             f"{CHECK_TIME_LIMIT_S:.0f} s" in told[0], texts

@@ -372,6 +372,15 @@ def _run_checks(name, function, dataset, reference):
     return [hand, full, _check_inputs_unchanged(name, all_calls)]
 
 
+def prepare_checks(dataset=None, reference=None) -> None:
+    """Load the dataset and the reference's values for it now (both cached for the session),
+    so that a check's time limit counts the student's code, not the workbook's loading."""
+    try:
+        _dataset_case(dataset, _resolve_reference(reference))
+    except (ReferenceUnavailable, WorkshopError):
+        pass  # run_checks says so in its results
+
+
 _DATASETS = {}
 
 

@@ -24,7 +24,12 @@ from ..model.student_code import (
     time_limit,
 )
 from .compare import fmt
-from .exercise_checks import CHECK_TIME_LIMIT_S, run_checks, run_optional_check
+from .exercise_checks import (
+    CHECK_TIME_LIMIT_S,
+    prepare_checks,
+    run_checks,
+    run_optional_check,
+)
 from .outcome import CHECK_LABELS, CheckResult, CheckStatus, same_for_all_checks
 from .progress import RunningNotice
 from .reference import DatasetCase, Reference
@@ -208,6 +213,8 @@ def check(function_name: str | Callable | list[str], functions: Any = None,
         notes.append(f"checked the {os.environ[MODEL_ENV_VAR]!r} model ({MODEL_ENV_VAR} is set)")
     student_file = _student_file(functions)
     checked = saved_time(student_file)     # the file as the functions were read from it
+    with RunningNotice("loading the dataset and the checks' reference"):
+        prepare_checks(dataset, reference)  # before any time limit: not the student's time
     results = []
     for name in names:
         function = loaded.get(name) if not callable(function_name) or len(names) > 1 \
