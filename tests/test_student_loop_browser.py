@@ -243,6 +243,10 @@ def test_mistakes_as_a_student_makes_them(page, server, workbook):
     workbook's settings saves."""
     assert lab.lab_setting(server, "@jupyterlab/docmanager-extension:plugin",
                            "autosaveInterval") == AUTOSAVE_S
+    # All four solved, whatever the tests before this one left in the file.
+    (workbook / EXERCISES).write_text(solved_exercises(
+        (REPO_ROOT / EXERCISES).read_text(), (workbook / "solutions/exercises.py").read_text(),
+        SOLVED_FIRST + ("muscle_torques",)))
     lab.open_notebook(page, server, ACTIVATION_NOTEBOOK)
     lab.run_all_cells(page, RUN_ALL_TIMEOUT_MS)
     lab.dismiss_notifications(page)
