@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workshop_lib.checks import cases, diagnoses, full_dataset, outcome
+from workshop_lib.checks import cases, diagnoses, full_dataset, optional_diagnoses, outcome
 from workshop_lib.model import exercise_spec, functions, handout
 from workshop_lib.model.exercise_spec import SPECS, ExerciseSpec
 
@@ -36,7 +36,8 @@ def test_every_spec_is_complete(spec: ExerciseSpec):
         assert node is not None, f"{where} has no {spec.name}"
         assert tuple(a.arg for a in node.args.args) == spec.parameter_names, where
     assert f"section {spec.section.split()[0]}" in ast.get_docstring(stub) or spec.optional
-    assert callable(getattr(diagnoses, spec.diagnosis, None)), spec.diagnosis
+    assert callable(getattr(diagnoses, spec.diagnosis, None)
+                    or getattr(optional_diagnoses, spec.diagnosis, None)), spec.diagnosis
     assert spec.hidden_checks in _functions_of(HIDDEN), spec.hidden_checks
     ids = [case.case_id for case in spec.hand_cases]
     assert len(set(ids)) == len(ids)
@@ -53,7 +54,8 @@ def test_every_spec_is_complete(spec: ExerciseSpec):
 def test_every_function_the_checks_offer_is_named_by_a_spec():
     """No diagnosis, full-dataset check or hidden-check builder that no spec uses."""
     named = {spec.diagnosis for spec in SPECS}
-    assert {n for n, _ in inspect.getmembers(diagnoses, inspect.isfunction)
+    assert {n for module in (diagnoses, optional_diagnoses)
+            for n, _ in inspect.getmembers(module, inspect.isfunction)
             if n.startswith("_diagnose")} == named
     assert {n for n in vars(full_dataset) if n.endswith("_on_dataset") and n[0] != "_"} == {
         spec.full_dataset_check for spec in SPECS if spec.full_dataset_check}

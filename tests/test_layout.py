@@ -181,7 +181,7 @@ def test_pyproject_dependencies_match_requirements():
     def listed(name):
         lines = {line.split("#")[0].strip()
                  for line in (ROOT / name).read_text(encoding="utf-8").splitlines()}
-        return {line for line in lines if line and not line.startswith(("-e", "-r"))}
+        return {line for line in lines if line and not line.startswith(("-e", "-r", "./"))}
 
     # Students get what the workbook needs, the tests what they add (requirements-dev.txt).
     assert set(project["dependencies"]) == listed("requirements.txt")

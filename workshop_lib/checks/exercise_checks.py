@@ -23,11 +23,11 @@ from ..model.student_code import (
     describe_exception,
     quiet_numerics,
 )
-from . import diagnoses
+from . import diagnoses, optional_diagnoses
 from .calling import Call, call_student
 from .cases import GENERAL_HINT, HAND_CASES
 from .compare import compare_values, describe_inputs
-from .diagnoses import HandOutputs, returns_an_input
+from .diagnoses import HandOutputs, diagnose, returns_an_input
 from .full_dataset import full_dataset_check
 from .outcome import (
     CheckResult,
@@ -43,9 +43,13 @@ from .reference import DatasetCase, Reference, ReferenceUnavailable, hand_case_k
 CHECK_TIME_LIMIT_S = CALL_TIME_LIMIT_S
 
 
-def diagnosis_of(name: str) -> Callable[..., list]:
-    """The diagnosis the spec of ``name`` names: a function of :mod:`.diagnoses`."""
-    return getattr(diagnoses, SPEC[name].diagnosis)
+def diagnosis_of(name: str) -> Callable[..., Any]:
+    """The diagnosis the spec of ``name`` names: a function of :mod:`.diagnoses` (the optional
+    exercise's, of :mod:`.optional_diagnoses`)."""
+    for module in (diagnoses, optional_diagnoses):
+        if hasattr(module, SPEC[name].diagnosis):
+            return getattr(module, SPEC[name].diagnosis)
+    raise AttributeError(f"no diagnosis {SPEC[name].diagnosis} for {name}")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -96,7 +100,8 @@ def _check_hand_cases(name: str, calls: dict[str, Call], reference: Reference) -
     # Exceptions name the problem better than the values they prevented.
     problems.sort(key=lambda problem: not problem[0].startswith(_EXCEPTION_PREFIXES))
     with np.errstate(all="ignore"):
-        findings = diagnosis_of(name)(HandOutputs(name, calls, expected)) + problems
+        findings = diagnose(name, HandOutputs(name, calls, expected), diagnosis_of(name)) \
+            + problems
     # The most specific finding first, then one more of another kind if there is.
     message, hint = findings[0]
     others = [m for m, _ in findings[1:] if m.split(":")[0] != message.split(":")[0]
@@ -233,6 +238,16 @@ def _run_checks(name: str, function: Callable | None, dataset: Dataset | Dataset
             return not_implemented_results(name)
     return [hand, full, _check_inputs_unchanged(name, all_calls)]
 
+
+
+def prepare_checks(dataset: Dataset | DatasetCase | None = None,
+                   reference: Reference | str | os.PathLike | None = None) -> None:
+    """Load the dataset and the reference's values for it now (both cached for the session),
+    so that a check's time limit counts the student's code, not the workbook's loading."""
+    try:
+        _dataset_case(dataset, _resolve_reference(reference))
+    except (ReferenceUnavailable, WorkshopError):
+        pass  # run_checks says so in its results
 
 _DATASETS: dict[str, tuple[Dataset | None, str]] = {}
 

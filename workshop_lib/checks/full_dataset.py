@@ -19,6 +19,7 @@ from ..model.student_code import CallTimeout, PrintCounter, describe_exception, 
 from .calling import Call, call_student
 from .cases import GENERAL_HINT
 from .compare import close_mask, compare_values, describe_inputs, fmt
+from .diagnoses import explain_difference
 from .outcome import CheckResult, result_for
 from .reference import DatasetCase
 
@@ -45,14 +46,12 @@ def _compare_on_dataset(name, call, args, expected, where):
         index = np.unravel_index(int(np.argmin(close_mask(call.value, expected))),
                                  expected.shape)
         message = f"{message} (inputs {describe_inputs(name, args, index, expected.shape)})"
-        if name == "activation_increment" and np.asarray(args[0])[index] < 0:
-            message += f"; {NEGATIVE_ENVELOPE}"
+    # What the value itself explains (a list, whole numbers, a clipped range, a difference
+    # only where the envelope dips below 0...), said first.
+    named = explain_difference(name, call, args, expected) if message else None
+    if named is not None:
+        message, hint = f"{named.message} ({message})", named.hint
     return message, hint, fraction
-
-
-#: Why a full-dataset example may quote a negative EMG: students rightly find it odd.
-NEGATIVE_ENVELOPE = ("an EMG envelope can dip slightly below 0: the 6 Hz low-pass that "
-                     "smooths the rectified EMG undershoots after a burst ends")
 
 
 class _FullDatasetParts:

@@ -105,8 +105,12 @@ class CheckResult:
 
     @property
     def points_earned(self) -> float:
-        """Points earned, score x points, to the gradebook's two decimals."""
-        return round(self.score * self.points, 2)
+        """Points earned, score x points, to the gradebook's two decimals; a check that did not
+        pass never rounds up to its full points (0.9977 of 2 is 1.99, not 2)."""
+        earned = round(self.score * self.points, 2)
+        if not self.passed and self.points > 0 and earned >= self.points:
+            earned = round(self.points - 0.01, 2)
+        return earned
 
     @property
     def kind(self) -> str:

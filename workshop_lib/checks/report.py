@@ -11,11 +11,18 @@ from ..data.reading import Dataset
 from ..errors import WorkshopError
 from ..model.exercise_spec import SPEC
 from ..model.functions import EXERCISE_NAMES, MODEL_ENV_VAR, StudentModel, get_model_functions
-from ..model.student_code import CallTimeout, describe_exception, time_limit
+from ..model.student_code import (
+    CallTimeout,
+    describe_exception,
+    saved_note,
+    saved_time,
+    time_limit,
+)
 from .class_record import report_checks
 from .compare import fmt
-from .exercise_checks import CHECK_TIME_LIMIT_S, run_checks, unknown_exercise
+from .exercise_checks import CHECK_TIME_LIMIT_S, prepare_checks, run_checks, unknown_exercise
 from .outcome import CHECK_LABELS, CheckResult, CheckStatus, same_for_all_checks
+from .progress import RunningNotice
 from .reference import DatasetCase, Reference
 
 # ---------------------------------------------------------------------------------------------
@@ -201,12 +208,17 @@ def check(function_name: str | Callable | list[str], functions: Any = None,
     notes = []
     if functions is None and os.environ.get(MODEL_ENV_VAR, "student") != "student":
         notes.append(f"checked the {os.environ[MODEL_ENV_VAR]!r} model ({MODEL_ENV_VAR} is set)")
+    student_file = _student_file(functions)
+    checked = saved_time(student_file)     # the file as the functions were read from it
+    with RunningNotice("loading the dataset and the checks' reference"):
+        prepare_checks(dataset, reference)  # before any time limit: not the student's time
     results = []
     for name in names:
         function = loaded.get(name) if not callable(function_name) or len(names) > 1 \
             else function_name
         try:
-            with time_limit(CHECK_TIME_LIMIT_S):
+            with RunningNotice(f"checking {name}", CHECK_TIME_LIMIT_S), \
+                    time_limit(CHECK_TIME_LIMIT_S):
                 results.extend(run_checks(name, function, dataset, reference))
         except CallTimeout as timeout:  # fired between two calls of the function: same verdict
             problem, hint = describe_exception(None, timeout)
@@ -218,8 +230,19 @@ def check(function_name: str | Callable | list[str], functions: Any = None,
                 "run the check cell again once the function returns quickly", CheckStatus.FAILED))
             notes.append("interrupted: the checks after this one were not run")
             break
+    if student_file is not None:
+        notes.append(saved_note(student_file, checked))
     report_checks(results)               # the hub's live class view; nothing elsewhere
     return CheckReport(results, notes)
+
+
+def _student_file(functions: Any) -> Any:
+    """The student's exercises.py when ``functions`` means the student's model, else None."""
+    if functions is None:
+        functions = os.environ.get(MODEL_ENV_VAR) or "student"
+    if functions == "student":
+        functions = get_model_functions("student")
+    return functions.path if isinstance(functions, StudentModel) else None
 
 
 def check_all(functions: Any = None, dataset: Dataset | DatasetCase | None = None,

@@ -44,6 +44,8 @@ PACKAGE = "workshop_lib"
 #: Files copied as they are, relative to the project root (pyproject.toml with its package
 #: list narrowed: :func:`_narrow_packages`).
 COPIED_FILES = ("pyproject.toml", ".gitignore", "Input_data/README.md",
+                "jupyterlab_settings/pyproject.toml",
+                "jupyterlab_settings/wrist-torque-workbook.json",
                 # the optional OpenSim install the notebooks' one-line messages name
                 "requirements-msk.txt")
 #: The packages a non-editable install of the release holds (``pip install DIR``).

@@ -33,7 +33,16 @@ import numpy as np
 from ..data.places import student_exercises_path
 from ..errors import ExerciseError
 from .exercise_spec import GRADED_SPECS, SPEC, SPECS
-from .student_code import STUDENT_FILE, CallTimeout, describe_exception, not_implemented_message
+from .student_code import (
+    STUDENT_FILE,
+    CallTimeout,
+    call_on_copies,
+    closest_name,
+    describe_exception,
+    not_implemented_message,
+    protected,
+    returned_none,
+)
 
 #: The graded exercise functions, in the order of the workshop's sections.
 EXERCISE_NAMES: tuple[str, ...] = tuple(spec.name for spec in GRADED_SPECS)
@@ -96,15 +105,19 @@ class ModelFunctions:
 
 def functions_from_module(module: types.ModuleType, origin: str | None = None
                           ) -> ModelFunctions:
-    """Collect the exercise functions of an imported module; a missing one is an
-    ExerciseError (a missing optional one is None)."""
+    """Collect the exercise functions of an imported module, each wrapped to receive private
+    copies of its arrays (:func:`.student_code.protected`); a missing one is an ExerciseError
+    (a missing optional one is None)."""
     found: dict[str, Callable | None] = {}
     for spec in SPECS:
         function = getattr(module, spec.name, None)
         if not callable(function) and not spec.optional:
+            typo = closest_name(spec.name, [key for key, value in vars(module).items()
+                                            if callable(value)])
+            meant = f": is `{typo}` a typo of {spec.name}?" if typo else ""
             raise ExerciseError(f"{origin or module.__name__}: no function named {spec.name} "
-                                f"(section {spec.section})")
-        found[spec.name] = function if callable(function) else None
+                                f"(section {spec.section}){meant}")
+        found[spec.name] = protected(function) if callable(function) else None
     return ModelFunctions(origin=origin or module.__name__, **found)
 
 
@@ -257,7 +270,7 @@ def call_exercise(name: str, function: Callable, *args: Any,
     with what was expected. Returns the result as a float64 array.
     """
     try:
-        result = function(*args)
+        result, _ = call_on_copies(function, args)
     except NotImplementedError:
         raise ExerciseError(f"{not_implemented_message(name)} "
                             f"(section {EXERCISE_SECTIONS[name]})") from None
@@ -266,7 +279,7 @@ def call_exercise(name: str, function: Callable, *args: Any,
     except Exception as error:  # noqa: BLE001  (student code may raise anything)
         raise exercise_error(name, describe_exception(function, error)[0]) from None
     if result is None:
-        raise exercise_error(name, "returned None: did you forget `return`?")
+        raise exercise_error(name, returned_none(name, function)[0])
     try:
         result = np.asarray(result, dtype=np.float64)
     except (TypeError, ValueError):

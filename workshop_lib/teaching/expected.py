@@ -13,17 +13,18 @@ from __future__ import annotations
 import numpy as np
 
 from ..checks.reference import ReferenceUnavailable, load_reference
+from ..model.functions import EXERCISE_NAMES
 from .plots import GROUP_COLOURS, LENGTH_MUSCLE, _group_legend, _time_axis, new_figure
 
-#: What each exercise's expected figure shows: (title, y-axis label).
-SHOWN = {
-    "activation_increment": ("activation a of the two EMG groups", "active state a (–)"),
-    "normalized_fibre_length": (f"normalised fibre length of {LENGTH_MUSCLE}",
-                                r"$\bar l$ of " + LENGTH_MUSCLE + " (–)"),
-    "force_length_factor": (f"force-length factor of {LENGTH_MUSCLE} over the task",
-                            r"$F_{FL}$ of " + LENGTH_MUSCLE + " (–)"),
-    "muscle_torques": ("net wrist torques (sum over the 43 muscles)", "torque (N·m)"),
-}
+#: What each graded exercise's expected figure shows: (title, y-axis label), in the specs'
+#: order (model.exercise_spec: the exercises' names are declared there only).
+SHOWN = dict(zip(EXERCISE_NAMES, (
+    ("activation a of the two EMG groups", "active state a (–)"),
+    (f"normalised fibre length of {LENGTH_MUSCLE}", r"$\bar l$ of " + LENGTH_MUSCLE + " (–)"),
+    (f"force-length factor of {LENGTH_MUSCLE} over the task",
+     r"$F_{FL}$ of " + LENGTH_MUSCLE + " (–)"),
+    ("net wrist torques (sum over the 43 muscles)", "torque (N·m)"),
+), strict=True))
 #: The legend right of the axes, off the curves.
 OUTSIDE = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "borderaxespad": 0}
 
