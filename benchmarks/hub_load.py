@@ -54,6 +54,7 @@ from hub_support import (  # noqa: E402
     ClassHub,
     Student,
     hub_missing_reason,
+    is_check_cell,
     processes_memory,
     processes_pss,
 )
@@ -131,7 +132,7 @@ def notebook_01_flow(hub, name, start_at):
         status, text, error = kernel.execute(code, timeout=300)
         if status != "ok":
             raise RuntimeError(f"{name}: a cell of notebook 01 failed: {error}")
-        if code.startswith("check("):
+        if is_check_cell(code):
             break
     first_check = time.monotonic() - started
     if "not implemented" not in text:

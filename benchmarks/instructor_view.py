@@ -46,6 +46,7 @@ from hub_support import (  # noqa: E402
     ClassHub,
     Student,
     hub_missing_reason,
+    is_check_cell,
 )
 
 TARGETS = {"check_overhead_ms_median": 10.0, "page_update_p95_s": 3.0}
@@ -84,7 +85,7 @@ def prepare(hub, name):
     student.pull(hub.class_dir / "workbook.git", timeout=300)
     kernel = student.open_notebook(NOTEBOOK_01, timeout=300)
     for code in student.cells(NOTEBOOK_01):
-        if code.startswith("check("):
+        if is_check_cell(code):
             break
         status, _, error = kernel.execute(code, timeout=300)
         if status != "ok":

@@ -39,6 +39,13 @@ SOLUTION_FILE = ROOT / "solutions" / "exercises.py"
 SYSTEM_PYTHON = "/usr/bin/python3"
 
 
+def is_check_cell(code):
+    """True for a notebook cell that runs a check (its last line is ``check("...")``; the cell
+    may import check first, as the notebooks' check cells do)."""
+    lines = [line for line in code.strip().splitlines() if line.strip()]
+    return bool(lines) and lines[-1].startswith("check(")
+
+
 def hub_missing_reason():
     """Why a class hub cannot run here, or None."""
     if os.name != "posix" or os.geteuid() != 0:

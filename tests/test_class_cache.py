@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hub_support import is_check_cell
 
 from workshop_lib.data import caches
 from workshop_lib.data.formats import REQUIRED_FILES
@@ -296,7 +297,7 @@ def test_a_kernel_with_the_class_cache_never_imports_the_readers(cache_home, cla
                                "01_activation_dynamics.ipynb").read_text(encoding="utf-8"))
         cells = ["".join(cell["source"]) for cell in notebook["cells"]
                  if cell["cell_type"] == "code"]
-        first_check = next(i for i, code in enumerate(cells) if code.startswith("check("))
+        first_check = next(i for i, code in enumerate(cells) if is_check_cell(code))
         printed = []
 
         def keep(message):

@@ -11,7 +11,15 @@ import os
 import time
 
 import pytest
-from hub_support import EXERCISES, NOTEBOOK_01, SOLUTION_FILE, ClassHub, Student, hub_missing_reason
+from hub_support import (
+    EXERCISES,
+    NOTEBOOK_01,
+    SOLUTION_FILE,
+    ClassHub,
+    Student,
+    hub_missing_reason,
+    is_check_cell,
+)
 
 pytestmark = pytest.mark.slow
 
@@ -28,7 +36,7 @@ def _with_tau_in_ms(solution):
 
 def _run_setup_cells(kernel, student):
     for code in student.cells(NOTEBOOK_01):
-        if code.startswith("check("):
+        if is_check_cell(code):
             return
         status, _, error = kernel.execute(code, timeout=180)
         assert status == "ok", error

@@ -30,6 +30,7 @@ from hub_support import (
     ClassHub,
     Student,
     hub_missing_reason,
+    is_check_cell,
     processes_pss,
 )
 
@@ -131,7 +132,7 @@ def test_a_class_of_three_on_the_hub(real_data_dir, tmp_path, hub_env):
             for code in student.cells(NOTEBOOK_01):
                 status, text, error = kernel.execute(code, timeout=120)
                 assert status == "ok", error
-                if code.startswith("check("):
+                if is_check_cell(code):
                     break
             assert "not implemented yet" in text
             status, text, error = kernel.execute("import solutions", timeout=60)

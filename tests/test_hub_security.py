@@ -31,6 +31,7 @@ from hub_support import (
     Student,
     StudentError,
     hub_missing_reason,
+    is_check_cell,
 )
 
 #: Authenticators that let one student in as another (JupyterHub's own words: "for testing").
@@ -236,7 +237,7 @@ def _classmates_check(student, results):
         kernel = student.open_notebook(NOTEBOOK_01)
         for code in student.cells(NOTEBOOK_01):
             status, text, error = kernel.execute(code, timeout=240)
-            if status != "ok" or code.startswith("check("):
+            if status != "ok" or is_check_cell(code):
                 break
         results["check"] = (status, text, error)
         student.close_notebook(NOTEBOOK_01)

@@ -23,7 +23,7 @@ import tempfile
 import time
 
 import pytest
-from hub_support import NOTEBOOK_01, ROOT, ClassHub, Student, hub_missing_reason
+from hub_support import NOTEBOOK_01, ROOT, ClassHub, Student, hub_missing_reason, is_check_cell
 
 pytestmark = pytest.mark.slow
 
@@ -138,7 +138,7 @@ def test_a_warmed_class_logs_in_to_running_servers(real_data_dir, tmp_path, hub_
         for code in student.cells(NOTEBOOK_01):
             status, text, error = kernel.execute(code, timeout=180)
             assert status == "ok", error
-            if code.startswith("check("):
+            if is_check_cell(code):
                 break
         assert "not implemented" in text, text[-300:]
         status, text, error = kernel.execute(PROBE, timeout=60)
