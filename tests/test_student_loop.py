@@ -296,9 +296,13 @@ def test_in_a_kernel_in_place_mistakes_then_the_fix_pass_everywhere(dataset, tmp
     through check, run, both explorers' sliders and check_all; then the fix, and check_all,
     check, run and a slider all give the solution's answers (the envelopes, the dataset and
     the reference were never changed)."""
+    from workshop_lib.data.posing import load_posed_dataset
     from workshop_lib.model.functions import solution_functions
 
-    expected_peak = float(np.abs(simulate(dataset, solution_functions()).torque_flexion).max())
+    # The dataset the kernel's setup() takes: the posed subject where it is built (CI).
+    notebook_dataset, _ = load_posed_dataset(dataset.source)
+    expected_peak = float(np.abs(simulate(notebook_dataset, solution_functions())
+                                 .torque_flexion).max())
     workbook = _copy_of_the_workbook(tmp_path)
     kernel = _Kernel(workbook)
     try:
