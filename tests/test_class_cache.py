@@ -291,6 +291,9 @@ def test_a_kernel_with_the_class_cache_never_imports_the_readers(cache_home, cla
     env = {**os.environ, "XDG_CACHE_HOME": str(cache_home), "WORKSHOP_DATA": str(class_data),
            "PYTHONPATH": str(PROJECT_ROOT), "MPLBACKEND": "module://matplotlib_inline."
            "backend_inline"}
+    # The class's data alone, as on the hub (CI also builds the posed subject elsewhere and
+    # names it in $WORKSHOP_POSED_DATA: not part of this class).
+    env.pop("WORKSHOP_POSED_DATA", None)
     manager, client = start_new_kernel(kernel_name="python3", env=env, cwd=str(tmp_path))
     try:
         notebook = json.loads((PROJECT_ROOT / "notebooks" /
