@@ -482,6 +482,8 @@ class Kernel:
             kind, content = message["msg_type"], message["content"]
             if kind == "stream":
                 text.append(content["text"])
+            elif kind == "display_data" and content.get("transient", {}).get("display_id"):
+                continue    # a line updated in place (the check's running line): gone at the end
             elif kind in ("execute_result", "display_data"):
                 text.append(content.get("data", {}).get("text/plain", ""))
             elif kind == "error":
