@@ -168,7 +168,9 @@ OUTPUT_TEXT_JS = """cell => [...cell.querySelectorAll('.jp-OutputArea-output')]
 
 
 def output_text(cell):
-    return cell.evaluate(OUTPUT_TEXT_JS)
+    """The cell's output as the student reads it (the check's running line, emptied when it
+    ends, leaves blank lines: left out)."""
+    return cell.evaluate(OUTPUT_TEXT_JS).strip()
 
 
 def run_cell(page, cell):

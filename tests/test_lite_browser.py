@@ -176,7 +176,9 @@ def test_hand_in_restart_and_closing_offline(site, tmp_path):
     assert abs(first_visit - FIRST_VISIT_BYTES) <= FIRST_VISIT_SPREAD * FIRST_VISIT_BYTES, \
         f"the first visit downloads {first_visit / 1e6:.1f} MB; the README says 62 MB"
     lines = after_restart.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("✓ activation_increment"), after_restart
+    # The verdict, and the check's note of when exercises.py was saved: no NameError.
+    assert lines[0].startswith("✓ activation_increment"), after_restart
+    assert all(line.startswith("note: ") for line in lines[1:]), after_restart
     assert FONT_CACHE_WARNING not in notebook_text
     assert handed_in.read_text(encoding="utf-8") == solved
     graded = tmp_path / "graded"
