@@ -17,6 +17,10 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "hub"))
+# The service runs in the hub's environment (hub/requirements-hub.txt; .ci/run installs it).
+pytest.importorskip("jupyterhub", reason="jupyterhub is not installed (pip install -r "
+                                         "hub/requirements-hub.txt): the class-view service "
+                                         "and its reporter are tested with it")
 
 import class_view  # noqa: E402 (hub/, beside the hub's config)
 
