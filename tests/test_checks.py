@@ -12,7 +12,7 @@ from pathlib import Path
 import mistakes
 import numpy as np
 import pytest
-from mistakes import MISTAKES
+from mistakes import MISTAKES, NEEDS_REAL_DATA
 
 from workshop_lib import checks
 from workshop_lib.checks import (
@@ -99,7 +99,10 @@ def test_points_are_documented_and_total_20():
 
 @pytest.mark.parametrize("function_name, mistake, implementation, words", MISTAKES,
                          ids=[f"{m[0]}-{m[1]}" for m in MISTAKES])
-def test_planted_mistake_is_named(dataset, function_name, mistake, implementation, words):
+def test_planted_mistake_is_named(dataset, real_data_found, function_name, mistake,
+                                  implementation, words):
+    if mistake in NEEDS_REAL_DATA and not real_data_found:
+        pytest.skip(f"{mistake}: {NEEDS_REAL_DATA[mistake]}")
     results = run_checks(function_name, implementation, dataset)
     assert [r.check_id for r in results] == [f"{function_name}.{k}" for k in CHECK_KINDS]
     assert not all(r.passed for r in results)

@@ -150,8 +150,12 @@ def test_an_unreadable_submission_is_a_row():
         if not Path("/usr/bin/python3").exists():
             pytest.skip("as root, this needs /usr/bin/python3 to run the child as nobody")
         config = _config("folder", LIMITS)
+        # The child's script where nobody can read it (a checkout may sit in a 0700 folder).
+        inspector = tmp_path / INSPECTOR.name
+        shutil.copyfile(INSPECTOR, inspector)
+        os.chmod(inspector, 0o644)
         done = subprocess.run(["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups",
-                               "/usr/bin/python3", "-I", "-S", "-B", str(INSPECTOR),
+                               "/usr/bin/python3", "-I", "-S", "-B", str(inspector),
                                str(tmp_path / "locked"), config], capture_output=True,
                               timeout=60, cwd="/")
         assert done.returncode == 0, done.stderr[-2000:]

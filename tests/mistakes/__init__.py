@@ -332,6 +332,13 @@ MISTAKES = [
      "differs only where the EMG envelope is below 0"),
 ]
 
+#: Mistakes only the workshop's own data shows (the synthetic demo subject has no such values),
+#: and why.
+NEEDS_REAL_DATA = {
+    "clamps a negative EMG to 0": "the demo subject's envelopes never dip below 0",
+    "np.clip(l, 0.5, 1.5)": "the demo subject's fibre lengths stay inside 0.5-1.5",
+}
+
 #: What each of those was told before issue 24, which no message of its check may say now.
 MISREAD = [
     ("normalized_fibre_length", fibre_floor_division,
