@@ -200,10 +200,11 @@ def figures_of(result):
                result["report_call_ms_median"], result["report_call_ms_median"],
                result["report_call_ms_median"], 50, "ms", TARGETS["check_overhead_ms_median"]),
         Figure(f"live view: page update p95, {result['students']} students checking at once",
-               result["page_update_p95_s"], result["page_update_median_s"],
+               result["page_update_p95_s"], result["page_update_p95_s"],
                result["page_update_p95_s"], result["students"] * result["checks_per_student"],
                "s", TARGETS["page_update_p95_s"],
-               note=f"{result['records_lost']} records lost"),
+               note=f"median {result['page_update_median_s']:.2f} s, "
+                    f"{result['records_lost']} records lost"),
     ]
 
 
