@@ -1,4 +1,4 @@
-"""Recognising typical mistakes from a function's outputs, as :class:`Advice` (message, hint).
+"""Recognising typical mistakes from a function's outputs, as :class:`Finding` (message, hint).
 
 What the returned value itself shows is named first, whatever the exercise (a Python list,
 whole numbers, a clipped range, differences only where an EMG envelope is below 0):
@@ -10,7 +10,7 @@ with an explicit ``+`` (ruff's ISC rules, see pyproject.toml).
 
 from __future__ import annotations
 
-from typing import Any, Callable, NamedTuple, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -26,13 +26,7 @@ from .compare import (
     nearly,
     nearly_array,
 )
-
-
-class Advice(NamedTuple):
-    """What a check says about a mistake: one line naming it, one line towards the fix."""
-
-    message: str
-    hint: str
+from .outcome import Finding
 
 
 class HandOutputs:
@@ -65,15 +59,15 @@ NEGATIVE_ENVELOPE = "an EMG envelope can dip slightly below 0: the 6 Hz low-pass
     + "smooths the rectified EMG undershoots after a burst ends"
 
 
-def explain_value(name: str, call: Call, expected: Any) -> Advice | None:
-    """Advice when the value is a list of the wrong shape, or whole numbers where the
+def explain_value(name: str, call: Call, expected: Any) -> Finding | None:
+    """Finding when the value is a list of the wrong shape, or whole numbers where the
     expected values are not (an integer array, ``//``, rounding); None otherwise."""
     got, expected = call.value, np.asarray(expected, dtype=np.float64)
     if not call.ok or got is None:
         return None
     if call.container == "list" and got.shape != expected.shape:
         values = f"{got.size} value{'s' * (got.size != 1)}"
-        return Advice(f"returns a Python list of {values} (a loop or a list comprehension?), "
+        return Finding(f"returns a Python list of {values} (a loop or a list comprehension?), "
                       + f"not an array of shape {fmt_shape(expected.shape)}",
                       "write the formula once on the whole input arrays, without a loop: "
                       + "NumPy's operators and functions (*, /, np.exp, np.where) work on "
@@ -94,21 +88,21 @@ def explain_value(name: str, call: Call, expected: Any) -> Advice | None:
     rounded = {way: np.all(got[fractional] == cut(expected[fractional]))
                for way, cut in (("floor", np.floor), ("trunc", np.trunc), ("round", np.round))}
     if integers and any(rounded.values()):
-        return Advice(f"returns whole numbers (an array of dtype {call.dtype}: the fractional "
+        return Finding(f"returns whole numbers (an array of dtype {call.dtype}: the fractional "
                       + f"part is cut off; {example})",
                       "an array made with dtype=int (np.zeros_like(x, dtype=int)) holds whole "
                       + "numbers only: compute the result directly, or make the array with "
                       + "dtype=float")
     if rounded["floor"]:
-        return Advice(f"rounds down to whole numbers ({example}): `//` is floor division in "
+        return Finding(f"rounds down to whole numbers ({example}): `//` is floor division in "
                       + "Python", "use `/` to divide: `//` keeps only the whole part")
-    return Advice(f"returns whole numbers only ({example}): something rounds the result",
+    return Finding(f"returns whole numbers only ({example}): something rounds the result",
                   "remove round(), np.round or int(): the result has decimals") \
         if rounded["round"] or rounded["trunc"] else None
 
 
-def _clipped(name: str, got: np.ndarray, expected: np.ndarray) -> Advice | None:
-    """Advice when every wrong element sits at the result's own minimum or maximum while the
+def _clipped(name: str, got: np.ndarray, expected: np.ndarray) -> Finding | None:
+    """Finding when every wrong element sits at the result's own minimum or maximum while the
     expected value lies beyond it (np.clip, np.minimum, np.maximum)."""
     wrong = ~close_mask(got, expected)
     low, high = float(got.min()), float(got.max())
@@ -121,7 +115,7 @@ def _clipped(name: str, got: np.ndarray, expected: np.ndarray) -> Advice | None:
     symbol = OUTPUT_SYMBOL[name][0]
     limits = " and ".join(text for text, hit in ((f"at least {fmt(low)}", below.any()),
                                                  (f"at most {fmt(high)}", above.any())) if hit)
-    return Advice(f"limits {symbol} to {limits} (like np.clip, np.minimum or np.maximum): "
+    return Finding(f"limits {symbol} to {limits} (like np.clip, np.minimum or np.maximum): "
                   + f"the {int(wrong.sum())} of {wrong.size} values that differ are all where "
                   + f"the expected {symbol} is beyond that limit",
                   f"return the formula's value everywhere: the task's data reach {symbol} "
@@ -129,22 +123,22 @@ def _clipped(name: str, got: np.ndarray, expected: np.ndarray) -> Advice | None:
 
 
 def _only_where_envelope_negative(name: str, args: Sequence[Any], got: np.ndarray,
-                                  expected: np.ndarray) -> Advice | None:
-    """Advice when the activation differs only at samples whose EMG envelope is below 0."""
+                                  expected: np.ndarray) -> Finding | None:
+    """Finding when the activation differs only at samples whose EMG envelope is below 0."""
     if name != "activation_increment":
         return None
     emg = np.asarray(args[0], dtype=np.float64)
     wrong = ~close_mask(got, expected)
     if emg.shape != got.shape or not np.any(wrong) or not np.all(emg[wrong] < 0):
         return None
-    return Advice(f"differs only where the EMG envelope is below 0 ({NEGATIVE_ENVELOPE})",
+    return Finding(f"differs only where the EMG envelope is below 0 ({NEGATIVE_ENVELOPE})",
                   "the equation holds for any e: do not treat e < 0 apart (no np.maximum(emg, "
                   + "0), no square root or log of emg)")
 
 
 def explain_difference(name: str, call: Call, args: Sequence[Any],
-                       expected: Any) -> Advice | None:
-    """Advice for a full-dataset difference that the value itself explains; None otherwise."""
+                       expected: Any) -> Finding | None:
+    """Finding for a full-dataset difference that the value itself explains; None otherwise."""
     named = explain_value(name, call, expected)
     if named is not None or call.value is None:
         return named
@@ -174,7 +168,7 @@ def returns_an_input(name: str, args: Sequence[Any], got: np.ndarray | None,
 
 
 def diagnose(name: str, cases: HandOutputs,
-             diagnosis: Callable[[HandOutputs], list[Advice]]) -> list[Advice]:
+             diagnosis: Callable[[HandOutputs], list[Finding]]) -> list[Finding]:
     """What the hand-made cases show: the value's own problem, else the exercise's
     diagnosis (``diagnosis``, the one its spec names; most specific first)."""
     # The largest case first: its shape says most about a list.
@@ -187,20 +181,20 @@ def diagnose(name: str, cases: HandOutputs,
 
 # --- activation_increment ---------------------------------------------------------------------
 
-def _activation_sign(cases: HandOutputs) -> Advice | None:
+def _activation_sign(cases: HandOutputs) -> Finding | None:
     rising, falling = cases.got("rising"), cases.got("falling")
     if rising is None or falling is None:
         return None
     if np.sign(rising) == -np.sign(cases.exp("rising")) and \
             np.sign(falling) == -np.sign(cases.exp("falling")):
-        return Advice("wrong sign: da must have the sign of emg − a: for "
+        return Finding("wrong sign: da must have the sign of emg − a: for "
                       + f"{cases.inputs('rising')} expected da = {fmt(cases.exp('rising'))}, "
                       + f"got {fmt(rising)}",
                       "Δa = (e − a)/τ·Δt: the active state moves towards the EMG")
     return None
 
 
-def _activation_time_step(cases: HandOutputs) -> tuple[Advice | None, list[Advice]]:
+def _activation_time_step(cases: HandOutputs) -> tuple[Finding | None, list[Finding]]:
     """(the decisive finding, further findings) about how da scales with dt."""
     rising, doubled = cases.got("rising"), cases.got("rising_dt2")
     if rising is None or doubled is None or rising == 0:
@@ -209,15 +203,15 @@ def _activation_time_step(cases: HandOutputs) -> tuple[Advice | None, list[Advic
     if nearly(ratio, cases.exp("rising_dt2") / cases.exp("rising")):
         return None, []
     if nearly(ratio, 1.0):
-        return Advice("da does not scale with dt: for dt = 0.002 s it must be twice the value "
+        return Finding("da does not scale with dt: for dt = 0.002 s it must be twice the value "
                       + f"for dt = 0.001 s, yours is the same ({fmt(rising)})",
                       "multiply by the time step: Δa = (e − a)/τ·Δt"), []
-    return None, [Advice("da does not scale like dt: doubling dt multiplied da by "
+    return None, [Finding("da does not scale like dt: doubling dt multiplied da by "
                          + f"{fmt(ratio)}, expected 2", "Δa = (e − a)/τ·Δt")]
 
 
-def _returns_the_new_state(cases: HandOutputs) -> Advice | None:
-    """Advice when the function returns a + Δa (the next active state), not Δa."""
+def _returns_the_new_state(cases: HandOutputs) -> Finding | None:
+    """Finding when the function returns a + Δa (the next active state), not Δa."""
     right = [case_id for case_id in cases.args if cases.got(case_id) is not None]
     if not right:
         return None
@@ -226,7 +220,7 @@ def _returns_the_new_state(cases: HandOutputs) -> Advice | None:
         if not nearly_array(cases.got(case_id), a + cases.exp(case_id)):
             return None
     case_id = right[0]
-    return Advice("returns the new active state a + Δa instead of the increment Δa: for "
+    return Finding("returns the new active state a + Δa instead of the increment Δa: for "
                   + f"{cases.inputs(case_id)} expected da = {fmt_array(cases.exp(case_id))}, "
                   + f"got {fmt_array(cases.got(case_id))}",
                   "return only the increment (e − a)/τ·Δt: the Euler loop adds it to a itself")
@@ -255,7 +249,7 @@ def _time_constants(cases: HandOutputs) -> dict[str, tuple[np.ndarray, np.ndarra
     return taus
 
 
-def _branches_swapped(taus: dict) -> Advice | None:
+def _branches_swapped(taus: dict) -> Finding | None:
     if len(taus) != 2:
         return None
     a_up, tau_up, expected_up = taus["emg > a"]
@@ -264,13 +258,13 @@ def _branches_swapped(taus: dict) -> Advice | None:
     if not common or not all(nearly(tau_up[i], expected_down[j]) for i, j in common):
         return None
     i = common[0][0]
-    return Advice(f"the two branches are swapped: for emg > a and a = {fmt(a_up[i])} expected "
+    return Finding(f"the two branches are swapped: for emg > a and a = {fmt(a_up[i])} expected "
                   + f"tau = {fmt(expected_up[i])} s, got {fmt(tau_up[i])} s (the deactivation "
                   + "value)",
                   "use the activation time constant when emg > a: " + _TAU_FORMULA["emg > a"])
 
 
-def _wrong_time_constants(taus: dict) -> list[Advice]:
+def _wrong_time_constants(taus: dict) -> list[Finding]:
     findings = []
     for branch, (a, tau_got, tau_expected) in taus.items():
         bad = [i for i in range(a.size) if not nearly(tau_got[i], tau_expected[i])]
@@ -280,31 +274,31 @@ def _wrong_time_constants(taus: dict) -> list[Advice]:
         finite = np.isfinite(tau_got)
         if np.all(finite) and np.ptp(tau_got) <= 1e-9 * abs(tau_got[0]) and \
                 np.ptp(tau_expected) > 0:
-            findings.append(Advice(f"tau for {branch} does not change with a: for a = "
+            findings.append(Finding(f"tau for {branch} does not change with a: for a = "
                                    + f"{fmt(a[i])} expected {fmt(tau_expected[i])} s, got "
                                    + f"{fmt(tau_got[i])} s", _TAU_FORMULA[branch]))
         elif finite[i]:
-            findings.append(Advice(f"tau for {branch} is wrong: for a = {fmt(a[i])} expected "
+            findings.append(Finding(f"tau for {branch} is wrong: for a = {fmt(a[i])} expected "
                                    + f"{fmt(tau_expected[i])} s, got {fmt(tau_got[i])} s",
                                    _TAU_FORMULA[branch]))
     return findings
 
 
-def _one_choice_for_both_groups(cases: HandOutputs) -> Advice | None:
+def _one_choice_for_both_groups(cases: HandOutputs) -> Finding | None:
     groups, rising, falling = cases.got("groups"), cases.got("rising"), cases.got("falling")
     if groups is None or rising is None or falling is None or \
             all_close(groups, cases.exp("groups")) or \
             not (all_close(rising, cases.exp("rising"))
                  and all_close(falling, cases.exp("falling"))):
         return None
-    return Advice("wrong when one group rises and the other falls: for "
+    return Finding("wrong when one group rises and the other falls: for "
                   + f"{cases.inputs('groups')} expected da = "
                   + f"{fmt_array(cases.exp('groups'))}, got {fmt_array(groups)}",
                   "each element picks its own τ: np.where(emg > a, τ_rising, τ_falling), not "
                   + "one choice for the whole array")
 
 
-def _diagnose_activation(cases: HandOutputs) -> list[Advice]:
+def _diagnose_activation(cases: HandOutputs) -> list[Finding]:
     sign = _activation_sign(cases)
     if sign is not None:
         return [sign]
@@ -323,7 +317,7 @@ def _diagnose_activation(cases: HandOutputs) -> list[Advice]:
     return findings + ([groups] if groups is not None else [])
 
 
-def _fibre_scale_with_l0M(scale: float, expected_scale: float) -> Advice | None:
+def _fibre_scale_with_l0M(scale: float, expected_scale: float) -> Finding | None:
     if nearly(scale, expected_scale, 1e-3):
         return None
     if nearly(scale, 1.0, 1e-3):
@@ -335,10 +329,10 @@ def _fibre_scale_with_l0M(scale: float, expected_scale: float) -> Advice | None:
     else:
         message = ("l̄ does not scale as 1/l0M: doubling l0M must halve l̄, yours changed by a "
                    + f"factor of {fmt(scale)}")
-    return Advice(message, "divide (once) by the optimal fibre length l0M")
+    return Finding(message, "divide (once) by the optimal fibre length l0M")
 
 
-def _diagnose_fibre_length(cases: HandOutputs) -> list[Advice]:
+def _diagnose_fibre_length(cases: HandOutputs) -> list[Finding]:
     scalars = ("optimal", "long", "lMT_up", "lsT_up", "l0M_up")
     values = {case_id: cases.got(case_id) for case_id in scalars}
     if any(value is None for value in values.values()):
@@ -350,23 +344,23 @@ def _diagnose_fibre_length(cases: HandOutputs) -> list[Advice]:
     l0M = cases.args["optimal"][2]
     example = f"for {cases.inputs('optimal')} expected l̄ = {fmt(expected_base)}, got {fmt(base)}"
     if all(nearly(got[c], -exp[c]) for c in scalars):
-        return [Advice(f"wrong sign: {example}", "l̄ is positive: the fibre is the muscle-tendon "
+        return [Finding(f"wrong sign: {example}", "l̄ is positive: the fibre is the muscle-tendon "
                        + "length lMT minus the tendon slack length lsT")]
     if nearly(base, expected_base * l0M) and nearly(got["l0M_up"], exp["l0M_up"] * 0.16):
-        return [Advice(f"not divided by l0M: {example} (a length in m; l̄ is dimensionless)",
+        return [Finding(f"not divided by l0M: {example} (a length in m; l̄ is dimensionless)",
                        "divide the fibre length by the optimal fibre length l0M")]
     slope_lMT, slope_lsT = ((got[c] - base) / step for c in ("lMT_up", "lsT_up"))
     expected_lMT, expected_lsT = ((exp[c] - expected_base) / step for c in ("lMT_up", "lsT_up"))
     if nearly(slope_lMT, expected_lMT * l0M, 1e-3) and nearly(slope_lsT, expected_lsT, 1e-3):
-        return [Advice(f"only lsT is divided by l0M (operator precedence): {example}",
+        return [Finding(f"only lsT is divided by l0M (operator precedence): {example}",
                        "/ binds tighter than −: put the difference in parentheses before "
                        + "dividing by l0M")]
     if nearly(slope_lsT, -expected_lsT, 1e-3):
-        return [Advice("lsT has the wrong sign: a longer tendon must give a shorter fibre (for "
+        return [Finding("lsT has the wrong sign: a longer tendon must give a shorter fibre (for "
                        + f"{cases.inputs('lsT_up')} expected l̄ = {fmt(exp['lsT_up'])}, got "
                        + f"{fmt(got['lsT_up'])})", "subtract the tendon slack length lsT from lMT")]
     if abs(slope_lsT) <= 1e-9 * max(abs(expected_lsT), 1):
-        return [Advice("l̄ does not change with lsT: the tendon slack length must be subtracted "
+        return [Finding("l̄ does not change with lsT: the tendon slack length must be subtracted "
                        + "from lMT", "subtract the tendon slack length lsT from lMT")]
     scale = got["l0M_up"] / base if base != 0 else float("nan")
     named = _fibre_scale_with_l0M(scale, exp["l0M_up"] / expected_base)
@@ -394,20 +388,20 @@ def _width(values: np.ndarray, optimum: float) -> float | None:
     return float(np.median(widths)) if widths.size else None
 
 
-def _fl_times_activation(cases: HandOutputs) -> Advice | None:
+def _fl_times_activation(cases: HandOutputs) -> Finding | None:
     grid = cases.got("grid")
     if grid is None or all_close(grid, cases.exp("grid")) or \
             not nearly_array(grid, cases.exp("grid") * A_GRID):
         return None
-    return Advice("F_FL is multiplied by a: the pipeline computes F^M = F0M·a·F_FL itself, "
+    return Finding("F_FL is multiplied by a: the pipeline computes F^M = F0M·a·F_FL itself, "
                   + "F_FL has no factor a", "remove the factor a: a only moves the optimum")
 
 
-def _fl_shape(curve0: np.ndarray, curve1: np.ndarray, optimum1: float) -> Advice | None:
+def _fl_shape(curve0: np.ndarray, curve1: np.ndarray, optimum1: float) -> Finding | None:
     """A minimum at the optimum, an asymmetric curve or one above 1."""
     lowest = int(np.argmin(curve1))
     if 0 < lowest < curve1.size - 1 and abs(L_CURVE[lowest] - optimum1) < 0.02:
-        return Advice("F_FL has a minimum instead of a maximum at the optimum (got "
+        return Finding("F_FL has a minimum instead of a maximum at the optimum (got "
                       + f"{fmt(curve1[lowest])} at l̄ = {fmt(L_CURVE[lowest])}, a = 1): a minus "
                       + "sign is missing in the exponent",
                       "F_FL = exp(−x²), x = (l̄ − l0(a))/0.45")
@@ -416,7 +410,7 @@ def _fl_shape(curve0: np.ndarray, curve1: np.ndarray, optimum1: float) -> Advice
     centre = _curve_peak(curve1) or optimum1
     left, right = (int(np.argmin(np.abs(L_CURVE - (centre + d)))) for d in (-0.3, 0.3))
     if np.all(np.isfinite(curve1)) and not nearly(curve1[left], curve1[right], 1e-3):
-        return Advice("F_FL is not symmetric about its optimum: at a = 1, l̄ = "
+        return Finding("F_FL is not symmetric about its optimum: at a = 1, l̄ = "
                       + f"{fmt(L_CURVE[left])} gives {fmt(curve1[left])} but l̄ = "
                       + f"{fmt(L_CURVE[right])} gives {fmt(curve1[right])}: did you forget the "
                       + "square?", "F_FL = exp(−x²) with x = (l̄ − l0(a))/0.45: square x")
@@ -424,14 +418,14 @@ def _fl_shape(curve0: np.ndarray, curve1: np.ndarray, optimum1: float) -> Advice
     if np.all(np.isfinite(both)) and both.max() > 1 + 1e-9:
         i = int(np.argmax(both)) % curve0.size
         a = 0 if np.argmax(both) < curve0.size else 1
-        return Advice(f"F_FL exceeds 1 (got {fmt(both.max())} for l̄ = {fmt(L_CURVE[i])}, "
+        return Finding(f"F_FL exceeds 1 (got {fmt(both.max())} for l̄ = {fmt(L_CURVE[i])}, "
                       + f"a = {a}): it must peak at 1 at the optimum",
                       GENERAL_HINT["force_length_factor"])
     return None
 
 
-def _fl_optimum(peaks: tuple[float, float], optima: tuple[float, float]) -> Advice | None:
-    """Advice when the peaks at a = 0 and a = 1 are not at the expected optima."""
+def _fl_optimum(peaks: tuple[float, float], optima: tuple[float, float]) -> Finding | None:
+    """Finding when the peaks at a = 0 and a = 1 are not at the expected optima."""
     (peak0, peak1), (optimum0, optimum1) = peaks, optima
     step = 1.5 * (L_CURVE[1] - L_CURVE[0])
     if abs(peak0 - optimum0) <= step and abs(peak1 - optimum1) <= step:
@@ -450,24 +444,24 @@ def _fl_optimum(peaks: tuple[float, float], optima: tuple[float, float]) -> Advi
         message = ("the optimum is at the wrong length: at a = 0 expected l̄ = "
                    + f"{fmt(optimum0)}, yours is at {fmt(peak0)}; at a = 1 expected "
                    + f"{fmt(optimum1)}, yours {fmt(peak1)}")
-    return Advice(message, "l0(a) = 1 + 0.15·(1 − a): longer at low activation, 1 at a = 1")
+    return Finding(message, "l0(a) = 1 + 0.15·(1 − a): longer at low activation, 1 at a = 1")
 
 
 def _fl_peak_and_width(curve1: np.ndarray, expected1: np.ndarray, peak1: float,
-                       optimum1: float) -> Advice | None:
+                       optimum1: float) -> Finding | None:
     if not nearly(curve1.max(), expected1.max(), 1e-3):
-        return Advice(f"the peak of F_FL is {fmt(curve1.max())}, expected "
+        return Finding(f"the peak of F_FL is {fmt(curve1.max())}, expected "
                       + f"{fmt(expected1.max())}", "F_FL = exp(−x²) is 1 at the optimum")
     width, expected_width = _width(curve1, peak1), _width(expected1, optimum1)
     if width is not None and expected_width is not None and \
             not nearly(width, expected_width, 1e-2):
-        return Advice("the curve's width is wrong: F_FL must fall to 1/e = 0.37 at "
+        return Finding("the curve's width is wrong: F_FL must fall to 1/e = 0.37 at "
                       + f"{fmt(expected_width)} from the optimum, yours does at {fmt(width)}",
                       "divide (l̄ − l0(a)) by 0.45 before squaring")
     return None
 
 
-def _diagnose_force_length(cases: HandOutputs) -> list[Advice]:
+def _diagnose_force_length(cases: HandOutputs) -> list[Finding]:
     times_a = _fl_times_activation(cases)
     if times_a is not None:
         return [times_a]
@@ -486,14 +480,14 @@ def _diagnose_force_length(cases: HandOutputs) -> list[Advice]:
     return [named] if named is not None else []
 
 
-def _diagnose_torques(cases: HandOutputs) -> list[Advice]:
+def _diagnose_torques(cases: HandOutputs) -> list[Finding]:
     findings = []
     zero = cases.calls["zero_arm"]
     value = zero.value if zero.ok and zero.value is not None else None
     if zero.problem.startswith("divides by zero") or (
             value is not None and value.size == 1 and not np.isfinite(value).all()):
         what = f"returns {fmt(value.ravel()[0])}" if value is not None else "divides by zero"
-        findings.append(Advice(f"{what} for {cases.inputs('zero_arm')}: multiply L by F^M, "
+        findings.append(Finding(f"{what} for {cases.inputs('zero_arm')}: multiply L by F^M, "
                                + "don't divide", GENERAL_HINT["muscle_torques"]))
     flexor, extensor = cases.got("flexor"), cases.got("extensor")
     if flexor is None or extensor is None:
@@ -503,10 +497,10 @@ def _diagnose_torques(cases: HandOutputs) -> list[Advice]:
         example = (f"for {cases.inputs('flexor')} expected T = {fmt(cases.exp('flexor'))} N·m, "
                    + f"got {fmt(flexor)} N·m")
         if nearly(ratio, -1.0):
-            findings.append(Advice(f"wrong sign: {example}", "a positive (flexion) moment arm "
+            findings.append(Finding(f"wrong sign: {example}", "a positive (flexion) moment arm "
                                    + "gives a positive (flexion) torque: T = L·F^M"))
         else:
-            findings.append(Advice(f"off by a factor of {fmt(ratio)}: {example}",
+            findings.append(Finding(f"off by a factor of {fmt(ratio)}: {example}",
                                    "L is in m and F^M in N, so L·F^M is already in N·m: no "
                                    + "unit conversion"))
     return findings
