@@ -36,6 +36,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..data.caches import write_atomically
 from .escaping import csv_cell
 from .hidden import GradingError
 
@@ -160,15 +161,8 @@ def write_export(out_dir: str | os.PathLike, lms: str, roster: dict[str, RosterE
     for row in table:
         writer.writerow([csv_cell(cell) for cell in row])
     target = out_dir / EXPORT_FILES[lms]
-    temporary = target.with_name(f".{target.name}.{os.getpid()}.tmp")
-    descriptor = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-    try:
-        with os.fdopen(descriptor, "w", encoding="utf-8", newline="") as handle:
-            handle.write(buffer.getvalue())
-        os.replace(temporary, target)
-    finally:
-        if temporary.exists():
-            temporary.unlink()
+    # The project's one atomic writer: its temporary file is mkstemp's, mode 0600.
+    write_atomically(target, lambda handle: handle.write(buffer.getvalue().encode("utf-8")))
     graded = {row.student for row in rows}
     unmapped = sorted(graded - set(roster))
     without_submission = sorted(set(roster) - graded)
