@@ -13,9 +13,18 @@ in pyproject.toml) and ``python -m pytest -m slow`` runs them; ``.ci/run`` runs 
 """
 
 import os
+import sys
 from pathlib import Path
 
 import pytest
+
+# jsonschema, which nbformat and Jupyter's packages import, builds about 35 Earley parsers of
+# the optional rfc3987-syntax package at import (3 s on this project's 2-core machines), for
+# the "iri" string format that no notebook or Jupyter schema uses (python-jsonschema/jsonschema
+# issue 1428). The test process goes without it: jsonschema then leaves that one format
+# unchecked. nbval's plugin, which imports nbformat at start-up, is loaded only by the nbval
+# runs that need it (pyproject.toml's addopts: -p no:nbval).
+sys.modules.setdefault("rfc3987_syntax", None)
 
 REPO_ROOT = Path(__file__).resolve().parent
 #: The nine files of a data folder (workshop_lib.data.formats.REQUIRED_FILES, without

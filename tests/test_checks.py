@@ -218,7 +218,7 @@ def test_baked_reference_gives_the_live_verdicts(tmp_path, dataset):
     assert bundle.stat().st_size < 5e6
     baked = Reference.load(bundle)
     assert baked.solution is None
-    for name, _, implementation, _ in MISTAKES[::4]:
+    for name, _, implementation, _ in MISTAKES[::8]:       # a sample that covers every exercise
         live = run_checks(name, implementation, dataset)
         from_bundle = run_checks(name, implementation, dataset, reference=baked)
         assert [(r.check_id, r.score, r.message) for r in live] == \

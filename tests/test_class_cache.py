@@ -128,6 +128,7 @@ def assert_probe_same(arrays, reference, reference_geometry):
         assert np.array_equal(arrays[name], reference_geometry[name]), name
 
 
+@pytest.mark.slow
 def test_a_fresh_process_with_the_class_cache_imports_no_reader(cache_home, class_data,
                                                                tmp_path):
     class_cache.build_class_cache(class_data)
@@ -137,6 +138,7 @@ def test_a_fresh_process_with_the_class_cache_imports_no_reader(cache_home, clas
     assert user_entries(cache_home) == []
 
 
+@pytest.mark.slow
 def test_without_the_class_cache_the_same_process_parses(cache_home, class_data, tmp_path):
     """The control: the probe does see the readers when nothing is cached."""
     imported, arrays = run_probe(class_data, cache_home, tmp_path)
@@ -207,6 +209,7 @@ def test_the_switch_turns_the_class_cache_off(cache_home, class_data, monkeypatc
     assert np.array_equal(load_dataset(class_data).lMT, fresh(class_data)[0].lMT)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(os.name != "posix" or os.geteuid() != 0,
                     reason="needs root to act as another user (uid 65534)")
 def test_a_student_cannot_write_the_class_cache(class_data):
@@ -240,13 +243,20 @@ def test_a_rebuild_replaces_the_folder_whole(cache_home, class_data):
     assert_same(*loaded(class_data), *fresh(class_data))
 
 
-def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "workshop_lib", *args], cwd=PROJECT_ROOT,
-                          capture_output=True, text=True, timeout=180,
-                          env={**os.environ, "PYTHONPATH": str(PROJECT_ROOT)})
+@pytest.fixture
+def run_cli(capsys):
+    """``cli.main(argv)`` as the command line calls it (in this process: the fresh processes
+    are the probes above): its exit code and printed text."""
+    from workshop_lib import cli
+
+    def run(*args):
+        code = cli.main(list(args))
+        captured = capsys.readouterr()
+        return subprocess.CompletedProcess(args, code, captured.out, captured.err)
+    return run
 
 
-def test_the_command_builds_and_says_where(class_data):
+def test_the_command_builds_and_says_where(class_data, run_cli):
     completed = run_cli("class-cache", "--data", str(class_data))
     assert completed.returncode == 0, completed.stderr
     assert f"wrote:   {class_data / 'class-cache'}" in completed.stdout
@@ -255,7 +265,7 @@ def test_the_command_builds_and_says_where(class_data):
 
 @pytest.mark.parametrize("problem", ["missing", "writable by others", "another user's",
                                      "not a dataset"])
-def test_the_command_refuses_in_one_line(class_data, tmp_path, problem):
+def test_the_command_refuses_in_one_line(class_data, tmp_path, problem, run_cli):
     folder = class_data
     if problem == "missing":
         folder = tmp_path / "nowhere"

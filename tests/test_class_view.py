@@ -113,7 +113,8 @@ class _Collector(http.server.BaseHTTPRequestHandler):
 def collector():
     _Collector.received, _Collector.delay_s = [], 0.0
     server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), _Collector)
-    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread = threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.05},
+                              daemon=True)
     thread.start()
     yield f"http://127.0.0.1:{server.server_address[1]}/records", _Collector
     server.shutdown()
@@ -156,7 +157,9 @@ def test_a_slow_or_dead_service_never_delays_the_check(monkeypatch, collector):
     from workshop_lib.checks.outcome import CheckResult
 
     url, server = collector
-    server.delay_s = 3.0
+    # The service answers later than the reporter waits (its timeout shortened for the test).
+    monkeypatch.setattr(class_record, "REPORT_TIMEOUT_S", 0.3)
+    server.delay_s = 1.0
     result = CheckResult("muscle_torques.hand_cases", "muscle_torques", False, 0.0, 2.0,
                          "summed over muscles: expected 0.25, got 1.75", "per muscle")
     monkeypatch.setenv(class_record.TOKEN_ENV_VAR, "t")

@@ -43,7 +43,8 @@ def test_no_literal_caret_in_any_figure(dataset, results, solution_functions):
 
 def test_the_physiology_chain_is_legible_and_its_two_colours_differ():
     figure = plots.physiology_chain()
-    boxes = [t for t, _ in drawn_texts(figure) if "\n" in t.get_text()]
+    texts = drawn_texts(figure)
+    boxes = [t for t, _ in texts if "\n" in t.get_text()]
     assert len(boxes) == len(plots.PHYSIOLOGY_CHAIN)
     assert min(t.get_fontsize() for t in boxes) >= 9
     legend = figure.axes[0].get_legend()
@@ -55,7 +56,7 @@ def test_the_physiology_chain_is_legible_and_its_two_colours_differ():
     for patch in figure.axes[0].patches:
         if not hasattr(patch, "get_boxstyle"):
             continue
-        inside = [extent for _, extent in drawn_texts(figure)
+        inside = [extent for _, extent in texts
                   if patch.get_window_extent(renderer).contains(*extent.p0)]
         for extent in inside:
             assert patch.get_window_extent(renderer).width >= extent.width
@@ -70,8 +71,9 @@ def test_the_tornado_labels_do_not_overlap(dataset, solution_functions):
     from workshop_lib.teaching.sensitivity import sensitivity_study, tornado_figure
 
     figure = tornado_figure(sensitivity_study(dataset, solution_functions))
+    texts = drawn_texts(figure)
     for axis in figure.axes:
-        labels = [extent for text, extent in drawn_texts(figure)
+        labels = [extent for text, extent in texts
                   if text.axes is axis and text not in axis.get_yticklabels()
                   and text not in axis.get_xticklabels() and text is not axis.title
                   and text is not axis.xaxis.label]

@@ -117,6 +117,7 @@ def test_deviation_trial_angles_follow_column_1_scaled_to_0_17_rad():
 
 # --- OpenSim against the workshop's files -----------------------------------------------------
 
+@pytest.mark.slow
 @needs_opensim
 @needs_model
 @needs_workshop_data
@@ -145,6 +146,7 @@ def _opensim_per_sample(model, flexion, deviation):
                      [m.computeMomentArm(state, model._deviation) for m in muscles]])
 
 
+@pytest.mark.slow
 @needs_opensim
 @needs_model
 @needs_workshop_data
@@ -191,6 +193,7 @@ def test_team_recording_through_msk_then_run(tmp_path):
     np.testing.assert_allclose(results["wrist_angle"].min(), -1.2, atol=0.01)
 
 
+@pytest.mark.slow
 @needs_opensim
 @needs_model
 @needs_workshop_data
@@ -219,7 +222,8 @@ def _write_recording_without_labels(path):
 @needs_team
 @pytest.mark.parametrize("case", ["missing model", "no cues", "zero cue column",
                                   "all-zero cues"])
-def test_bad_input_gives_one_line_and_no_output(tmp_path, case):
+def test_bad_input_gives_one_line_and_no_output(tmp_path, case, capsys):
+    from workshop_lib.cli import main
     from workshop_lib.data.writing import write_recording
 
     recording, extra = TEAM_RECORDING, []
@@ -237,13 +241,18 @@ def test_bad_input_gives_one_line_and_no_output(tmp_path, case):
         write_recording(recording, np.ones((500, 12)), np.zeros((208, 2)))
         expected = "all zero in both columns"
     out = tmp_path / "out"
-    result = cli("msk", recording, "--model", model, "--out", out, "--no-progress", *extra)
-    assert result.returncode == 2
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and expected in lines[0] and "Traceback" not in result.stderr
+    # In this process, as the command line calls it (the end-to-end test above runs the
+    # real command).
+    code = main(["msk", str(recording), "--model", str(model), "--out", str(out),
+                 "--no-progress", *extra])
+    stderr = capsys.readouterr().err
+    assert code == 2
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and expected in lines[0] and "Traceback" not in stderr
     assert not out.exists()
 
 
+@pytest.mark.slow
 @needs_team
 @needs_model
 def test_without_opensim_the_library_imports_and_msk_says_what_to_install(tmp_path):

@@ -22,6 +22,7 @@ MODEL = SHARED / "MSK_modelling" / "Wrist_Model.osim"
 TEAM = SHARED / "Day2_recordings" / "t4"
 
 pytestmark = [
+    pytest.mark.slow,       # each solves the OpenSim model, some in worker processes
     pytest.mark.skipif(importlib.util.find_spec("opensim") is None,
                        reason="opensim is not installed (pip install -r requirements-msk.txt)"),
     pytest.mark.skipif(not MODEL.is_file(), reason=f"the OpenSim wrist model is not at {MODEL}"),

@@ -18,7 +18,8 @@ needs_opensim = pytest.mark.skipif(
     reason="opensim is not installed (pip install -r requirements-msk.txt)")
 needs_model = pytest.mark.skipif(
     not MODEL.is_file(), reason=f"the OpenSim wrist model is not at {MODEL}")
-pytestmark = [needs_opensim, needs_model]
+# slow: each builds and solves OpenSim models (Millard muscles over the trial).
+pytestmark = [pytest.mark.slow, needs_opensim, needs_model]
 
 
 @pytest.fixture(scope="module")

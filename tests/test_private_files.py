@@ -50,6 +50,7 @@ def run(project, *args, cwd=None):
                           env=dict(os.environ, PYTHONPATH=str(project)))
 
 
+@pytest.mark.slow     # four commands, each in its own interpreter on the copy
 def test_release_grade_and_collect_refuse_an_open_checkout_with_the_chmod(open_project,
                                                                          tmp_path):
     solutions, hidden = open_project / "solutions", open_project / "tests" / "hidden"

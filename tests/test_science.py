@@ -45,6 +45,7 @@ needs_model = pytest.mark.skipif(
 
 # --- signs ------------------------------------------------------------------------------------
 
+@pytest.mark.slow
 @needs_opensim
 @needs_model
 def test_plus_deviation_is_ulnar_deviation_in_the_model():

@@ -13,6 +13,7 @@ writers of Markdown (:func:`markdown_text`), CSV (:func:`csv_cell`) and logs
 
 from __future__ import annotations
 
+import re
 import unicodedata
 
 #: Longest student text kept in one Markdown line or CSV cell (characters).
@@ -82,24 +83,44 @@ def neutralise(value, max_chars=MAX_LINE_CHARS, one_line=True, backticks=True):
         Every character printable (or ``\\n``/``\\t`` when not ``one_line``); at most
         ``max_chars`` + 1 characters.
     """
-    text = _as_text(value)
+    # Escaping only lengthens the text: nothing past its first max_chars + 1 characters is
+    # kept, so a long log costs what is written, not what was printed.
+    text = _as_text(value)[:max_chars + 1]
     kept = []
     length = 0
-    for character in text:
-        if character in "\n\t" and not one_line:
-            piece = character
-        elif unicodedata.category(character) in _ESCAPED_CATEGORIES:
-            piece = _escape_character(character)
-        elif character == "`" and backticks:
-            piece = "'"
-        else:
-            piece = character
+    for run, character in _PLAIN_RUN_THEN_CHARACTER.findall(text):
+        # Plain printable ASCII (no backtick) stands for itself.
+        if length + len(run) > max_chars:
+            kept.append(run[:max_chars - length] + ELLIPSIS)
+            return "".join(kept)
+        kept.append(run)
+        length += len(run)
+        if not character:
+            continue
+        piece = _neutral_character(character, one_line, backticks)
         if length + len(piece) > max_chars:
             kept.append(ELLIPSIS)
             break
         kept.append(piece)
         length += len(piece)
     return "".join(kept)
+
+
+#: A run of printable ASCII characters other than the backtick, then one other character
+#: (or the end of the text): the characters :func:`_neutral_character` looks at one by one.
+_PLAIN_RUN_THEN_CHARACTER = re.compile(r"([\x20-\x5f\x61-\x7e]*)([^\x20-\x5f\x61-\x7e]?)",
+                                       re.DOTALL)
+
+
+def _neutral_character(character, one_line, backticks):
+    """One character that is not plain printable ASCII, as :func:`neutralise` writes it."""
+    if character in "\n\t" and not one_line:
+        return character
+    if unicodedata.category(character) in _ESCAPED_CATEGORIES:
+        return _escape_character(character)
+    if character == "`" and backticks:
+        return "'"
+    return character
 
 
 def markdown_text(value, max_chars=MAX_LINE_CHARS, backticks=True):
