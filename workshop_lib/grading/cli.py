@@ -84,9 +84,9 @@ def register(subparsers):
 def command_grade(args: argparse.Namespace) -> int:
     from tqdm import tqdm  # type: ignore[import-untyped]
 
-    from ..data.reading import load_dataset
     from ..errors import WorkshopError
     from ..model.functions import get_model_functions
+    from .fresh_dataset import load_fresh_dataset
     from .gradebook import write_outputs
     from .grader import ClassGrader
     from .submissions import find_submissions
@@ -113,11 +113,10 @@ def command_grade(args: argparse.Namespace) -> int:
     except WorkshopError as error:
         raise GradingError(f"grading needs the instructor's copy with solutions/: {error}") \
             from None
-    # Grades come from the files themselves, never from a cache entry (the dataset's or the
-    # EMG envelopes') that another process of the same user could have written: parsing
-    # and filtering again cost about a second, once per class.
+    # Grades come from the files themselves, never from a cache entry: read and filtered
+    # again, in a child that keeps the readers' libraries out of the grader (fresh_dataset).
     turn_caches_off()
-    dataset = load_dataset(args.data)
+    dataset = load_fresh_dataset(args.data)
     grader = ClassGrader(dataset, solution, args.timeout, args.memory,
                          forbidden_roots=[project, submissions_dir, out],
                          sandboxed=not args.no_sandbox, budget_s=args.budget)
