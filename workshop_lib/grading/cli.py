@@ -82,7 +82,7 @@ def register(subparsers):
 
 
 def command_grade(args: argparse.Namespace) -> int:
-    from tqdm import tqdm  # type: ignore[import-untyped]
+    from tqdm import tqdm
 
     from ..errors import WorkshopError
     from ..model.functions import get_model_functions

@@ -391,7 +391,7 @@ def _serve(np, module, proto_in, proto_out):
                 result = function(*args, **kwargs)
                 mutated = {i: a for i, a in enumerate(args) if i in before and not
                            array_equal(a, before[i], equal_nan=a.dtype.kind == "f")}
-            out_payloads = []
+            out_payloads: list = []
             described = encode_value(np, result, out_payloads)
             write_message(send, {"ok": True, "result": described,
                                  "mutated": {str(i): encode_value(np, a, out_payloads)
@@ -461,8 +461,9 @@ def main():
     null_fd = os.open(os.devnull, os.O_RDONLY)
     os.dup2(null_fd, 0)
     os.dup2(2, 1)
-    sys.stdout = sys.__stdout__ = _CappedOutput(1)
-    sys.stderr = sys.__stderr__ = _CappedOutput(2)
+    # __stdout__ too: a submission that restores sys.stdout from it still writes capped.
+    sys.stdout = sys.__stdout__ = _CappedOutput(1)  # type: ignore[misc,assignment]
+    sys.stderr = sys.__stderr__ = _CappedOutput(2)  # type: ignore[misc,assignment]
     os.chdir(scratch_dir)
 
     # -I leaves the script's folder off sys.path: add numpy's.
@@ -477,6 +478,7 @@ def main():
     module = None
     try:
         spec = importlib.util.spec_from_file_location("exercises", source_file)
+        assert spec is not None and spec.loader is not None     # a .py path always has both
         module = importlib.util.module_from_spec(spec)
         sys.modules["exercises"] = module
         spec.loader.exec_module(module)
