@@ -23,7 +23,8 @@ machine's rise in used memory, which counts other users' work) and memory per st
 pages shared by many students counted once in all), and the all-notebooks student's peak.
 ``--json FILE`` writes them as JSON (keys ``students``, ``warm`` (false, or the warm-up's
 ``seconds``, ``servers`` and ``errors``),
-``errors``, ``ready_p95_s``, ``first_check_p95_s``, ``peak_gb``, ``gb_per_student``, ...);
+``errors``, ``ready_p95_s``, ``first_check_p95_s``, ``peak_gb``, ``gb_per_student``,
+``phases_s`` (p50 and p95 of each step: login, server, pull, kernel, cells, fix), ...);
 ``--json`` alone prints benchmarks/report.py's figures. Then the users are deleted and
 everything started is stopped, within ``--deadline`` seconds in all. Needs root, useradd, git
 and configurable-http-proxy (npm); without them it exits with code 3 and says why.
@@ -119,33 +120,69 @@ def percentile(values, fraction):
     return ordered[min(len(ordered) - 1, round(fraction * (len(ordered) - 1)))]
 
 
+#: The steps of a student's notebook-01 flow, in order: the time of each is reported (p50,
+#: p95) so that a slow start says where its seconds went, and an error says in which step.
+PHASES = ("login", "server", "pull", "kernel", "cells", "fix")
+
+
+class FlowError(RuntimeError):
+    """A student's flow failed: the message names the student and the step."""
+
+
 def notebook_01_flow(hub, name, start_at):
-    """One student's notebook 01; returns {ready_s, first_check_s, fixed_check_s}."""
+    """One student's notebook 01; returns {ready_s, first_check_s, fixed_check_s} (from the
+    login) and ``phases`` (seconds per step of :data:`PHASES`)."""
     time.sleep(max(0.0, start_at - time.monotonic()))
     student, started = Student(hub, name), time.monotonic()
-    student.login(timeout=300)
-    ready = time.monotonic() - started
-    if hub.handout == "git":
-        student.pull(hub.class_dir / "workbook.git", timeout=300)
-    kernel = student.open_notebook(NOTEBOOK_01, timeout=300)
-    for code in student.cells(NOTEBOOK_01):
-        status, text, error = kernel.execute(code, timeout=300)
-        if status != "ok":
-            raise RuntimeError(f"{name}: a cell of notebook 01 failed: {error}")
-        if is_check_cell(code):
-            break
-    first_check = time.monotonic() - started
-    if "not implemented" not in text:
-        raise RuntimeError(f"{name}: the stub's check did not say 'not implemented': "
-                           f"{text.strip()[:100]!r}")
-    student.save_file(EXERCISES, SOLUTION_FILE.read_text(encoding="utf-8"))
-    status, text, error = kernel.execute('check("activation_increment")', timeout=300)
-    if status != "ok" or "✓" not in text:
-        raise RuntimeError(f"{name}: the check after the fix did not pass: "
-                           f"{(error or text).strip()[:100]!r}")
-    fixed = time.monotonic() - started
-    student.close_notebook(NOTEBOOK_01)
-    return {"ready_s": ready, "first_check_s": first_check, "fixed_check_s": fixed}
+    phases, mark, step = {}, [started], "login"
+
+    def done(phase):
+        now = time.monotonic()
+        phases[phase] = now - mark[0]
+        mark[0] = now
+
+    try:
+        if not student.submit_login(timeout=300):
+            raise RuntimeError("the hub refused the login")
+        done("login")
+        step = "server"
+        student.start_server(timeout=300)
+        done("server")
+        ready = time.monotonic() - started
+        step = "pull"
+        if hub.handout == "git":
+            student.pull(hub.class_dir / "workbook.git", timeout=300)
+        done("pull")
+        step = "kernel"
+        kernel = student.open_notebook(NOTEBOOK_01, timeout=300)
+        done("kernel")
+        step = "cells"
+        for code in student.cells(NOTEBOOK_01):
+            status, text, error = kernel.execute(code, timeout=300)
+            if status != "ok":
+                raise RuntimeError(f"a cell of notebook 01 failed: {error}")
+            if is_check_cell(code):
+                break
+        done("cells")
+        first_check = time.monotonic() - started
+        if "not implemented" not in text:
+            raise RuntimeError(f"the stub's check did not say 'not implemented': "
+                               f"{text.strip()[:100]!r}")
+        step = "fix"
+        student.save_file(EXERCISES, SOLUTION_FILE.read_text(encoding="utf-8"))
+        status, text, error = kernel.execute('check("activation_increment")', timeout=300)
+        if status != "ok" or "✓" not in text:
+            raise RuntimeError(f"the check after the fix did not pass: "
+                               f"{(error or text).strip()[:100]!r}")
+        done("fix")
+        fixed = time.monotonic() - started
+        student.close_notebook(NOTEBOOK_01)
+    except Exception as error:                         # noqa: BLE001 (one line per student)
+        first_line = str(error).splitlines()[0][:200] if str(error) else type(error).__name__
+        raise FlowError(f"{name}, {step} ({time.monotonic() - started:.0f} s after the "
+                        f"login): {type(error).__name__}: {first_line}") from None
+    return {"ready_s": ready, "first_check_s": first_check, "fixed_check_s": fixed,
+            "phases": phases}
 
 
 def all_notebooks_flow(hub, name, uid, close_tabs=True):
@@ -212,7 +249,7 @@ def run_class(args):
                 try:
                     timings.append(future.result(timeout=max(1, deadline - time.monotonic())))
                 except Exception as error:             # noqa: BLE001 (one line per student)
-                    errors.append(str(error).splitlines()[0][:200] or type(error).__name__)
+                    errors.append(str(error).splitlines()[0][:300] or type(error).__name__)
         time.sleep(2 * sampler.interval)
         sampler.stopped.set()
         sampler.join()
@@ -220,6 +257,10 @@ def run_class(args):
             values = [t[key] for t in timings]
             result[key.replace("_s", "_p50_s")] = round(percentile(values, 0.5), 2)
             result[key.replace("_s", "_p95_s")] = round(percentile(values, 0.95), 2)
+        result["phases_s"] = {
+            phase: {"p50": round(percentile([t["phases"][phase] for t in timings], 0.5), 2),
+                    "p95": round(percentile([t["phases"][phase] for t in timings], 0.95), 2)}
+            for phase in PHASES} if timings else {}
         result.update(errors=len(errors), error_lines=errors,
                       peak_gb=round(sampler.peak_total / GB, 2),
                       students_peak_gb=round(sampler.peak_students / GB, 2),
@@ -288,6 +329,15 @@ def hub_pids(hub):
     return pids
 
 
+def _phases_note(result):
+    """'; p95 by step: login 1.2, server 3.4, ... s' (the steps of PHASES)."""
+    phases = result.get("phases_s")
+    if not phases:
+        return ""
+    return "; p95 by step: " + ", ".join(f"{phase} {phases[phase]['p95']:g}"
+                                         for phase in PHASES) + " s"
+
+
 def figures_of(result):
     n = result["students"]
     warm = result.get("warm")
@@ -299,7 +349,8 @@ def figures_of(result):
                result["first_check_p95_s"], result["first_check_p50_s"],
                result["first_check_p95_s"], n, "s",
                TARGETS["warm_first_check_p95_s" if warm else "first_check_p95_s"],
-               "min = p50" + (f"; warm-up {warm['seconds']} s before" if warm else "")),
+               "min = p50" + (f"; warm-up {warm['seconds']} s before" if warm else "")
+               + _phases_note(result)),
         Figure(f"errors, {n} students", result["errors"], result["errors"], result["errors"],
                1, "errors", 1),
         Figure("memory per student", result["gb_per_student"], result["gb_per_student"],

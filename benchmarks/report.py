@@ -41,8 +41,8 @@ EXPECTED_BENCHMARKS = ("pipeline.py", "sliders.py", "slider_latency.py", "gradin
 #: must run without the workbook importable).
 NOT_RUN_EXIT = 3
 DEFAULT_TIMEOUT_S = 900.0
-#: Benchmarks left out unless their flag is given (or they are named in --only): the class of
-#: 30 on a hub takes minutes and root (creates system users).
+#: Benchmarks left out unless their flag is given (or they are named in --only): a class on a
+#: hub (40 students logging in, 30 in the live view) takes minutes and root (system users).
 OPTIONAL_BENCHMARKS = {"hub_load.py": "--hub", "instructor_view.py": "--hub"}
 FIGURE_FIELDS = ("name", "median", "minimum", "maximum", "runs", "unit")
 MISSING_MODULE = re.compile(r"No module named '([\w.]+)'")
@@ -209,9 +209,8 @@ def main(argv=None):
     parser.add_argument("--only", nargs="+", default=(), metavar="NAME",
                         help="run only these benchmarks (e.g. pipeline grading)")
     parser.add_argument("--hub", action="store_true",
-                        help="also run hub_load.py and instructor_view.py: 30 students on a "
-                             "JupyterHub (minutes; "
-                             "root: it creates temporary users)")
+                        help="also run hub_load.py (40 students) and instructor_view.py (30) "
+                             "on a JupyterHub (minutes; root: it creates temporary users)")
     parser.add_argument("--benchmarks-dir", type=Path, default=BENCHMARKS_DIR,
                         help=argparse.SUPPRESS)
     parser.add_argument("--json", action="store_true",
