@@ -2,6 +2,7 @@
 workbook pulled and the class cache built, so that the bell's logins start nothing.
 
     hub/warm.sh [--students FILE] [--hub-url URL] [--parallel N] [--timeout S] [--no-pull]
+                 [--no-kernel]
 
 (``hub/warm.sh`` runs this with the class's shared python, as root, while the hub runs.) In
 order: the class cache is rebuilt (``python -m workshop_lib class-cache``, by this python:
@@ -11,12 +12,16 @@ through JupyterHub's REST API (``POST /hub/api/users/{name}/server``, as the hub
 ``workbook-warm-up`` service, whose token ``jupyterhub_config.py`` keeps in the hub's state
 folder and whose role can start and reach servers and nothing else), waited for until the hub
 says it is ready, and nbgitpuller's pull of the release run on it, as the link does at a
-login (with ``WORKBOOK_HANDOUT=copy`` the spawn itself copied the release), and their copy
-compiled to bytecode, as them. A student who then logs in lands on a running server with the
-workbook in place.
+login (with ``WORKBOOK_HANDOUT=copy`` the spawn itself copied the release), their copy
+compiled to bytecode, as them, and the kernel of the notebook the class opens first
+(:data:`FIRST_NOTEBOOK`) started with the workbook's modules imported (``--no-kernel``: not).
+A student who then logs in lands on a running server with the workbook in place, and the
+notebook's tab joins that kernel: the bell starts no server and no kernel.
 
-Run it within the hour before class: a server nobody uses stops after an hour
-(``hub_settings.CULL_ARGS``). One line per student that could not be warmed; the exit status
+Run it within 20 minutes of the bell for the kernels to be there (an idle kernel is shut
+down after 20 minutes: the student's tab then starts a new one, as without the warm-up), and
+within the hour for the servers (a server nobody uses stops after an hour;
+``hub_settings.CULL_ARGS``). One line per student that could not be warmed; the exit status
 is 1 when any could not, 2 when nothing could be tried (no hub, no token).
 """
 
@@ -39,6 +44,16 @@ CLASS_DIR = Path(os.environ.get("WORKBOOK_CLASS_DIR", "/srv/workbook"))
 STATE_DIR = Path(os.environ.get("WORKBOOK_STATE_DIR", str(CLASS_DIR / "state")))
 #: The student's copy in their home and the repository the link pulls (jupyterhub_config.py).
 COPY = "workbook"
+#: The notebook a class opens first (the first with a check), in the student's copy: the
+#: warm-up starts its kernel, which JupyterLab then joins (a notebook's tab takes the session
+#: that exists for its path), so the bell's first cell starts no kernel.
+FIRST_NOTEBOOK = "notebooks/01_activation_dynamics.ipynb"
+#: The modules that notebook's first cell imports (tests/test_hub_warm.py checks the list
+#: against the cell), imported by the warm kernel silently: no name bound in the student's
+#: namespace, no execution count, nothing in the history; only sys.modules holds them, as
+#: the student's first cell would.
+PRELOAD_MODULES = ("workshop_lib.teaching.plots", "workshop_lib.checks",
+                   "workshop_lib.teaching.notebook")
 
 
 class WarmError(Exception):
@@ -130,6 +145,59 @@ class Hub:
         raise WarmError(f"{name}: the pull ended without finishing: {last.strip()[:150]}")
 
 
+class WarmKernel:
+    """The kernel of :data:`FIRST_NOTEBOOK` on a student's running server, started through
+    the server's REST API and its channels (jupyter_server's JSON websocket protocol)."""
+
+    def __init__(self, hub, name):
+        self.hub, self.base = hub, f"{hub.url}/user/{quote(name)}"
+        self.name = name
+
+    def start(self):
+        path = f"{COPY}/{FIRST_NOTEBOOK}"
+        response = self.hub.http.post(f"{self.base}/api/sessions", timeout=self.hub.timeout,
+                                      json={"path": path, "name": Path(path).name,
+                                            "type": "notebook", "kernel": {"name": "python3"}})
+        if response.status_code not in (200, 201):
+            raise WarmError(f"{self.name}: the server did not start the kernel of {path} "
+                            f"(HTTP {response.status_code})")
+        self.preload(response.json()["kernel"]["id"])
+
+    def preload(self, kernel_id):
+        import uuid
+
+        import websocket
+        url = f"{self.base.replace('http', 'ws', 1)}/api/kernels/{kernel_id}/channels"
+        socket = websocket.create_connection(
+            url, header=[f"Authorization: {self.hub.http.headers['Authorization']}"],
+            timeout=self.hub.timeout)
+        try:
+            msg_id = uuid.uuid4().hex
+            code = "; ".join(f"__import__({module!r})" for module in PRELOAD_MODULES)
+            socket.send(json.dumps({
+                "header": {"msg_id": msg_id, "username": "workbook-warm-up",
+                           "session": uuid.uuid4().hex, "msg_type": "execute_request",
+                           "version": "5.3"},
+                "parent_header": {}, "metadata": {}, "channel": "shell", "buffers": [],
+                "content": {"code": code, "silent": True, "store_history": False,
+                            "user_expressions": {}, "allow_stdin": False,
+                            "stop_on_error": True}}))
+            while True:                  # the kernel answers once it has started
+                data = socket.recv()
+                if isinstance(data, bytes):
+                    continue             # a binary frame (buffers): never the reply
+                message = json.loads(data)
+                if message.get("parent_header", {}).get("msg_id") == msg_id and \
+                        message.get("msg_type") == "execute_reply":
+                    break
+        finally:
+            socket.close()
+        content = message.get("content", {})
+        if content.get("status") != "ok":
+            raise WarmError(f"{self.name}: the warm kernel could not import the workbook: "
+                            f"{content.get('ename')}: {str(content.get('evalue'))[:100]}")
+
+
 def precompile(name):
     """The student's copy of the package compiled to bytecode, as the student (isolated
     python: nothing of theirs is imported): their first kernel then compiles nothing."""
@@ -182,6 +250,8 @@ def warm(args) -> dict:
             hub.pull(name, repo)
         if os.geteuid() == 0:
             precompile(name)
+        if not args.no_kernel:
+            WarmKernel(hub, name).start()
         return seconds
 
     ready, errors = {}, []
@@ -217,6 +287,9 @@ def parser():
         "WORKSHOP_DATA", str(CLASS_DIR / "data")), help="the class's data folder")
     parser.add_argument("--no-pull", action="store_true",
                         help="start the servers only (no nbgitpuller pull)")
+    parser.add_argument("--no-kernel", action="store_true",
+                        help=f"do not start the kernel of {FIRST_NOTEBOOK} (it is shut down "
+                             f"after {hub_settings.KERNEL_IDLE_TIMEOUT_S // 60} idle minutes)")
     parser.add_argument("--no-class-cache", action="store_true",
                         help="do not rebuild the class cache first")
     parser.add_argument("--json", metavar="FILE", help="also write the figures as JSON")

@@ -14,11 +14,13 @@ configurable-http-proxy.
 
 from __future__ import annotations
 
+import importlib
 import importlib.util
 import os
 import pwd
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 
@@ -30,6 +32,17 @@ pytestmark = pytest.mark.slow
 _spec = importlib.util.spec_from_file_location("hub_settings", ROOT / "hub" / "hub_settings.py")
 hub_settings = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(hub_settings)
+sys.path.insert(0, str(ROOT / "hub"))
+import warm_class  # noqa: E402 (hub/, beside hub_settings)
+
+#: Run first in the student's warm kernel: the warm-up's imports are there, its names are
+#: not, and this is the kernel's first counted execution (as in a kernel nobody used).
+PRELOADED = f"""
+import sys
+print("PRELOADED:" + str(all(m in sys.modules for m in {warm_class.PRELOAD_MODULES!r})))
+print("NAMES:" + str([n for n in ("plots", "check", "workshop_lib") if n in globals()]))
+print("COUNT:" + str(get_ipython().execution_count))
+"""
 
 #: Run in the student's kernel after the check: what it imported, what its cache holds, and
 #: whether it could write the class cache.
@@ -133,7 +146,18 @@ def test_a_warmed_class_logs_in_to_running_servers(real_data_dir, tmp_path, hub_
         student.login(timeout=120)
         login_s = time.monotonic() - login_started
         assert server_process(uids[student.name])[0] == pids[student.name]   # not respawned
+        # The warm-up started notebook 01's kernel; the notebook's tab joins it.
+        (warm_session,) = student.api("GET", "sessions").json()
+        assert warm_session["path"] == NOTEBOOK_01
         kernel = student.open_notebook(NOTEBOOK_01, timeout=180)
+        assert student.sessions[NOTEBOOK_01][0] == warm_session["id"]
+        # Its modules are imported, and nothing else of the warm-up shows: no name in the
+        # student's namespace, no execution counted.
+        status, text, error = kernel.execute(PRELOADED, timeout=60)
+        assert status == "ok", error
+        # COUNT: what the first cell of a fresh kernel prints (ipykernel's shell has already
+        # counted the running cell: its reply says 1, the shell's counter reads 2).
+        assert text.split() == ["PRELOADED:True", "NAMES:[]", "COUNT:2"], text
         text = ""
         for code in student.cells(NOTEBOOK_01):
             status, text, error = kernel.execute(code, timeout=180)
@@ -168,3 +192,26 @@ def test_a_warmed_class_logs_in_to_running_servers(real_data_dir, tmp_path, hub_
     finally:
         problems = hub.close()
     assert not problems, problems
+
+
+@pytest.mark.parametrize("notebook", [warm_class.FIRST_NOTEBOOK])
+def test_the_warm_kernel_imports_what_the_first_cell_imports(notebook):
+    """PRELOAD_MODULES are the modules the first code cell of the first notebook imports."""
+    import ast
+    import json
+
+    cells = json.loads((ROOT / notebook).read_text(encoding="utf-8"))["cells"]
+    first = next("".join(cell["source"]) for cell in cells if cell["cell_type"] == "code")
+
+    def module_of(node, alias):
+        """The module an import loads: ``from a.b import c`` loads a.b.c when c is one."""
+        if isinstance(node, ast.Import):
+            return alias.name
+        package = importlib.import_module(node.module)
+        submodule = f"{node.module}.{alias.name}"
+        is_module = hasattr(package, "__path__") and importlib.util.find_spec(submodule)
+        return submodule if is_module else node.module
+
+    imported = {module_of(node, alias) for node in ast.walk(ast.parse(first))
+                if isinstance(node, (ast.Import, ast.ImportFrom)) for alias in node.names}
+    assert imported == set(warm_class.PRELOAD_MODULES)
