@@ -1,6 +1,7 @@
 """Every exercise is one complete declaration (workshop_lib/model/exercise_spec.py), every
 table the workbook looks an exercise up in is derived from it, and the handout's constants
-are the ones the stubs' docstrings show."""
+are the ones the stubs' docstrings show (the stubs are generated from the solutions'
+source: tests/test_stubs.py)."""
 
 import ast
 import inspect
@@ -10,9 +11,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workshop_lib.checks import cases, diagnoses, full_dataset, optional_diagnoses, outcome
+from workshop_lib.checks import (
+    cases,
+    diagnoses,
+    full_dataset,
+    optional_diagnoses,
+    outcome,
+    reference,
+)
 from workshop_lib.model import exercise_spec, functions, handout
-from workshop_lib.model.exercise_spec import SPECS, ExerciseSpec
+from workshop_lib.model.exercise_spec import FIGURE_CURVES, SPECS, ExerciseSpec
 
 ROOT = Path(__file__).resolve().parents[1]
 STUBS = ROOT / "workshop_lib" / "exercises.py"
@@ -27,7 +35,7 @@ def _functions_of(path):
 @pytest.mark.parametrize("spec", SPECS, ids=lambda spec: spec.name)
 def test_every_spec_is_complete(spec: ExerciseSpec):
     """Each field filled, each function it names found, with the parameters it declares."""
-    assert spec.name and spec.section and spec.hint and spec.output.symbol
+    assert spec.name and spec.section and spec.topic and spec.hint and spec.output.symbol
     assert spec.parameters and spec.hand_cases and spec.points
     stub = _functions_of(STUBS).get(spec.name)
     solution = _functions_of(ROOT / "solutions" / "exercises.py").get(spec.name)
@@ -46,9 +54,22 @@ def test_every_spec_is_complete(spec: ExerciseSpec):
         assert (case.expected is not None) == spec.optional, case.case_id
     if spec.optional:
         assert spec.full_dataset_check is None and not any(spec.points.values())
+        assert spec.expected_figure is None          # no reference in the release to draw
     else:
         assert callable(getattr(full_dataset, spec.full_dataset_check, None))
         assert set(spec.kinds) == set(outcome.CHECK_KINDS)
+        _assert_figure_is_drawable(spec)
+
+
+def _assert_figure_is_drawable(spec: ExerciseSpec):
+    """The expected-output figure names arrays the reference holds, a way of drawing them
+    that teaching/expected.py knows, and a legend entry per array where it needs one."""
+    shown = spec.expected_figure
+    assert shown is not None, f"{spec.name}: a graded exercise needs its expected_figure"
+    assert shown.title and shown.ylabel and shown.arrays
+    assert set(shown.arrays) <= set(reference.EXACT_ARRAYS + reference.ROUNDED_ARRAYS)
+    assert shown.curves in FIGURE_CURVES
+    assert len(shown.labels) == (len(shown.arrays) if shown.curves == "sum" else 0)
 
 
 def test_every_function_the_checks_offer_is_named_by_a_spec():
@@ -77,6 +98,15 @@ def test_the_tables_are_views_of_the_specs():
     offenders = [str(path.relative_to(ROOT)) for path in package.rglob("*.py")
                  if declared.search(path.read_text(encoding="utf-8"))
                  and path.name != "diagnoses.py"]   # its DIAGNOSE tables: another issue's
+    assert not offenders, offenders
+    # Nor keeps a table beside the specs in their order (zip(EXERCISE_NAMES, (...))), nor, in
+    # teaching/, draws or says something per exercise by comparing with its name.
+    parallel = re.compile(r"zip\((EXERCISE_NAMES|SPECS|GRADED_SPECS|SPEC)\b")
+    by_name = re.compile(r'[!=]= "(%s)"' % "|".join(spec.name for spec in SPECS))
+    offenders = [str(path.relative_to(ROOT)) for path in package.rglob("*.py")
+                 if parallel.search(path.read_text(encoding="utf-8"))
+                 or (path.parent.name == "teaching"
+                     and by_name.search(path.read_text(encoding="utf-8")))]
     assert not offenders, offenders
 
 

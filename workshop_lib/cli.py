@@ -30,6 +30,7 @@ COMMANDS = {
     "compare-opensim": "workshop_lib.teaching.opensim_comparison",
     "release": "workshop_lib.delivery.release",
     "lite": "workshop_lib.delivery.lite",
+    "stubs": "workshop_lib.delivery.stubs",
 }
 
 #: npz array name -> (Results attribute, description with units), in the order written.

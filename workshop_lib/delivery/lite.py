@@ -53,6 +53,7 @@ from .release import (
     find_leaks,
     solution_body_lines,
 )
+from .stubs import stale_stubs
 
 #: Written into every site this command builds; an existing --out without it is refused.
 MARKER_NAME = "workshop-lite-site.json"
@@ -171,6 +172,9 @@ def _write_contents(contents, root, dataset):
     from ..checks.reference import build_reference_bundle, dataset_fingerprint
     from ..data.reading import load_dataset
 
+    stale = stale_stubs(root / "solutions" / "exercises.py", root / PACKAGE / "exercises.py")
+    if stale:
+        raise LiteError(f"{stale}: not building the site")
     _copy_package(root / PACKAGE, contents / PACKAGE)
     _check_stubs(contents / PACKAGE / "exercises.py")
     _convert_dataset(dataset, contents / "Input_data")

@@ -9,8 +9,10 @@ build_reference_bundle`), ``README.md`` for students, ``requirements.txt``, ``py
 Left out: ``solutions/``, ``tests/`` (with the hidden checks), ``benchmarks/``, ``.ci/`` and
 ``workshop_lib/grading/`` (the grader: it needs solutions/ and the hidden checks anyway, and
 leaving it out keeps the sandbox's rules out of students' hands); the bundled ``cli.py`` drops
-its sub-commands. The build is verified before it is published: the stubs still raise
-NotImplementedError, and no line of a solution function's body occurs in any file.
+its sub-commands. The build is verified before it is published: the stubs are the ones
+generated from ``solutions/exercises.py`` (:mod:`workshop_lib.delivery.stubs`) and still raise
+NotImplementedError, no line of a solution function's body occurs in any file, and no file
+holds a solution region's marker line.
 
 Two ways to install it: one student, one copy (its ``requirements.txt``: ``pip install -e .``
 of the copy); or one shared environment for a class (``pip install DIR`` of a copy of the
@@ -38,6 +40,7 @@ from ..grading.private_files import refuse_if_private_files_are_readable
 from ..model.exercise_spec import SPEC
 from ..model.functions import EXERCISE_NAMES
 from ..teaching.notebook_files import strip_notebook
+from .stubs import MARKERS, stale_stubs
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = "workshop_lib"
@@ -92,7 +95,8 @@ def solution_body_lines(path=None):
 
 
 def find_leaks(folder, body_lines):
-    """(file, line) pairs where a file of ``folder`` has a solution body line as a line.
+    """(file, line) pairs where a file of ``folder`` has a solution body line as a line, or a
+    solution region's marker (``### BEGIN SOLUTION``) as a line.
 
     Like ``grep -x``: each line of each file, stripped of indentation and comments, is
     compared with the solution's lines (a notebook's JSON source lines included).
@@ -107,8 +111,9 @@ def find_leaks(folder, body_lines):
             text = text.replace("\\n", "\n").replace('\\"', '"')
         for line in text.splitlines():
             code = line.split("#", 1)[0].strip().strip('",').strip()
-            if code in wanted:
-                leaks.append((str(path.relative_to(folder)), code))
+            marker = line.strip().strip('",').strip()
+            if code in wanted or marker in MARKERS:
+                leaks.append((str(path.relative_to(folder)), code or marker))
     return leaks
 
 
@@ -182,6 +187,9 @@ def build_release(out, data_dir=None, project_root=None):
     if not (root / "solutions" / "exercises.py").is_file():
         raise GradingError(f"{root / 'solutions'}: not found: the release is built from the "
                            f"instructor's copy")
+    stale = stale_stubs(root / "solutions" / "exercises.py", root / PACKAGE / "exercises.py")
+    if stale:
+        raise GradingError(f"{stale}: not releasing")
     out.parent.mkdir(parents=True, exist_ok=True)
     dataset = load_dataset(data_dir)
     staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.building-"))

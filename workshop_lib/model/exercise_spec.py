@@ -75,6 +75,31 @@ class HandCase:
     expected: Any = None
 
 
+#: How an expected-output figure reduces the reference's arrays to its curves: one curve per
+#: EMG group (N x 2 arrays), the column of the muscle the notebooks follow (N x 43), or each
+#: array summed over the 43 muscles (a net torque).
+FIGURE_CURVES = ("groups", "muscle", "sum")
+
+
+class ExpectedFigure(NamedTuple):
+    """What a graded exercise's expected-output figure shows after its check
+    (:mod:`workshop_lib.teaching.expected` draws it from the checks' reference).
+
+    ``title`` follows "Expected (NAME right): " and ``ylabel`` is the y axis' label; in both,
+    ``{muscle}`` stands for the muscle the notebooks follow (teaching's choice). ``arrays``
+    are the reference intermediates drawn (names of
+    :mod:`workshop_lib.checks.reference`: ``activation``, ``l_norm``, ...), ``curves`` one of
+    :data:`FIGURE_CURVES`, and ``labels`` the legend's entry of each array (``"sum"`` only:
+    the groups' legend and the one muscle's curve need none).
+    """
+
+    title: str
+    ylabel: str
+    arrays: tuple[str, ...]
+    curves: str
+    labels: tuple[str, ...] = ()
+
+
 #: Points of each visible check of a graded exercise, by kind (the gradebook's columns).
 VISIBLE_POINTS = {"hand_cases": 2.0, "full_dataset": 2.0, "inputs_unchanged": 1.0}
 #: An optional exercise's checks: hand-made cases only, and 0 points (not graded).
@@ -91,6 +116,10 @@ class ExerciseSpec:
         The function's name in ``workshop_lib/exercises.py`` and ``solutions/exercises.py``.
     section : str
         The handout's section (``"1.2"``; ``"8, optional"``).
+    topic : str
+        What the section is about, as the stub's message names it after the section
+        (``"activation dynamics"``); for an optional exercise, where it is done
+        (``"notebook 08"``). See :attr:`where`.
     parameters : tuple of Parameter
         The function's parameters in order: Python name, symbol and unit in messages.
     output : Quantity
@@ -108,6 +137,8 @@ class ExerciseSpec:
     hidden_checks : str
         Name of the function of ``tests/hidden/hidden_checks.py`` that builds its hidden
         checks (instructors only); an optional exercise's are not graded.
+    expected_figure : ExpectedFigure or None
+        What the figure after its check shows (graded exercises); None for an optional one.
     points : dict
         Points of each visible check, by kind (:data:`VISIBLE_POINTS`).
     optional : bool
@@ -116,6 +147,7 @@ class ExerciseSpec:
 
     name: str
     section: str
+    topic: str
     parameters: tuple[Parameter, ...]
     output: Quantity
     hint: str
@@ -123,12 +155,20 @@ class ExerciseSpec:
     diagnosis: str
     full_dataset_check: str | None
     hidden_checks: str
+    expected_figure: ExpectedFigure | None
     points: dict[str, float] = field(default_factory=lambda: dict(VISIBLE_POINTS))
     optional: bool = False
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
         return tuple(parameter.name for parameter in self.parameters)
+
+    @property
+    def where(self) -> str:
+        """Where the exercise is, as its stub's message says: ``"section 1.2, activation
+        dynamics"``, or ``"optional, notebook 08"``."""
+        return f"optional, {self.topic}" if self.optional else \
+            f"section {self.section}, {self.topic}"
 
     @property
     def kinds(self) -> tuple[str, ...]:
@@ -153,6 +193,7 @@ _SHAPE = f"({g(TAU_SHAPE_OFFSET)} + {g(TAU_SHAPE_SLOPE)}a)"
 ACTIVATION_INCREMENT = ExerciseSpec(
     name="activation_increment",
     section="1.2",
+    topic="activation dynamics",
     parameters=(Parameter("emg", "emg"), Parameter("a", "a"), Parameter("dt", "dt", "s")),
     output=Quantity("da"),
     hint=(f"Δa = (e − a)/τ·Δt with τ = {g(TAU_ACTIVATION_S)}·{_SHAPE} s when e > a, "
@@ -176,11 +217,14 @@ ACTIVATION_INCREMENT = ExerciseSpec(
     diagnosis="_diagnose_activation",
     full_dataset_check="activation_on_dataset",
     hidden_checks="activation_increment_checks",
+    expected_figure=ExpectedFigure("activation a of the two EMG groups", "active state a (–)",
+                                   ("activation",), "groups"),
 )
 
 NORMALIZED_FIBRE_LENGTH = ExerciseSpec(
     name="normalized_fibre_length",
     section="2",
+    topic="normalised fibre length",
     parameters=(Parameter("lMT", "lMT", "m"), Parameter("lsT", "lsT", "m"),
                 Parameter("l0M", "l0M", "m")),
     output=Quantity("l̄"),
@@ -203,11 +247,14 @@ NORMALIZED_FIBRE_LENGTH = ExerciseSpec(
     diagnosis="_diagnose_fibre_length",
     full_dataset_check="fibre_length_on_dataset",
     hidden_checks="normalized_fibre_length_checks",
+    expected_figure=ExpectedFigure("normalised fibre length of {muscle}",
+                                   r"$\bar l$ of {muscle} (–)", ("l_norm",), "muscle"),
 )
 
 FORCE_LENGTH_FACTOR = ExerciseSpec(
     name="force_length_factor",
     section="3",
+    topic="force-length factor",
     parameters=(Parameter("l_norm", "l̄"), Parameter("a", "a")),
     output=Quantity("F_FL"),
     hint=(f"F_FL = exp(−((l̄ − l0(a))/{g(FL_WIDTH)})²) with l0(a) = 1 + "
@@ -223,11 +270,14 @@ FORCE_LENGTH_FACTOR = ExerciseSpec(
     diagnosis="_diagnose_force_length",
     full_dataset_check="force_length_on_dataset",
     hidden_checks="force_length_factor_checks",
+    expected_figure=ExpectedFigure("force-length factor of {muscle} over the task",
+                                   r"$F_{FL}$ of {muscle} (–)", ("force_length",), "muscle"),
 )
 
 MUSCLE_TORQUES = ExerciseSpec(
     name="muscle_torques",
     section="5",
+    topic="joint torque",
     parameters=(Parameter("L", "L", "m"), Parameter("F_M", "F^M", "N")),
     output=Quantity("T", "N·m"),
     hint="one torque per muscle, T = L·F^M elementwise (N·m); the pipeline sums them",
@@ -246,6 +296,10 @@ MUSCLE_TORQUES = ExerciseSpec(
     diagnosis="_diagnose_torques",
     full_dataset_check="torques_on_dataset",
     hidden_checks="muscle_torques_checks",
+    expected_figure=ExpectedFigure("net wrist torques (sum over the 43 muscles)",
+                                   "torque (N·m)", ("torque_flexion", "torque_deviation"),
+                                   "sum", ("flexion (+)\n/ extension (−)",
+                                           "ulnar (+)\n/ radial (−)")),
 )
 
 #: The optional exercise (notebook 08): not graded, so its cases carry their expected values
@@ -253,6 +307,7 @@ MUSCLE_TORQUES = ExerciseSpec(
 EXCITATION_FROM_EMG = ExerciseSpec(
     name="excitation_from_emg",
     section="8, optional",
+    topic="notebook 08",
     parameters=(Parameter("emg", "e"), Parameter("A", "A")),
     output=Quantity("u"),
     hint=("u = (e^(A·e) − 1)/(e^A − 1) with np.exp (or np.expm1), and u = e at A = 0, where "
@@ -276,6 +331,7 @@ EXCITATION_FROM_EMG = ExerciseSpec(
     diagnosis="_diagnose_excitation",
     full_dataset_check=None,
     hidden_checks="excitation_from_emg_checks",
+    expected_figure=None,
     points=dict(OPTIONAL_POINTS),
     optional=True,
 )

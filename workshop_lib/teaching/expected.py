@@ -13,18 +13,18 @@ from __future__ import annotations
 import numpy as np
 
 from ..checks.reference import ReferenceUnavailable, load_reference
-from ..model.functions import EXERCISE_NAMES
+from ..data.formats import GROUP_NAMES, muscle_group
+from ..model.exercise_spec import FIGURE_CURVES, SPECS, ExpectedFigure
 from .plots import GROUP_COLOURS, LENGTH_MUSCLE, _group_legend, _time_axis, new_figure
 
-#: What each graded exercise's expected figure shows: (title, y-axis label), in the specs'
-#: order (model.exercise_spec: the exercises' names are declared there only).
-SHOWN = dict(zip(EXERCISE_NAMES, (
-    ("activation a of the two EMG groups", "active state a (–)"),
-    (f"normalised fibre length of {LENGTH_MUSCLE}", r"$\bar l$ of " + LENGTH_MUSCLE + " (–)"),
-    (f"force-length factor of {LENGTH_MUSCLE} over the task",
-     r"$F_{FL}$ of " + LENGTH_MUSCLE + " (–)"),
-    ("net wrist torques (sum over the 43 muscles)", "torque (N·m)"),
-), strict=True))
+#: What each graded exercise's expected figure shows: its spec's
+#: :class:`~workshop_lib.model.exercise_spec.ExpectedFigure`, by function name.
+SHOWN: dict[str, ExpectedFigure] = {spec.name: spec.expected_figure for spec in SPECS
+                                    if spec.expected_figure is not None}
+#: The muscle a ``"muscle"`` figure follows (the notebooks' figures of sections 2 and 3).
+FIGURE_MUSCLE = LENGTH_MUSCLE
+#: The colours of a ``"sum"`` figure's curves, in the order of its arrays.
+SUM_COLOURS = ("k", "tab:green")
 #: The legend right of the axes, off the curves.
 OUTSIDE = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "borderaxespad": 0}
 
@@ -36,6 +36,33 @@ def _reference_case(dataset):
         return None, str(error)
 
 
+def _named(text: str) -> str:
+    return text.replace("{muscle}", FIGURE_MUSCLE)
+
+
+def _draw(axis, shown: ExpectedFigure, expected, dataset) -> None:
+    """The curves of ``shown`` from the reference's arrays ``expected``."""
+    time = np.asarray(dataset.time)
+    if shown.curves == "groups":
+        for name in shown.arrays:
+            for column, group in enumerate(GROUP_NAMES):
+                axis.plot(time, expected[name][:, column], color=GROUP_COLOURS[group], lw=1)
+        _group_legend(axis, fontsize=8, **OUTSIDE)
+    elif shown.curves == "sum":
+        for name, label, colour in zip(shown.arrays, shown.labels, SUM_COLOURS):
+            axis.plot(time, expected[name].sum(axis=1), color=colour, lw=1, label=label)
+        axis.axhline(0, color="0.7", lw=0.6)       # signed: + flexion / ulnar, − the others
+        axis.legend(fontsize=8, **OUTSIDE)
+    elif shown.curves == "muscle":
+        column = list(dataset.muscles).index(FIGURE_MUSCLE)
+        for name in shown.arrays:
+            axis.plot(time, expected[name][:, column],
+                      color=GROUP_COLOURS[muscle_group(FIGURE_MUSCLE)], lw=1)
+    else:
+        raise ValueError(f"ExpectedFigure.curves: {shown.curves!r}, expected one of "
+                         f"{', '.join(FIGURE_CURVES)}")
+
+
 def expected_output(dataset, function_name):
     """The expected-output figure of one exercise on ``dataset``, or None after printing one
     line saying why there is none.
@@ -45,7 +72,7 @@ def expected_output(dataset, function_name):
     dataset : Dataset
         The notebook's dataset (the figure is of the same samples the student's run uses).
     function_name : str
-        One of :data:`SHOWN`.
+        One of :data:`SHOWN` (a graded exercise).
 
     Returns
     -------
@@ -58,28 +85,11 @@ def expected_output(dataset, function_name):
     if case is None:
         print(f"no expected-output figure: {why or 'the reference does not know this dataset'}")
         return None
-    expected = case.expected
-    title, ylabel = SHOWN[function_name]
+    shown = SHOWN[function_name]
     figure, axes = new_figure(width=7.0, height=2.3)
     axis = axes[0, 0]
-    time = np.asarray(dataset.time)
-    if function_name == "activation_increment":
-        for column, group in enumerate(("flexor", "extensor")):
-            axis.plot(time, expected["activation"][:, column], color=GROUP_COLOURS[group],
-                      lw=1)
-        _group_legend(axis, fontsize=8, **OUTSIDE)
-    elif function_name == "muscle_torques":
-        axis.plot(time, expected["torque_flexion"].sum(axis=1), color="k", lw=1,
-                  label="flexion (+)\n/ extension (−)")
-        axis.plot(time, expected["torque_deviation"].sum(axis=1), color="tab:green", lw=1,
-                  label="ulnar (+)\n/ radial (−)")
-        axis.axhline(0, color="0.7", lw=0.6)
-        axis.legend(fontsize=8, **OUTSIDE)
-    else:
-        name = "l_norm" if function_name == "normalized_fibre_length" else "force_length"
-        column = list(dataset.muscles).index(LENGTH_MUSCLE)
-        axis.plot(time, expected[name][:, column], color=GROUP_COLOURS["extensor"], lw=1)
-    axis.set_title(f"Expected ({function_name} right): {title}", fontsize=10)
-    axis.set_ylabel(ylabel)
+    _draw(axis, shown, case.expected, dataset)
+    axis.set_title(f"Expected ({function_name} right): {_named(shown.title)}", fontsize=10)
+    axis.set_ylabel(_named(shown.ylabel))
     _time_axis(axis)
     return figure
