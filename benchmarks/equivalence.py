@@ -15,9 +15,11 @@ A snapshot holds the run's arrays (``run --model solution``, cache off), every v
 result (the solution, the stubs, every planted mistake of ``tests/mistakes/``, the optional
 exercise's mistakes) with its message, hint, score, points and status, the printed reports
 (of the solution, the stubs, every planted mistake and the optional exercise),
-the gradebook's columns and the hidden checks' ids, points, kinds and the bytes of their
-inputs and expected outputs. ``compare`` says which entries differ (arrays bit for bit,
-results field by field) and exits 1 when one does. Not a benchmark: report.py skips it.
+the gradebook's columns, the hidden checks' ids, points, kinds and the bytes of their
+inputs and expected outputs, and ``describe_exception``'s message and hint for one planted
+function of each kind of exception it names. ``compare`` says which entries differ (arrays bit
+for bit, results field by field) and exits 1 when one does. Not a benchmark: report.py skips
+it.
 """
 
 from __future__ import annotations
@@ -52,6 +54,102 @@ def _digest(values):
         hasher.update(repr(array.shape).encode())
         hasher.update(array.tobytes())
     return hasher.hexdigest()
+
+
+# One planted function per kind of exception ``describe_exception`` names (issue 21: its
+# split must not change one message); each takes muscle_torques' (L, F_M).
+def _if_on_array(L, F_M):
+    if L > 0:
+        return L * F_M
+    return -L * F_M
+
+
+def _broadcast(L, F_M):
+    return L * np.ones(2) * F_M
+
+
+def _matmul(L, F_M):
+    return L @ F_M[:2]
+
+
+def _caret(L, F_M):
+    return L ^ 2
+
+
+def _math_exp(L, F_M):
+    import math
+    return math.exp(L) * F_M
+
+
+def _ellipsis(L, F_M):
+    return L * ...
+
+
+def _typo(L, F_M):
+    return L * F_m  # noqa: F821
+
+
+def _unknown_name(L, F_M):
+    return L * force  # noqa: F821
+
+
+def _attribute_typo(L, F_M):
+    return np.multipy(L, F_M)
+
+
+def _attribute(L, F_M):
+    return L.no_such_thing
+
+
+def _divides(L, F_M):
+    return 1.0 / 0.0
+
+
+def _recurses(L, F_M):
+    return _recurses(L, F_M)
+
+
+def _times_out(L, F_M):
+    from workshop_lib.model.student_code import CallTimeout
+    raise CallTimeout(0.5)
+
+
+def _exits(L, F_M):
+    raise SystemExit(3)
+
+
+def _type_error(L, F_M):
+    return float(L[0]) + "text"
+
+
+def _ufunc_type_error(L, F_M):
+    return np.add(L, np.array(["text"]))
+
+
+def _silent(L, F_M):
+    raise RuntimeError()
+
+
+PLANTED_EXCEPTIONS = (_if_on_array, _broadcast, _matmul, _caret, _math_exp, _ellipsis, _typo,
+                      _unknown_name, _attribute_typo, _attribute, _divides, _recurses,
+                      _times_out, _exits, _type_error, _ufunc_type_error, _silent)
+
+
+def _exception_messages() -> dict:
+    """Each planted function's (exception type, message, hint) from describe_exception."""
+    from workshop_lib.model.student_code import describe_exception
+
+    L, F_M = np.array([0.01, -0.02, 0.03]), np.array([10.0, 20.0, 30.0])
+    messages = {}
+    for function in PLANTED_EXCEPTIONS:
+        try:
+            function(L, F_M)
+        except BaseException as error:  # noqa: BLE001  (every kind is what is planted)
+            messages[function.__name__] = [type(error).__name__,
+                                           *describe_exception(function, error)]
+            messages[f"{function.__name__}/unknown function"] = list(
+                describe_exception(None, error))
+    return messages
 
 
 def snapshot(folder: Path) -> None:
@@ -94,6 +192,7 @@ def snapshot(folder: Path) -> None:
                       "kind": c.kind, "cases": _digest(v for case in c.cases for v in case),
                       "expected": _digest(c.expected)}
                      for c in prepare_hidden_checks(dataset, solution)]
+    out["exceptions"] = _exception_messages()
     (folder / "checks.json").write_text(json.dumps(out, indent=1, ensure_ascii=False),
                                         encoding="utf-8")
     print(f"snapshot in {folder}: {len(out['results'])} result lists, "

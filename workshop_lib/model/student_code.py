@@ -332,17 +332,17 @@ _BY_MESSAGE: tuple[tuple[tuple[type, ...], tuple[str, ...], str, str], ...] = (
 )
 
 
-def describe_exception(function: Callable | None, error: BaseException) -> tuple[str, str]:
-    """(message, hint) for an exception raised by an exercise function, one line each.
-
-    ``function`` (None when unknown) locates the line in the student's file and the names
-    it could have meant.
-    """
-    text = str(error).splitlines()[0] if str(error) else ""
-    where = _where_in_student_code(function, error)
+def _by_message(error: BaseException, text: str, where: str) -> tuple[str, str] | None:
+    """A mistake recognised by what the exception says (:data:`_BY_MESSAGE`), or None."""
     for types, words, message, hint in _BY_MESSAGE:
         if isinstance(error, types) and any(word in text for word in words):
             return message.format(text=text) + where, hint
+    return None
+
+
+def _by_type(function: Callable | None, error: BaseException, text: str,
+             where: str) -> tuple[str, str] | None:
+    """A mistake recognised by the exception's type alone, or None."""
     if isinstance(error, NameError):
         return _name_not_defined(function, error, where)
     if isinstance(error, AttributeError):
@@ -360,10 +360,29 @@ def describe_exception(function: Callable | None, error: BaseException) -> tuple
                 f"loop: arithmetic on whole arrays does every element at once")
     if isinstance(error, SystemExit):
         return (f"calls sys.exit() or exit(){where}", "return the result instead of exiting")
+    return None
+
+
+def _unrecognised(error: BaseException, text: str, where: str) -> tuple[str, str]:
+    """Any other exception: its public type's name and its first line."""
     # numpy's private subclasses (_UFuncNoLoopError) read better as their public base.
     name = next(cls.__name__ for cls in type(error).__mro__ if not cls.__name__.startswith("_"))
     return (f"raised {name}: {text}{where}" if text else f"raised {name}{where}",
             "run the function by hand on the inputs above to see the error")
+
+
+def describe_exception(function: Callable | None, error: BaseException) -> tuple[str, str]:
+    """(message, hint) for an exception raised by an exercise function, one line each.
+
+    ``function`` (None when unknown) locates the line in the student's file and the names
+    it could have meant. A mistake is recognised by what the exception says first (an `if`
+    on an array is a ValueError of a particular text), then by its type, else it is named as
+    it was raised.
+    """
+    text = str(error).splitlines()[0] if str(error) else ""
+    where = _where_in_student_code(function, error)
+    return (_by_message(error, text, where) or _by_type(function, error, text, where)
+            or _unrecognised(error, text, where))
 
 
 def _body_is_a_placeholder(function: Callable | None) -> bool:
