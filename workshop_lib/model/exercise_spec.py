@@ -7,7 +7,10 @@ Everything else that names an exercise is derived from a spec: the model's
 cases (:mod:`workshop_lib.checks.cases`); which full-dataset check and which diagnosis run
 (:mod:`workshop_lib.checks.exercise_checks`); the points and the gradebook's columns
 (:func:`workshop_lib.checks.outcome.visible_checks`); the hidden checks
-(``tests/hidden/hidden_checks.py``) and the release's stub and leak checks.
+(``tests/hidden/hidden_checks.py``) and the release's stub and leak checks; the message each
+student stub raises (:mod:`workshop_lib.delivery.stubs` writes the stubs from the solutions'
+source); and the expected-output figure after each graded check
+(:mod:`workshop_lib.teaching.expected`).
 
 The spec lives here, below the checks, because the model needs the names and sections; the
 checks' functions it names (full-dataset check, diagnosis) and the instructor-only hidden
