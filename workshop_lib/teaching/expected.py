@@ -21,9 +21,8 @@ from .plots import GROUP_COLOURS, LENGTH_MUSCLE, _group_legend, _time_axis, new_
 #: :class:`~workshop_lib.model.exercise_spec.ExpectedFigure`, by function name.
 SHOWN: dict[str, ExpectedFigure] = {spec.name: spec.expected_figure for spec in SPECS
                                     if spec.expected_figure is not None}
-#: The muscle a ``"muscle"`` figure follows (the notebooks' figures of sections 2 and 3).
-FIGURE_MUSCLE = LENGTH_MUSCLE
-#: The colours of a ``"sum"`` figure's curves, in the order of its arrays.
+#: The colours of a ``"sum"`` figure's curves, in the order of its arrays (matplotlib's
+#: cycle for any more).
 SUM_COLOURS = ("k", "tab:green")
 #: The legend right of the axes, off the curves.
 OUTSIDE = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "borderaxespad": 0}
@@ -37,7 +36,9 @@ def _reference_case(dataset):
 
 
 def _named(text: str) -> str:
-    return text.replace("{muscle}", FIGURE_MUSCLE)
+    """A title or label with ``{muscle}`` named: a ``"muscle"`` figure follows the muscle of
+    the notebooks' own figures of sections 2 and 3 (plots.LENGTH_MUSCLE)."""
+    return text.replace("{muscle}", LENGTH_MUSCLE)
 
 
 def _draw(axis, shown: ExpectedFigure, expected, dataset) -> None:
@@ -49,15 +50,16 @@ def _draw(axis, shown: ExpectedFigure, expected, dataset) -> None:
                 axis.plot(time, expected[name][:, column], color=GROUP_COLOURS[group], lw=1)
         _group_legend(axis, fontsize=8, **OUTSIDE)
     elif shown.curves == "sum":
-        for name, label, colour in zip(shown.arrays, shown.labels, SUM_COLOURS):
+        for index, (name, label) in enumerate(zip(shown.arrays, shown.labels, strict=True)):
+            colour = SUM_COLOURS[index] if index < len(SUM_COLOURS) else None   # the cycle's
             axis.plot(time, expected[name].sum(axis=1), color=colour, lw=1, label=label)
         axis.axhline(0, color="0.7", lw=0.6)       # signed: + flexion / ulnar, − the others
         axis.legend(fontsize=8, **OUTSIDE)
     elif shown.curves == "muscle":
-        column = list(dataset.muscles).index(FIGURE_MUSCLE)
+        column = list(dataset.muscles).index(LENGTH_MUSCLE)
         for name in shown.arrays:
             axis.plot(time, expected[name][:, column],
-                      color=GROUP_COLOURS[muscle_group(FIGURE_MUSCLE)], lw=1)
+                      color=GROUP_COLOURS[muscle_group(LENGTH_MUSCLE)], lw=1)
     else:
         raise ValueError(f"ExpectedFigure.curves: {shown.curves!r}, expected one of "
                          f"{', '.join(FIGURE_CURVES)}")
