@@ -148,6 +148,15 @@ def test_the_command_writes_checks_and_keeps_the_mode(tmp_path, capsys):
     assert cli.main(arguments) == 0 and "already" in capsys.readouterr().out
 
 
+def test_the_commands_bad_paths_are_one_line(tmp_path, capsys):
+    assert cli.main(["stubs", "--solutions", str(tmp_path / "none.py")]) == 2
+    assert capsys.readouterr().err == (f"error: {tmp_path / 'none.py'}: not found: the stubs "
+                                       f"are made from the instructor's solutions\n")
+    out = tmp_path / "no" / "exercises.py"
+    assert cli.main(["stubs", "--out", str(out)]) == 2
+    assert capsys.readouterr().err == f"error: {out}: its folder {out.parent} does not exist\n"
+
+
 def test_the_command_never_overwrites_someones_work(tmp_path, capsys):
     out = tmp_path / "exercises.py"
     shutil.copy(SOLUTIONS, out)                      # an instructor trying the answers out

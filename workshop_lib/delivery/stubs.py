@@ -303,6 +303,8 @@ def command_stubs(args: argparse.Namespace) -> int:
     if not args.solutions.is_file():
         raise StubError(f"{args.solutions}: not found: the stubs are made from the "
                         f"instructor's solutions")
+    if not args.out.parent.is_dir():
+        raise StubError(f"{args.out}: its folder {args.out.parent} does not exist")
     if args.check:
         problem = stale_stubs(args.solutions, args.out)
         print(problem or f"fresh:  {args.out} is generated from {args.solutions}")
