@@ -1,9 +1,10 @@
-"""The student's room: the four functions of the workshop that you write.
+"""The student's room: the functions of the workshop that you write.
 
-Edit the four functions below, one per section of the handout. Each must work elementwise on a
-scalar, on a vector of the 2 muscle groups, and on an N x 43 matrix, with NumPy broadcasting:
-use arithmetic on whole arrays and ``np.where`` for choices, never ``if`` on an array (the
-Python form of the handout's "use .* and ./ rather than * and /").
+Edit the first four functions below, one per section of the handout (the fifth is optional,
+for fast students). Each must work elementwise on a scalar, on a vector of the 2 muscle
+groups, and on an N x 43 matrix, with NumPy broadcasting: use arithmetic on whole arrays and
+``np.where`` for choices, never ``if`` on an array (the Python form of the handout's "use .*
+and ./ rather than * and /").
 
 After each exercise, run its check cell in the notebook, e.g. ``check("force_length_factor")``.
 """
