@@ -122,14 +122,13 @@ def test_physical_ranges_like_the_real_subject(demo_results):
 
 # --- determinism and the cache ----------------------------------------------------------------
 
-def test_generation_is_deterministic(tmp_path):
+def test_generation_is_deterministic():
+    # The files follow: write_demo_subject is write_input_data of these arrays, and the same
+    # arrays give the same bytes (tests/test_matfiles.py).
     first, second = demo.demo_arrays(), demo.demo_arrays()
+    assert first.keys() == second.keys()
     for name, value in first.items():
         np.testing.assert_array_equal(np.asarray(value), np.asarray(second[name]), err_msg=name)
-    demo.write_demo_subject(tmp_path / "a")
-    demo.write_demo_subject(tmp_path / "b")
-    for name in REQUIRED_FILES:
-        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
 
 
 def test_cache_is_reused_and_a_stale_one_regenerated(tmp_path):

@@ -3,6 +3,7 @@ readable size, data flowing one way (data → model → checks / teaching / grad
 README's layout table matching the tree."""
 
 import ast
+import functools
 import re
 from pathlib import Path
 
@@ -37,10 +38,12 @@ def exists(name):
     return is_package(name) or (ROOT / Path(*name.split("."))).with_suffix(".py").is_file()
 
 
+@functools.lru_cache(maxsize=None)
 def imports_of(path):
-    """Every workshop_lib module that ``path`` imports, at the top or inside any function."""
-    return imports_in(path.read_text(encoding="utf-8"), module_name(path),
-                      path.name == "__init__.py")
+    """Every workshop_lib module that ``path`` imports, at the top or inside any function
+    (parsed once per test run: two tests walk the same files)."""
+    return frozenset(imports_in(path.read_text(encoding="utf-8"), module_name(path),
+                                path.name == "__init__.py"))
 
 
 def imports_in(source, name, is_init=False):
