@@ -90,7 +90,8 @@ def test_each_checker_catches_the_raw_strings():
 @pytest.mark.parametrize("value", NAMES + [FORGED, PRINTED])
 def test_one_function_neutralises_every_kind(value):
     sent = value.decode("utf-8", "replace") if isinstance(value, bytes) else value
-    for text, bound in ((markdown_text(value), MAX_LINE_CHARS), (name_text(value), 60),
+    # (markdown_text's bound is before its backslash escapes, which at most double it.)
+    for text, bound in ((markdown_text(value), 2 * MAX_LINE_CHARS), (name_text(value), 60),
                         (csv_cell(value), MAX_LINE_CHARS + 1),
                         (child_text(sent), MAX_CHILD_TEXT)):
         assert not control_characters(text) and "\n" not in text
@@ -98,7 +99,7 @@ def test_one_function_neutralises_every_kind(value):
     assert "`" not in markdown_text(value) and "`" not in name_text(value)
     assert not csv_cell(value).startswith(FORMULA_STARTS)
     # Idempotent: text that crossed once is kept as it is by the writers.
-    assert neutralise(markdown_text(value)) == markdown_text(value)
+    assert neutralise(markdown_text(value, place="code")) == markdown_text(value, place="code")
 
 
 def test_bytes_that_are_not_utf8_are_backslash_escapes():

@@ -7,8 +7,9 @@ any of them plain, printable text: bytes that are not UTF-8 become backslash esc
 (``\\xff``), control and format characters (newlines, carriage returns, ANSI escapes,
 bidirectional overrides) become backslash escapes too, backticks become ``'`` (so no
 student text can open or close a Markdown code span), and the length is bounded. The
-writers of Markdown (:func:`markdown_text`), CSV (:func:`csv_cell`) and logs
-(:func:`log_text`) are this function with their format's settings; nothing else escapes.
+writers of Markdown (:func:`markdown_text`, which also backslash-escapes what could open a
+Markdown construct outside a code span), CSV (:func:`csv_cell`) and logs (:func:`log_text`)
+are this function with their format's settings; nothing else escapes.
 """
 
 from __future__ import annotations
@@ -123,14 +124,75 @@ def _neutral_character(character, one_line, backticks):
     return character
 
 
-def markdown_text(value, max_chars=MAX_LINE_CHARS, backticks=True):
-    """Student text inside one line of a Markdown file: one line, no control characters,
-    no backtick, at most ``max_chars`` characters.
+#: Where student text sits in a Markdown line (see :func:`markdown_text`).
+MARKDOWN_PLACES = ("text", "code", "message")
+#: What can open an inline construct in CommonMark or GitHub's Markdown when it is not
+#: backslash-escaped, inside a line the grader starts: emphasis (``*``; ``_`` unless it is
+#: between two letters or digits, where CommonMark never reads it as emphasis, so
+#: ``snake_case`` names stay as written), links and images (``[ ]``; ``!`` and ``( )`` do
+#: nothing without them), raw HTML and autolinks (``<`` before a letter, ``/``, ``!`` or
+#: ``?``), entities (``&``), strikethrough (``~``), tables (``|``), headings' closing
+#: ``#``s, math where a renderer has it (``$``: JupyterLab, many LMS), a backslash that
+#: would escape the next character (or, at the end, break the line), and GFM's bare
+#: autolinks (``scheme://``, ``www.``). ``>``, ``-``, ``+``, ``=`` and ``1.`` open blocks
+#: only at the start of a line, where no student text is written. Backticks never reach
+#: here outside the grader's own code spans.
+_MARKDOWN_OPENERS = re.compile(r"[*\[\]&~|#$]|(?<![A-Za-z0-9])_|_(?![A-Za-z0-9])"
+                               r"|<(?=[A-Za-z/!?])|\\(?=[!-/:-@\[-`{-~]|$)|:(?=//)"
+                               r"|(?<=www)\.", re.IGNORECASE)
 
-    ``backticks=False`` only for a grader's message whose student parts already crossed
-    the boundary neutralised (:mod:`.untrusted`): its own code spans stay code spans.
+
+def _escape_markdown(text):
+    return _MARKDOWN_OPENERS.sub(lambda match: "\\" + match.group(0), text)
+
+
+def markdown_text(value, max_chars=MAX_LINE_CHARS, place="text"):
+    """Student-controlled ``value`` for one line of a Markdown file, rendered as the literal
+    text: one line, no control character, at most ``max_chars`` characters before escaping.
+
+    Parameters
+    ----------
+    value : str, bytes or object
+    max_chars : int
+    place : {'text', 'code', 'message'}
+        ``'text'``: student text in the prose (a name in the title): backticks become
+        ``'`` and every character that could open an inline construct is backslash-escaped.
+        ``'code'``: student text inside a code span the grader writes around it (``Graded
+        file: `...` ``): backticks become ``'`` and nothing else changes (inside a code span
+        a backslash is literal; without a backtick the span cannot be closed early).
+        ``'message'``: a grader's message whose student parts crossed the boundary
+        neutralised (:func:`.untrusted.child_text`: no backtick left in them): its
+        backticks are its own code spans, kept as they are; the prose between them is
+        escaped as for ``'text'`` (an unpaired last backtick is escaped too).
+
+    Returns
+    -------
+    str
+        What a reader of the raw ``.md`` file sees: the text as it was, with a backslash
+        before each ``* [ ] & ~ | # $`` outside code spans, before a ``_`` that is not
+        inside a word, a ``<`` that could start a tag, a backslash that precedes
+        punctuation, the ``:`` of ``://`` and the ``.`` of ``www.``
+        (e.g. ``\\*\\*60 / 60 points\\*\\*``, ``\\[click\\](http\\://evil)``,
+        ``\\<img src=x onerror=alert(1)\\>``); letters, digits, spaces and the rest of
+        the punctuation (``. , : ; ( ) - + = / ' " >``) and ``snake_case`` names as
+        written, so it stays readable.
+        Not stopped: GitHub's autolinks of e-mail addresses (``a@b.org`` still becomes a
+        ``mailto:`` link, showing exactly the text typed) and renderers' "fuzzy" linking of
+        bare domain names (markdown-it's ``linkify``), which no escape prevents.
     """
-    return neutralise(value, max_chars, one_line=True, backticks=backticks)
+    if place not in MARKDOWN_PLACES:
+        raise ValueError(f"place={place!r}: expected one of {MARKDOWN_PLACES}")
+    text = neutralise(value, max_chars, one_line=True, backticks=place != "message")
+    if place == "code":
+        return text
+    if place == "text":
+        return _escape_markdown(text)
+    pieces = text.split("`")
+    # An odd number of backticks: the last one opens nothing, and what follows it is prose.
+    rest = pieces.pop() if len(pieces) % 2 == 0 else None
+    line = "`".join(piece if index % 2 else _escape_markdown(piece)
+                    for index, piece in enumerate(pieces))
+    return line if rest is None else line + "\\`" + _escape_markdown(rest)
 
 
 def csv_cell(value, max_chars=MAX_LINE_CHARS):

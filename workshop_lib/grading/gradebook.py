@@ -16,7 +16,10 @@ number formats, no times or dates), so the same submissions give the same bytes.
   (it may hold hidden inputs the submission printed, so never hand it out).
 
 Every string a student controls reaches these files only through :mod:`.escaping`: a
-Markdown line is one line without control characters or backticks, a CSV cell that starts
+Markdown line is one line without control characters or backticks, where student text
+outside the grader's code spans has every character that could open a Markdown construct
+backslash-escaped (it renders as the literal text; the grader's own score line stays
+bold), a CSV cell that starts
 like a formula is prefixed with ``'``, a log keeps its lines but no other control
 character. Every file is written mode 0600 and every folder 0700 (the feedback and logs are
 the instructor's to hand out). One student's feedback that cannot be written costs that
@@ -34,7 +37,7 @@ import tempfile
 from pathlib import Path
 
 from ..model.functions import EXERCISE_NAMES, EXERCISE_SECTIONS
-from .escaping import csv_cell, log_text, markdown_text
+from .escaping import csv_cell, log_text, markdown_text, neutralise
 from .statuses import STATUS_TEXT
 
 GRADEBOOK_NAME = "gradebook.csv"
@@ -86,10 +89,10 @@ def feedback_text(grade, columns, max_total):
     lines = [f"# Feedback for {markdown_text(grade.student)}", ""]
     lines.append(f"**{format_points(grade.total)} / {format_points(max_total)} points** "
                  f"({100.0 * grade.total / max_total if max_total else 0:.1f} %). "
-                 f"Status: `{markdown_text(grade.status)}`: "
+                 f"Status: `{markdown_text(grade.status, place='code')}`: "
                  f"{STATUS_TEXT.get(grade.status, '')}.")
     if grade.source_path:
-        lines.append(f"Graded file: `{markdown_text(grade.source_path)}`.")
+        lines.append(f"Graded file: `{markdown_text(grade.source_path, place='code')}`.")
     for note in grade.notes:
         lines.append(f"- {_one_line(note)}")
     for name in EXERCISE_NAMES:
@@ -123,8 +126,8 @@ def feedback_text(grade, columns, max_total):
 
 def _one_line(text):
     """A grader's message (whose student parts crossed the boundary neutralised) as one
-    Markdown line: its own code spans kept."""
-    return markdown_text(" ".join(str(text).split()), backticks=False)
+    Markdown line: its own code spans kept, the prose around them escaped."""
+    return markdown_text(" ".join(str(text).split()), place="message")
 
 
 def _write_file(path, data):
@@ -150,8 +153,8 @@ def _write_student_files(grade, columns, max_total, feedback, logs):
             _write_file(logs / f"{file_stem(grade.student)}.log",
                         log_text(grade.log, LOG_CHARS).encode("utf-8"))
     except (OSError, ValueError) as error:
-        print(f"grade: the feedback of {markdown_text(grade.student)!r} was not written "
-              f"({type(error).__name__}: {markdown_text(error, 200)}); its gradebook row "
+        print(f"grade: the feedback of {neutralise(grade.student)!r} was not written "
+              f"({type(error).__name__}: {neutralise(error, 200)}); its gradebook row "
               f"is written", file=sys.stderr)
 
 

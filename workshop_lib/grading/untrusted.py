@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..model.functions import EXERCISE_NAMES
-from .escaping import is_utf8_name, markdown_text, name_text
+from .escaping import is_utf8_name, name_text, neutralise
 from .statuses import Status
 
 #: The inspection child: memory (MB), CPU time (s) and wall-clock time (s) it may use.
@@ -257,7 +257,7 @@ def child_text(value, max_chars=MAX_CHILD_TEXT):
     is safe in Markdown as it is)."""
     if not isinstance(value, str):
         return ""
-    return markdown_text(value, max_chars)
+    return neutralise(value, max_chars)
 
 
 def source_lines(source):
