@@ -8,10 +8,10 @@ Each memory test has its control: the same bytes handled the old way (``ast.pars
 by an attack that costs nothing.
 """
 
-import json
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 import zipfile
@@ -22,7 +22,6 @@ from bytes_attack_support import LONG_LIST, long_list_zip, many_entries_zip, mea
 
 from workshop_lib.grading.statuses import Status
 from workshop_lib.grading.submissions import (
-    LIMITS,
     MAX_ZIP_ENTRIES,
     Submission,
     find_submissions,
@@ -31,8 +30,6 @@ from workshop_lib.grading.submissions import (
 from workshop_lib.grading.untrusted import (
     INSPECT_MEMORY_MB,
     INSPECT_WALL_S,
-    INSPECTOR,
-    _config,
 )
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -134,8 +131,8 @@ def test_every_bad_entry_is_one_row(tmp_path):
 
 
 def test_an_unreadable_submission_is_a_row():
-    """As a user who cannot read it. Root reads everything, so there the inspection child
-    itself (standard library only) runs as nobody, with the system's Python."""
+    """As a user who cannot read it (the grader opens the submission for its inspection
+    child). Root reads everything, so there the grader's side runs as nobody."""
     tmp_path = Path(tempfile.mkdtemp(prefix="unreadable-"))    # not under pytest's 0700 root
     try:
         (tmp_path / "locked").mkdir()
@@ -147,21 +144,17 @@ def test_an_unreadable_submission_is_a_row():
             assert found.status == Status.NOT_GRADED_UNREADABLE
             assert found.problem == "locked could not be read (Permission denied)"
             return
-        if not Path("/usr/bin/python3").exists():
-            pytest.skip("as root, this needs /usr/bin/python3 to run the child as nobody")
-        config = _config("folder", LIMITS)
-        # The child's script where nobody can read it (a checkout may sit in a 0700 folder).
-        inspector = tmp_path / INSPECTOR.name
-        shutil.copyfile(INSPECTOR, inspector)
-        os.chmod(inspector, 0o644)
+        code = (f"import sys\nsys.path.insert(0, {str(REPO_ROOT)!r})\n{LOCATE}"
+                f"{_located(tmp_path / 'locked')}\nprint(repr(result))")
         done = subprocess.run(["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups",
-                               "/usr/bin/python3", "-I", "-S", "-B", str(inspector),
-                               str(tmp_path / "locked"), config], capture_output=True,
-                              timeout=60, cwd="/")
+                               sys.executable, "-c", code], capture_output=True, text=True,
+                              timeout=120, cwd="/", check=False)
+        if done.returncode != 0 and "Permission denied" in done.stderr.splitlines()[-1:][0]:
+            pytest.skip(f"nobody cannot run this interpreter or checkout: {done.stderr[-200:]}")
         assert done.returncode == 0, done.stderr[-2000:]
-        first = json.loads(done.stdout.split(b"\n")[0])
-        assert (first["found"], first["problem"], first["detail"]) == (
-            False, "unreadable", "Permission denied")
+        assert eval(done.stdout.strip().splitlines()[-1]) == (
+            str(Status.NOT_GRADED_UNREADABLE), "locked could not be read (Permission denied)",
+            0)
     finally:
         os.chmod(tmp_path / "locked", 0o700)
         shutil.rmtree(tmp_path)

@@ -181,19 +181,22 @@ class ClassGrader:
             grade = SubmissionGrade(submission.student, submission.not_graded,
                                     self._zero(note), [note])
         else:
-            located = locate_source(submission)      # read and compiled in a limited child
+            # One uid (grader as root) for all of the submission's processes, its
+            # inspection included: read and compiled in a child confined like its sandbox.
+            uid = self.site.next_uid()
+            located = locate_source(submission, self.site, uid)
             if located.status is not None:
                 grade = SubmissionGrade(submission.student, located.status,
                                         self._zero(located.problem), [located.problem],
                                         located.where)
             else:
-                grade = self._grade_source(submission.student, located)
+                grade = self._grade_source(submission.student, located, uid)
         grade.elapsed_s = time.monotonic() - started
         return grade
 
-    def _grade_source(self, student, located):
-        # One uid (grader as root) and one time budget for all of the submission's processes.
-        uid, budget = self.site.next_uid(), TimeBudget(self.budget_s)
+    def _grade_source(self, student, located, uid):
+        # One time budget for all of the submission's processes.
+        budget = TimeBudget(self.budget_s)
         visible = SubmissionProcess(self.site, located.source, self.memory_mb, uid=uid,
                                     budget=budget)
         hidden = SubmissionProcess(self.site, located.source, self.memory_mb,

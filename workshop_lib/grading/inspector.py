@@ -1,8 +1,17 @@
 """The limited child that reads a submission's bytes for the grader (THREAT_MODEL.md).
 
 Run only by :func:`workshop_lib.grading.untrusted.inspect_submission` as
-``python -I -S -B inspector.py PATH CONFIG``; it imports the standard library alone. Before
-it reads a byte it limits itself (address space, CPU time, no file written, few
+``python -I -S -B inspector.py TOP_FD OPENER_FD CONFIG``; it imports the standard library
+alone. Where the grader sandboxes submissions it runs in the same confinement as a
+submission's sandbox (the launcher, then bubblewrap: its own uid from the reserved range as
+root, a fresh session keyring, the seccomp filter, no network, no file of the grader's), so
+it opens nothing by a path: ``TOP_FD`` is the submission (its folder, or its zip), opened by
+the grader; every folder and ``exercises.py`` below it is opened by the grader on request
+over the socket ``OPENER_FD`` (one name in a folder it opened, no link followed, folders and
+regular files only: :class:`~workshop_lib.grading.untrusted.Opener`), so files only the
+grader may read (``collect``'s 0600) are read without this child's uid reaching them.
+
+Before it reads a byte it limits itself (address space, CPU time, no file written, few
 descriptors, no core); the parent adds a wall-clock deadline. It finds the exercises.py to
 grade in a submission folder or zip (the zip's End of Central Directory record is checked
 before :mod:`zipfile` builds its list), sends it to the parent, and only then compiles it
@@ -19,6 +28,7 @@ import json
 import os
 import re
 import resource
+import socket
 import stat
 import struct
 import sys
@@ -32,13 +42,12 @@ def limit_self(config):
     mb = config["memory_mb"] * 1024 * 1024
     for which, value in ((resource.RLIMIT_AS, mb), (resource.RLIMIT_CPU, config["cpu_s"]),
                          (resource.RLIMIT_FSIZE, 0), (resource.RLIMIT_CORE, 0),
-                         (resource.RLIMIT_NOFILE, 32)):
+                         (resource.RLIMIT_NOFILE, 64)):
         resource.setrlimit(which, (value, value))
 
 
-def read_regular(path, dir_fd, limit):
-    """Up to ``limit`` + 1 bytes of the regular file ``path`` (no link followed), or None."""
-    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK, dir_fd=dir_fd)
+def read_regular(fd, limit):
+    """Up to ``limit`` + 1 bytes of the regular file open as ``fd`` (closed), or None."""
     try:
         if not stat.S_ISREG(os.fstat(fd).st_mode):
             return None
@@ -52,6 +61,25 @@ def read_regular(path, dir_fd, limit):
         return b"".join(chunks)
     finally:
         os.close(fd)
+
+
+class Opener:
+    """Asks the grader to open one entry of a folder it opened (see the module docstring)."""
+
+    def __init__(self, fd):
+        self.socket = socket.socket(fileno=fd)
+
+    def open(self, folder_fd, name):
+        """(kind, fd) of ``name`` in the folder open as ``folder_fd``: kind ``b"d"`` for a
+        folder, ``b"f"`` for a regular file; OSError with the grader's errno otherwise."""
+        socket.send_fds(self.socket, [name], [folder_fd])
+        reply, fds, _, _ = socket.recv_fds(self.socket, 64, 1)
+        if reply in (b"d", b"f") and len(fds) == 1:
+            return reply, fds[0]
+        for fd in fds:
+            os.close(fd)
+        number = int(reply[1:]) if reply[:1] == b"-" and reply[1:].isdigit() else 5
+        raise OSError(number, os.strerror(number))
 
 
 def defined_count(source, names):
@@ -72,8 +100,11 @@ class Chooser:
         self.seen = 0
         self.read = 0
 
+    def full(self):
+        return self.seen >= self.config["max_candidates"] or self.read > self.config["max_read"]
+
     def offer(self, where, read):
-        if self.seen >= self.config["max_candidates"] or self.read > self.config["max_read"]:
+        if self.full():
             return False
         self.seen += 1
         source = read()
@@ -86,28 +117,59 @@ class Chooser:
         return True
 
 
-def from_folder(path, config, chooser):
+def from_folder(top, config, chooser, opener):
+    """Walk the folder open as ``top`` (sorted, depth first, as os.fwalk would), offering
+    every ``exercises.py`` to ``chooser``; folders it cannot open are skipped."""
     skipped = {name.encode() for name in config["skipped"]}
     wanted = config["source_name"].encode()
-    top = os.open(path, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
     walked = 0
-    for current, folders, files, fd in os.fwalk(dir_fd=top, follow_symlinks=False,
-                                                top=b"."):
-        walked += len(folders) + len(files)
+
+    def walk(fd, where, depth):
+        nonlocal walked
+        with os.scandir(fd) as listing:
+            entries = sorted((os.fsencode(e.name), _is_folder(e)) for e in listing)
+        walked += len(entries)
         if walked > config["max_walked"]:
-            break
-        depth = current.count(b"/")
-        folders[:] = sorted(f for f in folders if f not in skipped
-                            and depth < config["max_depth"])
-        if wanted in files:
-            where = os.path.normpath(os.path.join(current, wanted))
+            return False
+        for name, folder in entries:
+            if name == wanted and folder is not True:
+                if chooser.full():
+                    return False
+                try:
+                    kind, file_fd = opener.open(fd, name)
+                except OSError:
+                    continue
+                if kind != b"f":
+                    os.close(file_fd)
+                    continue
+                if not chooser.offer(where + name, lambda file_fd=file_fd: read_regular(
+                        file_fd, config["max_source"])):
+                    return False
+        if depth >= config["max_depth"]:
+            return True
+        for name, folder in entries:
+            if folder is False or name in skipped:
+                continue
             try:
-                if not chooser.offer(where, lambda fd=fd: read_regular(
-                        wanted, fd, config["max_source"])):
-                    break
+                kind, sub_fd = opener.open(fd, name)
             except OSError:
                 continue
-    os.close(top)
+            try:
+                if kind == b"d" and not walk(sub_fd, where + name + b"/", depth + 1):
+                    return False
+            finally:
+                os.close(sub_fd)
+        return True
+
+    walk(top, b"", 0)
+
+
+def _is_folder(entry):
+    """True, False, or None when the file system does not say (the grader's opener will)."""
+    try:
+        return entry.is_dir(follow_symlinks=False)
+    except OSError:
+        return None
 
 
 def check_end_record(handle, config):
@@ -139,11 +201,10 @@ def check_end_record(handle, config):
     return None, None
 
 
-def from_zip(path, config, chooser):
+def from_zip(fd, config, chooser):
     # Imported only here: its import alone costs a folder's whole check.
     import zipfile
 
-    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
     handle = os.fdopen(fd, "rb")
     with handle:
         if not stat.S_ISREG(os.fstat(fd).st_mode):
@@ -197,16 +258,16 @@ def syntax_verdict(source):
 
 
 def main(argv):
-    config = json.loads(argv[2])
+    config = json.loads(argv[3])
     limit_self(config)
-    path = os.fsencode(argv[1])
+    top = int(argv[1])
     chooser = Chooser(config)
     problem, detail = None, None
     try:
         if config["kind"] == "zip":
-            problem, detail = from_zip(path, config, chooser)
+            problem, detail = from_zip(top, config, chooser)
         else:
-            from_folder(path, config, chooser)
+            from_folder(top, config, chooser, Opener(int(argv[2])))
     except OSError as error:
         problem, detail = "unreadable", os.strerror(error.errno or 0)
     except MemoryError:

@@ -1,5 +1,6 @@
 """What every sandboxed child of one grading run needs, prepared once: a private folder with
-the child runner and its launcher, the bubblewrap command line (see
+the child runner, the inspector (:mod:`.inspector`, which reads a submission's bytes in the
+same confinement) and their launcher, the bubblewrap command line (see
 :mod:`workshop_lib.grading.sandbox` for what the sandbox shows and hides), the seccomp
 filter (:mod:`.seccomp_filter`, compiled once, handed to each child as a fresh memfd), the
 block of uids its submissions run as when the grader is root (:mod:`.identity`), and the
@@ -25,6 +26,7 @@ from . import launch, runner
 from .identity import IdentityUnavailable, reserve_block, unreachable_roots
 from .limits import CgroupLimits
 from .seccomp_filter import SeccompUnavailable, build_filter, refused_calls
+from .untrusted import INSPECTOR
 
 #: uid and gid of the submission inside the sandbox ("nobody").
 SANDBOX_UID = 65534
@@ -143,11 +145,13 @@ class SandboxSite:
         except (SeccompUnavailable, IdentityUnavailable) as error:
             raise SandboxUnavailable(str(error)) from None
         shutil.copyfile(launch.__file__, self.site / "launch.py")
+        shutil.copyfile(INSPECTOR, self.site / "inspector.py")
         if self.uids is not None:
-            # bubblewrap opens what it binds as the submission's uid: the runner must be
-            # readable by it (the folder holds nothing else it could use).
+            # bubblewrap opens what it binds as the submission's uid: the runner and the
+            # inspector must be readable by it (the folder holds nothing else it could use).
             for path, mode in ((self.root, 0o711), (self.site, 0o755),
-                               (self.site / "runner.py", 0o644)):
+                               (self.site / "runner.py", 0o644),
+                               (self.site / "inspector.py", 0o644)):
                 os.chmod(path, mode)
         self._base = self._reachable(self._bwrap_base(numpy_dir, libs))
         self.limits = CgroupLimits.detect(self.memory_mb)
@@ -262,6 +266,7 @@ class SandboxSite:
         (self.site / "empty").touch()
         os.chmod(self.site / "empty", 0o644)
         args += ["--ro-bind", str(self.site / "runner.py"), "/grader/runner.py",
+                 "--ro-bind", str(self.site / "inspector.py"), "/grader/inspector.py",
                  "--proc", "/proc", "--ro-bind", str(self.site / "empty"), "/proc/keys",
                  "--ro-bind", str(self.site / "empty"), "/proc/key-users", "--dev", "/dev",
                  "--size", str(SCRATCH_BYTES), "--tmpfs", runner.SANDBOX_SCRATCH,
@@ -269,13 +274,23 @@ class SandboxSite:
         return args
 
     def bwrap_command(self, source_fd, seccomp_fd, program):
-        """The full bwrap command of one child: the shared options, the submission, the
-        filter, then the base interpreter running ``program`` (e.g. ``["/grader/runner.py",
-        ...]`` or ``["-c", code]``)."""
-        return self._base + [
-            "--ro-bind-data", str(source_fd), runner.SANDBOX_SOURCE,
+        """The full bwrap command of one child: the shared options, the submission (none
+        when ``source_fd`` is None), the filter, then the base interpreter running
+        ``program`` (e.g. ``["/grader/runner.py", ...]`` or ``["-c", code]``)."""
+        source = [] if source_fd is None else [
+            "--ro-bind-data", str(source_fd), runner.SANDBOX_SOURCE]
+        return self._base + source + [
             "--seccomp", str(seccomp_fd), "--remount-ro", "/", "--remount-ro", "/dev",
             self.python, "-I", "-S", "-B", *program]
+
+    def inspector_command(self, seccomp_fd, args, uid=None, program=None):
+        """The inspection child (:mod:`.inspector`) in a submission's confinement: the
+        launcher (``uid``, a fresh session keyring; no cgroup: it limits itself), then the
+        same bubblewrap options, with no submission file: it reads the submission through
+        the descriptors it is given (``args``), which bubblewrap passes on.
+        ``program`` replaces ``/grader/inspector.py`` (a test's probe)."""
+        return self.launch_command(self.bwrap_command(
+            None, seccomp_fd, [*(program or ["/grader/inspector.py"]), *args]), uid=uid)
 
     def runner_command(self, source_fd, seccomp_fd, child_args):
         return self.bwrap_command(source_fd, seccomp_fd, ["/grader/runner.py", *child_args])

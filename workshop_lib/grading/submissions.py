@@ -146,13 +146,14 @@ def find_submissions(folder):
     return submissions
 
 
-def locate_source(submission):
+def locate_source(submission, site=None, uid=None):
     """The exercises.py to grade in ``submission`` and its syntax check (an Inspection),
-    read by the limited inspection child."""
+    read by the limited inspection child: in a submission's confinement where ``site`` (the
+    run's SandboxSite) is sandboxed, as ``uid`` (the submission's, grader as root)."""
     kind = "folder" if submission.path.is_dir() and not submission.path.is_symlink() \
         else "zip"
     inspection = inspect_submission(submission.path, kind, name_text(submission.path.name),
-                                    LIMITS, SOURCE_NAME)
+                                    LIMITS, SOURCE_NAME, site, uid)
     if inspection.status == Status.MISSING_FILE and kind == "folder":
         # collect refused the student's file (a link, a FIFO, too large): say why.
         note = collect_note(submission.path, COLLECT_NOTE_NAME, MAX_NOTE_BYTES)

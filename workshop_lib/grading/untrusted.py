@@ -7,9 +7,13 @@ Three things a student controls reach the grader process, and each crosses in on
   and, for a name that is not UTF-8, that fact;
 - **the submission's bytes** (its files, its zip): :func:`inspect_submission` reads none of
   them here. A limited child (:mod:`.inspector`: address space, CPU time, no file written,
-  a wall-clock deadline) finds the exercises.py, checks the zip's End of Central Directory
-  record before reading its directory, and compiles the source; this process reads at most
-  ``MAX_SOURCE_BYTES`` and two short JSON lines of its reply, and validates them;
+  a wall-clock deadline; where the grader sandboxes submissions, also a submission's
+  confinement: the launcher and bubblewrap of :class:`.site.SandboxSite`, its own uid as
+  root) finds the exercises.py, checks the zip's End of Central Directory record before
+  reading its directory, and compiles the source; it opens nothing itself: this process
+  opens the submission, and each folder and file below it that the child names
+  (:class:`Opener`), and reads at most ``MAX_SOURCE_BYTES`` and two short JSON lines of its
+  reply, and validates them;
 - **the submission's process** (its replies, error texts, refusals, printed output): the
   framing and schema are :mod:`.schema`, which takes every text through :func:`child_text`
   and every returned value through :func:`reply_number`; printed output goes to the log
@@ -23,6 +27,7 @@ import os
 import re
 import select
 import signal
+import socket
 import stat
 import subprocess
 import sys
@@ -95,14 +100,16 @@ def _config(kind, limits):
 
 
 class _BoundedReader:
-    """Reads the child's stdout, never more than ``limit`` bytes, before ``deadline``."""
+    """Reads the child's stdout, never more than ``limit`` bytes, before ``deadline``,
+    answering its ``opener`` requests meanwhile."""
 
-    def __init__(self, process, limit, deadline):
+    def __init__(self, process, limit, deadline, opener=None):
         self.fd = process.stdout.fileno()
         self.buffer = bytearray()
         self.limit = limit
         self.deadline = deadline
         self.closed = False
+        self.opener = opener           # answered while waiting (the child's requests)
 
     def fill(self, size):
         """Until ``size`` bytes are buffered; False on end, limit or deadline."""
@@ -110,9 +117,14 @@ class _BoundedReader:
             remaining = self.deadline - time.monotonic()
             if self.closed or remaining <= 0 or len(self.buffer) >= self.limit:
                 return False
-            ready, _, _ = select.select([self.fd], [], [], remaining)
+            watched = [self.fd] + ([self.opener.socket] if self.opener else [])
+            ready, _, _ = select.select(watched, [], [], remaining)
             if not ready:
                 return False
+            if self.opener is not None and self.opener.socket in ready:
+                if not self.opener.serve():
+                    self.opener = None
+                continue
             chunk = os.read(self.fd, min(1 << 20, self.limit - len(self.buffer)))
             if not chunk:
                 self.closed = True
@@ -139,15 +151,154 @@ class _BoundedReader:
         return data
 
 
-def _run_inspector(path, kind, limits):
+class Opener:
+    """The grader's side of the inspection child's opener (:class:`.inspector.Opener`).
+
+    Each request is one name and the descriptor of a folder this opener gave the child (or
+    the submission's own folder); the reply is the descriptor of that entry, opened here
+    with the grader's rights: a folder (``O_DIRECTORY``) or a regular file, never through a
+    link (``O_NOFOLLOW``, and the entry's inode checked against its ``lstat``), never a
+    name with a slash, ``.`` or ``..``, never below a folder it did not open, and at most
+    ``limit`` times. Anything else is answered with an errno.
+    """
+
+    def __init__(self, sock, top_fd, limit):
+        self.socket = sock
+        self.limit = limit
+        self.served = 0
+        self.folders = set()
+        info = os.fstat(top_fd)
+        if stat.S_ISDIR(info.st_mode):
+            self.folders.add((info.st_dev, info.st_ino))
+
+    def serve(self):
+        """Answer one request; False once the child has closed its end."""
+        try:
+            name, fds, flags, _ = socket.recv_fds(self.socket, 256, 1)
+        except OSError:
+            return False
+        if not name and not fds:
+            return False
+        opened = None
+        try:
+            reply, opened = self._open(name, fds, flags)
+        except OSError as error:
+            reply = b"-%d" % (error.errno or 5)
+        finally:
+            for fd in fds:
+                os.close(fd)
+        try:
+            socket.send_fds(self.socket, [reply], [opened] if opened is not None else [])
+        except OSError:
+            return False
+        finally:
+            if opened is not None:
+                os.close(opened)
+        return True
+
+    def _open(self, name, fds, flags):
+        self.served += 1
+        if (self.served > self.limit or len(fds) != 1 or flags & socket.MSG_TRUNC
+                or flags & socket.MSG_CTRUNC or not name or b"/" in name or b"\0" in name
+                or name in (b".", b"..")):
+            raise OSError(1, "refused")
+        folder = os.fstat(fds[0])
+        if not stat.S_ISDIR(folder.st_mode) or (folder.st_dev, folder.st_ino) \
+                not in self.folders:
+            raise OSError(1, "refused")
+        entry = os.stat(name, dir_fd=fds[0], follow_symlinks=False)
+        if stat.S_ISDIR(entry.st_mode):
+            kind, mode = b"d", os.O_DIRECTORY
+        elif stat.S_ISREG(entry.st_mode):
+            kind, mode = b"f", os.O_NONBLOCK | os.O_NOCTTY
+        else:
+            raise OSError(19, "not a folder or a regular file")      # ENODEV
+        fd = os.open(name, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC | mode, dir_fd=fds[0])
+        opened = os.fstat(fd)
+        if (opened.st_dev, opened.st_ino) != (entry.st_dev, entry.st_ino):
+            os.close(fd)                      # swapped between lstat and open
+            raise OSError(11, "changed while opened")
+        if kind == b"d":
+            self.folders.add((opened.st_dev, opened.st_ino))
+        return kind, fd
+
+
+def _open_submission(path, kind):
+    """The submission's folder or zip, opened here (no link followed; a zip only when it
+    is a regular file), for the child; raises OSError."""
+    if kind == "folder":
+        return os.open(path, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW | os.O_CLOEXEC)
+    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_NOCTTY
+                 | os.O_CLOEXEC)
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise OSError(19, "not a regular file")
+    return fd
+
+
+def start_inspector(top_fd, opener_fd, config, site=None, uid=None, program=None):
+    """Start the inspection child on the submission open as ``top_fd``.
+
+    Parameters
+    ----------
+    top_fd, opener_fd : int
+        The submission's folder or zip, and the child's end of the opener's socket.
+    config : str
+        The child's JSON settings (:func:`_config`).
+    site : SandboxSite, optional
+        Where its ``sandboxed``: the child runs as a submission's sandbox does (the launcher:
+        ``uid``, a fresh session keyring; then bubblewrap: namespaces, no network, the
+        seccomp filter, a read-only view of the interpreter and ``/grader/inspector.py``
+        only). Otherwise (``--no-sandbox``, or no site): the grader's interpreter as the
+        grader's user, with the child's own rlimits only.
+    uid : int, optional
+        The submission's uid (grader as root), as for its sandboxes.
+    program : list of str, optional
+        What the interpreter runs instead of the inspector (tests probe the confinement).
+
+    Returns
+    -------
+    subprocess.Popen
+        Its stdout a pipe; its arguments end with ``TOP_FD OPENER_FD CONFIG``.
+    """
+    args = [str(top_fd), str(opener_fd), config]
+    fds: tuple[int, ...] = (top_fd, opener_fd)
+    if site is not None and site.sandboxed:
+        filter_fd = site.seccomp_fd()
+        try:
+            command = site.inspector_command(filter_fd, args, uid, program)
+            return subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                    stderr=subprocess.DEVNULL, start_new_session=True,
+                                    close_fds=True, pass_fds=(*fds, filter_fd),
+                                    cwd=site.root, env={"PATH": "/usr/bin:/bin",
+                                                        "LANG": "C.UTF-8"})
+        finally:
+            os.close(filter_fd)
+    command = [sys.executable, "-I", "-S", "-B", *(program or [str(INSPECTOR)]), *args]
+    return subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, start_new_session=True,
+                            close_fds=True, pass_fds=fds, env={"LANG": "C.UTF-8"})
+
+
+def _run_inspector(path, kind, limits, site=None, uid=None):
     """(first line, source, verdict) from the inspection child; None where it failed."""
-    command = [sys.executable, "-I", "-S", "-B", str(INSPECTOR), os.fsencode(path),
-               _config(kind, limits)]
-    process = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                               stderr=subprocess.DEVNULL, start_new_session=True,
-                               close_fds=True, env={"LANG": "C.UTF-8"})
+    try:
+        top = _open_submission(path, kind)
+    except OSError as error:
+        return ({"found": False, "where_hex": "", "problem": "unreadable",
+                 "detail": os.strerror(error.errno or 5), "source_bytes": 0}, b"", None)
+    ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+    try:
+        opener = Opener(ours, top, limits["max_walked"] + limits["max_candidates"] + 1)
+        process = start_inspector(top, theirs.fileno(), _config(kind, limits), site, uid)
+    except BaseException:
+        ours.close()
+        raise
+    finally:
+        os.close(top)
+        theirs.close()
     reader = _BoundedReader(process, limits["max_source"] + 2 * MAX_REPLY_LINE,
-                            time.monotonic() + INSPECT_WALL_S)
+                            time.monotonic() + INSPECT_WALL_S, opener)
     try:
         first = reader.line()
         size = first.get("source_bytes") if first else None
@@ -165,6 +316,7 @@ def _run_inspector(path, kind, limits):
         except (ProcessLookupError, PermissionError):
             pass
         process.wait()
+        ours.close()
         if process.stdout is not None:
             process.stdout.close()
 
@@ -178,7 +330,8 @@ _PROBLEMS = {
 }
 
 
-def inspect_submission(path, kind, display_name, limits, source_name="exercises.py"):
+def inspect_submission(path, kind, display_name, limits, source_name="exercises.py",
+                       site=None, uid=None):
     """Find and syntax-check the source of the submission at ``path`` in a limited child.
 
     Parameters
@@ -192,12 +345,17 @@ def inspect_submission(path, kind, display_name, limits, source_name="exercises.
     limits : dict
         max_source, max_candidates, max_read, max_depth, max_walked, max_zip_entries,
         max_directory_bytes, skipped, source_name (see :mod:`.submissions`).
+    site : SandboxSite, optional
+        The grading run's sandbox site: where it is sandboxed, the child is confined as a
+        submission's sandbox is (see :func:`start_inspector`).
+    uid : int, optional
+        The submission's uid from the reserved range (grader as root).
 
     Returns
     -------
     Inspection
     """
-    first, source, verdict = _run_inspector(path, kind, limits)
+    first, source, verdict = _run_inspector(path, kind, limits, site, uid)
     if first is None:
         return Inspection(None, "", f"{display_name} could not be read within the grader's "
                                     f"limits ({INSPECT_WALL_S:g} s, {INSPECT_MEMORY_MB} MB)",
