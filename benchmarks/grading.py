@@ -16,7 +16,9 @@ root, a fresh session keyring) of that. Building the seccomp filter, once per ru
 too.
 
 The trust boundary's costs are reported too: the inspection child that finds and compiles
-one correct submission's exercises.py (its share of the time per submission), and the
+one correct submission's exercises.py (its share of the time per submission; with its
+rlimits only, and confined as a submission's sandbox is, as ``grade`` runs it:
+``--inspection-only`` reports just these two), and the
 grader's own peak memory (VmHWM) on a class of the bytes-and-names attacks of issue 23 (16
 one-list sources in a zip, a zip listing 600 000 entries, a forged score line, 10**399
 replies) beside a correct and a wrong classmate (target: under 300 MB, and no more than the
@@ -27,7 +29,7 @@ every attack of ``tests/attacks/`` together with a correct and a wrong classmate
 ``--timeout 5``, and reports the grader's peak resident memory (target: under 300 MB).
 
     python benchmarks/grading.py [--submissions N] [--jobs J] [--no-sandbox]
-                                 [--no-attack-class] [--json]
+                                 [--no-attack-class] [--inspection-only] [--runs N] [--json]
 """
 
 from __future__ import annotations
@@ -163,16 +165,33 @@ def attack_class_memory(jobs):
                         f"{elapsed:.0f} s")]
 
 
-def bytes_inspection_cost(runs=10):
-    """The inspection child on one correct submission (ms): start, discovery, compile."""
+def bytes_inspection_cost(runs=10, sandboxed=True):
+    """The inspection child on one correct submission (ms): start, discovery, compile; with
+    the child's rlimits only (``--no-sandbox``, and every run before it was confined), and
+    confined as ``grade`` runs it (the launcher, bubblewrap, the seccomp filter, its own uid
+    as root)."""
+    from workshop_lib.grading.site import SandboxSite
     from workshop_lib.grading.submissions import Submission, locate_source
 
+    figures = []
     with tempfile.TemporaryDirectory(prefix="inspection-benchmark-") as temp:
         make_class(Path(temp), 1)
         submission = Submission("student_000", Path(temp) / "student_000")
         median, low, high = measure(lambda: locate_source(submission), runs=runs)
-    return [Figure("boundary: inspect one submission in the limited child", median, low,
-                   high, runs, "ms", note="python -I -S, find exercises.py, compile it")]
+        figures.append(Figure("boundary: inspect one submission, rlimits only", median, low,
+                              high, runs, "ms", note="python -I -S, find exercises.py, "
+                                                     "compile it; the grader's user"))
+        if sandboxed:
+            with SandboxSite() as site:
+                uid = site.next_uid()
+                median, low, high = measure(lambda: locate_source(submission, site, uid),
+                                            runs=runs)
+            who = "its own uid" if uid is not None else "the grader's uid"
+            figures.append(Figure(
+                "boundary: inspect one submission, confined as a sandbox", median, low,
+                high, runs, "ms", note=f"launch.py + bwrap + the seccomp filter, {who}; "
+                                       f"what grade runs per submission"))
+    return figures
 
 
 def _bytes_peak_memory_mb(submissions, out, jobs, extra):
@@ -229,8 +248,16 @@ def main(argv=None):
                         help="grade with --no-sandbox (for comparison)")
     parser.add_argument("--no-attack-class", action="store_true",
                         help="skip grading the attack class (the peak-memory figure)")
+    parser.add_argument("--inspection-only", action="store_true",
+                        help="only the inspection child's cost (rlimits only, and confined)")
+    parser.add_argument("--runs", type=int, default=10,
+                        help="runs of each inspection figure (default 10)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
+    if args.inspection_only:
+        report(bytes_inspection_cost(args.runs, not args.no_sandbox),
+               ["--json"] if args.json else [])
+        return
     extra = ["--no-sandbox"] if args.no_sandbox else []
     with tempfile.TemporaryDirectory(prefix="grading-benchmark-") as temp:
         temp = Path(temp)
@@ -261,7 +288,7 @@ def main(argv=None):
     ]
     if not args.no_sandbox:
         figures += sandbox_startup()
-    figures += bytes_inspection_cost()
+    figures += bytes_inspection_cost(args.runs, not args.no_sandbox)
     if not args.no_attack_class:
         figures += attack_class_memory(args.jobs)
         figures += bytes_attack_class_memory(args.jobs, extra)
