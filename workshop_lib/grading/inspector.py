@@ -28,7 +28,6 @@ import json
 import os
 import re
 import resource
-import socket
 import stat
 import struct
 import sys
@@ -64,16 +63,30 @@ def read_regular(fd, limit):
 
 
 class Opener:
-    """Asks the grader to open one entry of a folder it opened (see the module docstring)."""
+    """Asks the grader to open one entry of a folder it opened (see the module docstring).
+
+    On the C socket module alone: :mod:`socket`'s import (enum, selectors) would cost more
+    than the rest of a folder's inspection.
+    """
 
     def __init__(self, fd):
-        self.socket = socket.socket(fileno=fd)
+        import _socket
+
+        self._socket = _socket
+        self.socket = _socket.socket(fileno=fd)
 
     def open(self, folder_fd, name):
         """(kind, fd) of ``name`` in the folder open as ``folder_fd``: kind ``b"d"`` for a
         folder, ``b"f"`` for a regular file; OSError with the grader's errno otherwise."""
-        socket.send_fds(self.socket, [name], [folder_fd])
-        reply, fds, _, _ = socket.recv_fds(self.socket, 64, 1)
+        import array
+
+        rights = (self._socket.SOL_SOCKET, self._socket.SCM_RIGHTS)
+        self.socket.sendmsg([name], [(*rights, array.array("i", [folder_fd]))])
+        reply, ancillary, _, _ = self.socket.recvmsg(64, self._socket.CMSG_SPACE(4))
+        fds = array.array("i")
+        for level, kind, data in ancillary:
+            if (level, kind) == rights:
+                fds.frombytes(data[:len(data) - len(data) % fds.itemsize])
         if reply in (b"d", b"f") and len(fds) == 1:
             return reply, fds[0]
         for fd in fds:
