@@ -84,6 +84,27 @@ def test_the_opener_opens_only_folders_and_files_below_what_it_opened(opener):
             child.open(top, b"work")
 
 
+def test_a_child_that_stops_reading_its_replies_never_holds_the_grader(tmp_path):
+    ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+    top = os.open(tmp_path, os.O_RDONLY | os.O_DIRECTORY)
+    (tmp_path / "work").mkdir()
+    server = Opener(ours, top, limit=100_000)
+    theirs.setblocking(False)
+    started, answered = time.monotonic(), 0
+    while time.monotonic() - started < 20:
+        try:
+            socket.send_fds(theirs, [b"work"], [top])      # and never a reply read
+        except BlockingIOError:
+            pass
+        if not server.serve():
+            break
+        answered += 1
+    assert time.monotonic() - started < 20 and answered > 10, answered
+    for end in (ours, theirs):
+        end.close()
+    os.close(top)
+
+
 # --------------------------------------------------------------------------- the child
 
 class KernelUids:

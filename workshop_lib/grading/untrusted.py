@@ -163,6 +163,9 @@ class Opener:
     """
 
     def __init__(self, sock, top_fd, limit):
+        # Non-blocking: a child that stops reading its replies stops being answered, and
+        # never holds this process.
+        sock.setblocking(False)
         self.socket = sock
         self.limit = limit
         self.served = 0
@@ -172,9 +175,12 @@ class Opener:
             self.folders.add((info.st_dev, info.st_ino))
 
     def serve(self):
-        """Answer one request; False once the child has closed its end."""
+        """Answer one request; False once the child has closed its end or stopped reading
+        its replies."""
         try:
             name, fds, flags, _ = socket.recv_fds(self.socket, 256, 1)
+        except BlockingIOError:
+            return True
         except OSError:
             return False
         if not name and not fds:
