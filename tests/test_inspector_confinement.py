@@ -161,6 +161,8 @@ def collected(root, folders=1500):
         (work / f"d{index:04d}").mkdir()
     (work / "exercises.py").write_bytes(SOLUTION)
     with zipfile.ZipFile(root / "bob.zip", "w") as archive:
+        for index in range(folders * 4):              # a directory zipfile takes a while to list
+            archive.writestr(f"work/d{index:04d}/notes.txt", "")
         archive.writestr("work/exercises.py", SOLUTION)
     for path in [root, *root.rglob("*")]:
         os.chmod(path, 0o700 if path.is_dir() else 0o600)

@@ -4,8 +4,9 @@ A bubblewrap sandbox shows uid 65534 inside, but the kernel counts and checks th
 *outside* it: the grader's. Run as root, every submission would share root's kernel
 accounting (process counts, pipe buffers, inotify and key quotas, the user keyring, which
 root is exempt from or shares). So as root each submission gets one uid of its own from
-:data:`DEFAULT_RANGE`, for all its sandboxes and restarts (and only one submission at a
-time holds it), and the launcher (``launch.py``) switches to it before it starts bubblewrap.
+:data:`DEFAULT_RANGE`, for its inspection (:mod:`.inspector`) and all its sandboxes and
+restarts (and only one submission at a time holds it), and the launcher (``launch.py``)
+switches to it before it starts bubblewrap.
 As a normal user the kernel uid is the grader's own for every sandbox; the seccomp filter
 and the fresh session keyring carry that load (THREAT_MODEL.md says what differs).
 
