@@ -45,11 +45,26 @@ def _located(path):
             f"result = (str(found.status), found.problem[:200], len(found.source or b''))")
 
 
+#: The same, with the child confined as ``grade`` runs it (a sandbox site of its own).
+LOCATE_CONFINED = LOCATE + ("from workshop_lib.grading.site import SandboxSite\n"
+                            "site = SandboxSite()\n")
+
+
+def _located_confined(path):
+    return (f"found = locate_source(Submission('attacker', Path({str(path)!r})), site, "
+            f"site.next_uid())\nsite.close()\n"
+            f"result = (str(found.status), found.problem[:200], len(found.source or b''))")
+
+
 @pytest.mark.slow
-def test_long_lists_cost_the_child_not_the_grader(tmp_path):
+@pytest.mark.parametrize("confined", [False, True], ids=["rlimits-only", "confined"])
+def test_long_lists_cost_the_child_not_the_grader(tmp_path, confined):
+    if confined and not shutil.which("bwrap"):
+        pytest.skip("the confined child needs bubblewrap")
     archive = long_list_zip(tmp_path / "attacker.zip")
     assert archive.stat().st_size < 70 * 1024
-    figures = measure(LOCATE, _located(archive))
+    figures = (measure(LOCATE_CONFINED, _located_confined(archive)) if confined
+               else measure(LOCATE, _located(archive)))
     status, problem, size = eval(figures["result"])
     assert status == Status.SYNTAX_ERROR and "too deeply nested or too large" in problem
     assert size == len(LONG_LIST)
