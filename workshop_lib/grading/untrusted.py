@@ -252,7 +252,7 @@ def start_inspector(top_fd, opener_fd, config, site=None, uid=None, program=None
     config : str
         The child's JSON settings (:func:`_config`).
     site : SandboxSite, optional
-        Where its ``sandboxed``: the child runs as a submission's sandbox does (the launcher:
+        Where it is ``sandboxed``: the child runs as a submission's sandbox does (the launcher:
         ``uid``, a fresh session keyring; then bubblewrap: namespaces, no network, the
         seccomp filter, a read-only view of the interpreter and ``/grader/inspector.py``
         only). Otherwise (``--no-sandbox``, or no site): the grader's interpreter as the
