@@ -189,7 +189,9 @@ def test_a_class_of_three_on_the_hub(real_data_dir, tmp_path, hub_env):
     assert problems == []
     assert hub.uids() == {} and not hub.root.exists()
     assert processes_pss(uids) == dict.fromkeys(uids, 0)       # no process of theirs is left
-    assert time.monotonic() - started < 300
+    # A guard against a hang, not a figure (benchmarks/hub_load.py times a class): about
+    # 150 s on a quiet 2-core machine, 305 s once at load average 13.
+    assert time.monotonic() - started < 600
 
 
 def test_a_student_in_chromium_lands_on_notebook_00_and_a_closed_tab_shuts_its_kernel(
