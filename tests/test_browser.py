@@ -115,9 +115,17 @@ def move_and_wait_for_redraw(page, slider):
     before_value = lab.slider_value(slider)
     wait_until(lambda: readable_snapshot() is not None, REDRAW_TIMEOUT_S, page)
     before_plot = readable_snapshot()
-    lab.nudge_slider(slider, key="ArrowRight")
-    if not wait_until(lambda: lab.slider_value(slider) != before_value, 2.0, page):
-        lab.nudge_slider(slider, key="ArrowLeft")
+    # One press first, repeated until the slider answers: on a loaded machine the first
+    # presses can reach the handle before the widget listens (CI saw five presses and the
+    # fallback's five all lost); then the other four, so that the step is still five presses.
+    deadline = time.monotonic() + REDRAW_TIMEOUT_S
+    key = "ArrowRight"
+    while lab.slider_value(slider) == before_value and time.monotonic() < deadline:
+        lab.nudge_slider(slider, presses=1, key=key)
+        if not wait_until(lambda: lab.slider_value(slider) != before_value, 2.0, page):
+            key = "ArrowLeft" if key == "ArrowRight" else "ArrowRight"   # at its maximum?
+    if lab.slider_value(slider) != before_value:
+        lab.nudge_slider(slider, presses=4, key=key)
     redrawn = wait_until(lambda: readable_snapshot() not in (None, before_plot),
                          REDRAW_TIMEOUT_S, page)
     return before_value, lab.slider_value(slider), redrawn

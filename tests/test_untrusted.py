@@ -164,8 +164,13 @@ def test_an_unreadable_submission_is_a_row():
         done = subprocess.run(["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups",
                                sys.executable, "-c", code], capture_output=True, text=True,
                               timeout=120, cwd="/", check=False)
-        if done.returncode != 0 and "Permission denied" in done.stderr.splitlines()[-1:][0]:
-            pytest.skip(f"nobody cannot run this interpreter or checkout: {done.stderr[-200:]}")
+        last_line = (done.stderr.strip().splitlines() or [""])[-1]
+        if done.returncode != 0 and ("Permission denied" in last_line
+                                     or "No module named 'workshop_lib'" in last_line):
+            # A checkout or an interpreter inside a folder only root can enter (a fresh
+            # clone in a mode-700 temporary folder): nobody cannot run this test's side.
+            pytest.skip(f"nobody cannot run this interpreter or read this checkout "
+                        f"({REPO_ROOT}): {last_line[-200:]}")
         assert done.returncode == 0, done.stderr[-2000:]
         assert eval(done.stdout.strip().splitlines()[-1]) == (
             str(Status.NOT_GRADED_UNREADABLE), "locked could not be read (Permission denied)",
