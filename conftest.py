@@ -61,6 +61,44 @@ if REAL_DATA_DIR is not None:
     os.environ["WORKSHOP_DATA"] = str(REAL_DATA_DIR)
 
 
+#: Where the fast set's temporary folders go when the machine has a memory file system: its
+#: tests write about 850 MB (copies of the dataset, cache entries) and the next run deletes
+#: them, which on a disk mounted with ``discard`` (as this project's machines are) took
+#: seconds of the default run's minute. In memory both cost next to nothing.
+MEMORY_TEMP_ROOT = Path("/dev/shm")
+
+
+def pytest_configure(config):
+    """The default run (``-m 'not slow'``, no ``--basetemp`` given) keeps its temporary
+    folders in memory (:data:`MEMORY_TEMP_ROOT`), one folder per run, removed when every
+    test passed and kept, with a line saying where, when one failed. The slow set (kernels,
+    the release, the JupyterLite site, copies of whole environments) stays on disk."""
+    if (config.option.basetemp or config.option.markexpr != "not slow"
+            or not MEMORY_TEMP_ROOT.is_dir() or not os.access(MEMORY_TEMP_ROOT, os.W_OK)):
+        return
+    import tempfile
+
+    config.option.basetemp = tempfile.mkdtemp(prefix=f"pytest-{os.getuid()}-",
+                                              dir=MEMORY_TEMP_ROOT)
+    config._workbook_memory_basetemp = config.option.basetemp
+
+
+def pytest_unconfigure(config):
+    folder = getattr(config, "_workbook_memory_basetemp", None)
+    if folder is None:
+        return
+    import shutil
+
+    if getattr(config, "_workbook_failed", False):
+        print(f"\nthe failed tests' temporary folders are kept in {folder}", file=sys.stderr)
+    else:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def pytest_sessionfinish(session, exitstatus):
+    session.config._workbook_failed = exitstatus != 0
+
+
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
     """The notebooks' nbval cells are slow end-to-end tests (a kernel per notebook)."""
