@@ -25,6 +25,11 @@ import pytest
 # unchecked. nbval's plugin, which imports nbformat at start-up, is loaded only by the nbval
 # runs that need it (pyproject.toml's addopts: -p no:nbval).
 sys.modules.setdefault("rfc3987_syntax", None)
+# One BLAS thread, as the command line runs (workshop_lib/__main__.py says why: the model's
+# matrix products are small), set before any test module imports numpy: OpenBLAS's second
+# thread only spun, and its CPU counted in the default run's minute.
+for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_variable, "1")
 
 REPO_ROOT = Path(__file__).resolve().parent
 #: The nine files of a data folder (workshop_lib.data.formats.REQUIRED_FILES, without
