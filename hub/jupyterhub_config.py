@@ -151,6 +151,10 @@ c.Spawner.environment = {
     # git refuses a repository owned by another user unless it is a safe.directory.
     "GIT_CONFIG_GLOBAL": str(CLASS_DIR / "gitconfig"),
     "MPLBACKEND": "module://matplotlib_inline.backend_inline",
+    # One BLAS thread per kernel, as the command line runs (workshop_lib/__main__.py): the
+    # model's matrix products are small, and a second OpenBLAS thread in each of 40 kernels
+    # only spins on the cores the class shares (each server has one CPU: workbook_spawner).
+    "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
     # The kernel imports the student's copy (its notebooks and library pulled together).
     "PYTHONPATH": lambda spawner: f"{_home(spawner)}/{COPY}",
     # A kernel's unix sockets are named after its connection file (one prefix per kernel, so
