@@ -71,15 +71,27 @@ if REAL_DATA_DIR is not None:
 #: them, which on a disk mounted with ``discard`` (as this project's machines are) took
 #: seconds of the default run's minute. In memory both cost next to nothing.
 MEMORY_TEMP_ROOT = Path("/dev/shm")
+#: The free space it must have (bytes): a container's /dev/shm is often 64 MB.
+MEMORY_TEMP_NEEDED = 2 * 1024 ** 3
+
+
+def _memory_temp_root_usable():
+    try:
+        status = os.statvfs(MEMORY_TEMP_ROOT)
+    except OSError:
+        return False
+    return (os.access(MEMORY_TEMP_ROOT, os.W_OK)
+            and status.f_bavail * status.f_frsize >= MEMORY_TEMP_NEEDED)
 
 
 def pytest_configure(config):
     """The default run (``-m 'not slow'``, no ``--basetemp`` given) keeps its temporary
-    folders in memory (:data:`MEMORY_TEMP_ROOT`), one folder per run, removed when every
-    test passed and kept, with a line saying where, when one failed. The slow set (kernels,
-    the release, the JupyterLite site, copies of whole environments) stays on disk."""
+    folders in memory (:data:`MEMORY_TEMP_ROOT`, where it has 2 GB free), one folder per
+    run, removed when every test passed and kept, with a line saying where, when one failed.
+    The slow set (kernels, the release, the JupyterLite site, copies of whole environments)
+    stays on disk."""
     if (config.option.basetemp or config.option.markexpr != "not slow"
-            or not MEMORY_TEMP_ROOT.is_dir() or not os.access(MEMORY_TEMP_ROOT, os.W_OK)):
+            or not _memory_temp_root_usable()):
         return
     import tempfile
 
