@@ -87,6 +87,10 @@ singleuser:
         readOnly: true
   extraEnv:
     WORKSHOP_DATA: /srv/data
+    # One BLAS thread per kernel, as on one machine (hub/jupyterhub_config.py says why).
+    OPENBLAS_NUM_THREADS: "1"
+    OMP_NUM_THREADS: "1"
+    MKL_NUM_THREADS: "1"
 
 # BEGIN generated (cull) by hub/kubernetes/generate.py from hub/hub_settings.py: do not edit
 # Servers idle for an hour are stopped (the hub's idle culler service).
