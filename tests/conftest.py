@@ -70,6 +70,21 @@ def results(dataset, solution_functions):
     return simulate(dataset, solution_functions)
 
 
+@pytest.fixture
+def run_cli(capsys):
+    """``cli.main(argv)`` as the command line calls it, in this process: ``run_cli(*argv)``
+    returns a ``subprocess.CompletedProcess`` with its exit code and what it printed."""
+    import subprocess
+
+    from workshop_lib import cli
+
+    def run(*args):
+        code = cli.main(list(args))
+        captured = capsys.readouterr()
+        return subprocess.CompletedProcess(list(args), code, captured.out, captured.err)
+    return run
+
+
 # --- the browser tests' Chromium and pages (each test module defines its own `server`) -----
 
 

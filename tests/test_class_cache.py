@@ -243,19 +243,6 @@ def test_a_rebuild_replaces_the_folder_whole(cache_home, class_data):
     assert_same(*loaded(class_data), *fresh(class_data))
 
 
-@pytest.fixture
-def run_cli(capsys):
-    """``cli.main(argv)`` as the command line calls it (in this process: the fresh processes
-    are the probes above): its exit code and printed text."""
-    from workshop_lib import cli
-
-    def run(*args):
-        code = cli.main(list(args))
-        captured = capsys.readouterr()
-        return subprocess.CompletedProcess(args, code, captured.out, captured.err)
-    return run
-
-
 def test_the_command_builds_and_says_where(class_data, run_cli):
     completed = run_cli("class-cache", "--data", str(class_data))
     assert completed.returncode == 0, completed.stderr

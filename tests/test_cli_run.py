@@ -6,30 +6,12 @@ process."""
 import re
 import subprocess
 import sys
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
 from workshop_lib import cli
 from workshop_lib.cli import CSV_COLUMNS, RUN_ARRAYS
-
-
-@dataclass
-class Completed:
-    returncode: int
-    stdout: str
-    stderr: str
-
-
-@pytest.fixture
-def run_cli(capsys):
-    """``cli.main(argv)`` as the command line calls it: its exit code and printed text."""
-    def run(*args):
-        code = cli.main(list(args))
-        captured = capsys.readouterr()
-        return Completed(code, captured.out, captured.err)
-    return run
 
 
 @pytest.fixture(scope="module")

@@ -10,12 +10,10 @@ feedback); the output is replaced whole or not at all, and is the instructor's o
 
 import os
 import stat
-from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
-from workshop_lib import cli
 from workshop_lib.grading import collect as collect_module
 from workshop_lib.grading.collect import REPORT_NAME, collect, read_home
 from workshop_lib.grading.hidden import GradingError
@@ -32,21 +30,10 @@ def make_home(homes, name, text=None):
     return home
 
 
-@dataclass
-class Completed:
-    returncode: int
-    stdout: str
-    stderr: str
-
-
 @pytest.fixture
-def run_cli(capsys):
-    """``collect ARGS`` through the command line's own code (cli.main), in this process."""
-    def run(*args):
-        code = cli.main(["collect", *args])
-        printed = capsys.readouterr()
-        return Completed(code, printed.out, printed.err)
-    return run
+def run_cli(run_cli):
+    """``collect ARGS`` through the command line's own code (tests/conftest.py's run_cli)."""
+    return lambda *args: run_cli("collect", *args)
 
 
 def test_collect_copies_each_file_into_the_grader_layout(tmp_path, run_cli):
