@@ -100,20 +100,16 @@ def pytest_configure(config):
     config._workbook_memory_basetemp = config.option.basetemp
 
 
-def pytest_unconfigure(config):
-    folder = getattr(config, "_workbook_memory_basetemp", None)
+def pytest_sessionfinish(session, exitstatus):
+    folder = getattr(session.config, "_workbook_memory_basetemp", None)
     if folder is None:
         return
     import shutil
 
-    if getattr(config, "_workbook_failed", False):
+    if exitstatus != 0:
         print(f"\nthe failed tests' temporary folders are kept in {folder}", file=sys.stderr)
     else:
         shutil.rmtree(folder, ignore_errors=True)
-
-
-def pytest_sessionfinish(session, exitstatus):
-    session.config._workbook_failed = exitstatus != 0
 
 
 @pytest.hookimpl(tryfirst=True)
