@@ -35,6 +35,7 @@ Targets (2 cores, 24 GB, 40 students logging in within 3 s): 0 errors, first che
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import signal
@@ -134,53 +135,54 @@ def notebook_01_flow(hub, name, start_at):
     login) and ``phases`` (seconds per step of :data:`PHASES`)."""
     time.sleep(max(0.0, start_at - time.monotonic()))
     student, started = Student(hub, name), time.monotonic()
-    phases, mark, step = {}, [started], "login"
+    phases = {}
 
-    def done(phase):
-        now = time.monotonic()
-        phases[phase] = now - mark[0]
-        mark[0] = now
+    @contextlib.contextmanager
+    def step(phase, timed=True):
+        """One step of PHASES, timed unless not ``timed``; an error in it names the student
+        and the step."""
+        begun = time.monotonic()
+        try:
+            yield
+        except Exception as error:                     # noqa: BLE001 (one line per student)
+            first_line = str(error).splitlines()[0][:200] if str(error) else \
+                type(error).__name__
+            raise FlowError(f"{name}, {phase} ({time.monotonic() - started:.0f} s after the "
+                            f"login): {type(error).__name__}: {first_line}") from None
+        if timed:
+            phases[phase] = time.monotonic() - begun
 
-    try:
+    with step("login"):
         if not student.submit_login(timeout=300):
             raise RuntimeError("the hub refused the login")
-        done("login")
-        step = "server"
+    with step("server"):
         student.start_server(timeout=300)
-        done("server")
-        ready = time.monotonic() - started
-        step = "pull"
+    ready = time.monotonic() - started
+    with step("pull"):
         if hub.handout == "git":
             student.pull(hub.class_dir / "workbook.git", timeout=300)
-        done("pull")
-        step = "kernel"
+    with step("kernel"):
         kernel = student.open_notebook(NOTEBOOK_01, timeout=300)
-        done("kernel")
-        step = "cells"
+    with step("cells"):
         for code in student.cells(NOTEBOOK_01):
             status, text, error = kernel.execute(code, timeout=300)
             if status != "ok":
                 raise RuntimeError(f"a cell of notebook 01 failed: {error}")
             if is_check_cell(code):
                 break
-        done("cells")
-        first_check = time.monotonic() - started
+    first_check = time.monotonic() - started
+    with step("fix"):
         if "not implemented" not in text:
             raise RuntimeError(f"the stub's check did not say 'not implemented': "
                                f"{text.strip()[:100]!r}")
-        step = "fix"
         student.save_file(EXERCISES, SOLUTION_FILE.read_text(encoding="utf-8"))
         status, text, error = kernel.execute('check("activation_increment")', timeout=300)
         if status != "ok" or "✓" not in text:
             raise RuntimeError(f"the check after the fix did not pass: "
                                f"{(error or text).strip()[:100]!r}")
-        done("fix")
-        fixed = time.monotonic() - started
+    fixed = time.monotonic() - started
+    with step("fix", timed=False):             # the tab closed: not part of the fix's time
         student.close_notebook(NOTEBOOK_01)
-    except Exception as error:                         # noqa: BLE001 (one line per student)
-        first_line = str(error).splitlines()[0][:200] if str(error) else type(error).__name__
-        raise FlowError(f"{name}, {step} ({time.monotonic() - started:.0f} s after the "
-                        f"login): {type(error).__name__}: {first_line}") from None
     return {"ready_s": ready, "first_check_s": first_check, "fixed_check_s": fixed,
             "phases": phases}
 
