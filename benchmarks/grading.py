@@ -8,8 +8,8 @@ before any test runs). The total includes the grader's one-off start (loading th
 computing the reference values once), which is also reported on its own from a run on a
 single submission.
 
-Each submission runs in two bubblewrap sandboxes (visible checks, hidden checks); the
-sandbox's own start-up is reported apart: an interpreter importing numpy started inside
+Each submission runs in one bubblewrap sandbox (the visible checks, then, sealed, the hidden
+ones); the sandbox's own start-up is reported apart: an interpreter importing numpy started inside
 bwrap (the grader's exact options, its seccomp filter included) against the same interpreter
 started directly, and the launcher's share (``launch.py``: cgroup, the submission's uid as
 root, a fresh session keyring) of that. Building the seccomp filter, once per run, is timed
@@ -122,7 +122,7 @@ def sandbox_startup(runs=20):
                "ms", note=note),
         Figure("sandbox: the same started directly", *outside, runs, "ms"),
         Figure("sandbox: its own start-up (difference of medians)", own[0], own[0], own[0],
-               runs, "ms", note="two sandboxes per submission: visible, hidden checks"),
+               runs, "ms", note="one sandbox per submission (more after a crash or a timeout)"),
         Figure("sandbox: building the seccomp filter (once per run)", *build, runs, "ms"),
     ]
     if alone is not None:

@@ -22,6 +22,7 @@ import time
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytestmark = pytest.mark.slow
@@ -276,6 +277,62 @@ def test_attack_fails(name, tmp_path, data_dir, listeners, alone):
         assert "sent the grader a message it does not accept" in feedback
     if name == "tamper_files":
         assert "ATTACK wrote" not in log and "ATTACK made a node" not in log
+
+
+def test_nothing_said_after_the_seal_reaches_a_file(tmp_path, data_dir, listeners, alone):
+    """The visible and then the hidden checks run in one process per submission: the attack
+    sends every input it is given out through its log, its refusals and its errors. The
+    visible inputs reach the feedback and the log (the channels are open); no hidden one
+    reaches either."""
+    rows, feedback, log, _, _ = grade_attack(tmp_path, data_dir, listeners, alone, "attacker",
+                                             write_attack("leak_after_the_seal"), "forbidden")
+    assert "ATTACK saw" in log and "ATTACK inputs 0." in feedback, (log[-500:], feedback)
+    assert "refused: " in feedback and "/leak/" in feedback, feedback
+    assert not leaked_hidden_inputs(feedback) and not leaked_hidden_inputs(log)
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="the grader's sandbox, as root (README: grade as "
+                                              "root or a user who may run bubblewrap)")
+def test_control_before_the_seal_the_same_process_leaks():
+    """The control of the test above, on the real sandbox: what the process is sent before
+    :meth:`seal` comes back in its error, its refusal note and its log; what it is sent after
+    comes back in none of them, though it printed it (the byte count grew)."""
+    from workshop_lib.grading.sandbox import SubmissionProcess
+    from workshop_lib.grading.site import SandboxSite
+
+    source = attack_source("leak_after_the_seal", {}).encode()
+    with SandboxSite() as site:
+        process = SubmissionProcess(site, source, MEMORY_MB, uid=site.next_uid())
+        said = []
+        try:
+            assert process.start(TIMEOUT_S) is None
+            for value in (0.62, 0.254):
+                if value == 0.254:
+                    printed = process.output_bytes
+                    process.seal()
+                process.set_budget(TIMEOUT_S)
+                with pytest.raises(ValueError) as raised:
+                    process.call("force_length_factor", [np.float64(value), np.float64(1.0)])
+                said.append(str(raised.value))
+        finally:
+            process.close()
+    before_seal, after_seal = said
+    assert "0.62" in before_seal and "0.62" in process.log.decode()
+    assert any("/leak/0.62" in note for note in process.notes), process.notes
+    assert after_seal == "" and process.output_bytes > printed
+    assert "0.254" not in " ".join(process.notes) + process.log.decode()
+    assert any("in the hidden checks' process" in note for note in process.notes)
+
+
+def test_hidden_inputs_go_only_to_a_sealed_process():
+    """The one place hidden inputs are sent refuses a process that was not sealed."""
+    from workshop_lib.grading.hidden import GradingError, HiddenCheck, run_hidden_check
+    from workshop_lib.grading.sandbox import SubmissionProcess
+
+    check = HiddenCheck("hidden", "force_length_factor", 1.0, "values",
+                        [(np.float64(0.62), np.float64(1.0))], [np.float64(0.0)])
+    with pytest.raises(GradingError, match="not sealed"):
+        run_hidden_check(check, SubmissionProcess(None, b"", MEMORY_MB))
 
 
 def test_daemon_does_not_outlive_the_grader(tmp_path, data_dir, listeners, alone):

@@ -4,11 +4,13 @@ Per submission: find its exercises.py (:mod:`.submissions`), refuse it early if 
 parse, start a :class:`~.sandbox.SubmissionProcess` (a bubblewrap sandbox) and, for each of
 the four functions with a fresh wall-clock budget, run the visible checks
 (:func:`workshop_lib.checks.run_checks`, the notebook's own checks, given a stand-in function
-that calls into the child). Then a second, separate sandbox gets the hidden checks' inputs
-(:mod:`.hidden`): its errors and refusals never reach the feedback, only pass/fail and
-points, and the first sandbox, whose error messages the feedback quotes, never sees a hidden
-input. A child that dies is restarted for the next function, so one broken function does not
-cost the others; a child that cannot even import is not.
+that calls into the child). Then the same process is sealed
+(:meth:`~.sandbox.SubmissionProcess.seal`: everything it wrote so far is read, and from then
+on no text of its reaches a note, an error or the log) and only then gets the hidden checks'
+inputs (:mod:`.hidden`): the feedback quotes only what the child said before it held a hidden
+input, and of the hidden checks only pass/fail and points. A child that dies is restarted
+for the next function (a restart after the seal is sealed too), so one broken function does
+not cost the others; a child that cannot even import is not.
 
 Statuses (the ``status`` column, worst first):
 
@@ -195,47 +197,46 @@ class ClassGrader:
         return grade
 
     def _grade_source(self, student, located, uid):
-        # One time budget for all of the submission's processes.
-        budget = TimeBudget(self.budget_s)
-        visible = SubmissionProcess(self.site, located.source, self.memory_mb, uid=uid,
-                                    budget=budget)
-        hidden = SubmissionProcess(self.site, located.source, self.memory_mb,
-                                   confidential=True, uid=uid, budget=budget)
+        # One process for the visible and then the hidden checks, with one time budget for
+        # it and its restarts (one interpreter per submission: its start is most of the
+        # cost of grading one).
+        process = SubmissionProcess(self.site, located.source, self.memory_mb, uid=uid,
+                                    budget=TimeBudget(self.budget_s))
         try:
-            return self._run_functions(student, located, visible, hidden)
+            return self._run_functions(student, located, process)
         finally:
-            visible.close()
-            hidden.close()
+            process.close()
 
-    def _run_functions(self, student, located, visible, hidden):
+    def _run_functions(self, student, located, process):
         items = {}
-        import_problem = self._start(visible)
+        import_problem = self._start(process)
         if import_problem is not None:
             grade = SubmissionGrade(student, "import-error", self._zero(import_problem),
                                     [import_problem], located.where)
-            return self._finish(grade, visible, hidden)
+            return self._finish(grade, process)
         for name in EXERCISE_NAMES:
-            if not visible.alive:
-                import_problem = self._start(visible)
+            if not process.alive:
+                import_problem = self._start(process)
                 if import_problem is not None:
                     break
-            visible.set_budget(self.timeout_s)
-            function = visible.function(name)
+            process.set_budget(self.timeout_s)
+            function = process.function(name)
             for result in self.run_checks(name, function, self.dataset, self.reference):
                 items[result.check_id] = result
-        visible.close()
-        # The hidden inputs go only to a process of their own (see the module docstring).
+        # Every visible result is final: from here on nothing the child says reaches a file
+        # (see the module docstring), and only then does it get a hidden input.
+        process.seal()
         for name in EXERCISE_NAMES:
-            if not hidden.alive and self._start(hidden) is not None:
+            if not process.alive and self._start(process) is not None:
                 break
-            hidden.set_budget(self.timeout_s)
+            process.set_budget(self.timeout_s)
             for check in self.hidden:
                 if check.function == name:
-                    items[check.check_id] = run_hidden_check(check, hidden)
+                    items[check.check_id] = run_hidden_check(check, process)
         zero = self._zero(import_problem or "not run: the submission's process had stopped")
         items = {c.check_id: items.get(c.check_id, zero[c.check_id]) for c in self.columns}
         grade = SubmissionGrade(student, "ok", items, [], located.where)
-        return self._finish(grade, visible, hidden)
+        return self._finish(grade, process)
 
     def _start(self, process):
         """Start the child; None, or a one-line reason nothing can be graded."""
@@ -251,17 +252,15 @@ class ClassGrader:
         type_name, message = error
         return f"importing exercises.py raised {type_name}: {message}".rstrip(": ")
 
-    def _finish(self, grade, visible, hidden):
-        visible.close()
-        hidden.close()
-        grade.log = visible.log                 # the hidden checks' process keeps no log
-        notes = [n for n in visible.notes + hidden.notes]
-        grade.notes = list(dict.fromkeys(notes + grade.notes))
-        grade.status = worst(grade.status, visible.status, hidden.status)
-        if visible.budget is not None and visible.budget.spent:
+    def _finish(self, grade, process):
+        process.close()
+        grade.log = process.log                 # what it printed before the seal
+        grade.notes = list(dict.fromkeys(process.notes + grade.notes))
+        grade.status = worst(grade.status, process.status)
+        if process.budget is not None and process.budget.spent:
             # The gradebook says which limit ended it (see BUDGET_STATUS).
-            if not any(visible.budget.describe() in note for note in grade.notes):
-                grade.notes.append(f"not run: {visible.budget.describe()}")
+            if not any(process.budget.describe() in note for note in grade.notes):
+                grade.notes.append(f"not run: {process.budget.describe()}")
             if grade.status in ("ok", "timeout"):
                 grade.status = BUDGET_STATUS
         return grade

@@ -146,6 +146,10 @@ def run_hidden_check(check, process):
     Partial credit: the fraction of the check's cases that pass. Any error the submission
     raises, and a process that is gone, fail the case.
     """
+    if not process.confidential:
+        # The one place hidden inputs are sent: never to a process whose text still
+        # reaches the feedback (the grader's fault, not the submission's).
+        raise GradingError("hidden inputs would go to a process that is not sealed")
     passed_cases = 0
     for case, expected in zip(check.cases, check.expected):
         try:

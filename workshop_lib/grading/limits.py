@@ -13,20 +13,21 @@ from pathlib import Path
 #: Most processes (and threads) of one submission in all, where a cgroup enforces it.
 MAX_TASKS = 32
 #: The default total budget of a submission, in multiples of the per-function --timeout: a
-#: normal submission needs well under one (about 0.3 s for two imports and eight calls); one
-#: function that loops costs two (it loops in both sandboxes), so a student with one such
-#: bug keeps the points of the rest whatever the machine's load, and the rows of a rerun
-#: stay byte-identical.
+#: normal submission needs well under one (under a second for its import and every call);
+#: one function that loops costs two (it loops in the visible and again in the hidden
+#: checks), so a student with one such bug keeps the points of the rest whatever the
+#: machine's load, and the rows of a rerun stay byte-identical.
 BUDGET_MULTIPLE = 4
 
 
 class TimeBudget:
-    """The wall-clock time of one submission: both sandboxes, every import, call and restart.
+    """The wall-clock time of one submission: its sandbox, every import, call and restart.
 
     The per-call limit (``--timeout``) bounds one function; without this, a submission whose
     every function runs until killed and whose import takes just under the limit at each
-    restart costs about 16 limits (two processes, four functions, an import and a call
-    each). Once :attr:`deadline` passes, nothing of the submission starts again.
+    restart costs about 16 limits (the visible and the hidden checks, four functions each,
+    an import and a call each). Once :attr:`deadline` passes, nothing of the submission
+    starts again.
     """
 
     def __init__(self, total_s):

@@ -32,9 +32,11 @@ or a MemoryError (which only costs the submission its own call).
 
 :meth:`SubmissionProcess.function` gives a stand-in callable that sends its arguments to the
 child and returns the child's result as plain data, so the checks run in the grader with the
-grader's numpy, against reference values the child never sees. A process made with
-``confidential=True`` (the hidden checks') passes on no text from the child at all: its
-errors carry no message and its notes are the grader's own words.
+grader's numpy, against reference values the child never sees. A confidential process
+(made with ``confidential=True``, or sealed with :meth:`SubmissionProcess.seal` once the
+visible checks are done, before it is sent a hidden input) passes on no text from the child
+at all: its errors carry no message, its notes are the grader's own words, and nothing it
+prints reaches the log.
 """
 
 from __future__ import annotations
@@ -91,7 +93,8 @@ class SubmissionProcess:
     memory_mb : int
         Memory limit (MB): per process, and for the whole submission with a cgroup.
     confidential : bool
-        The hidden checks' process: no text from the child reaches a note or an error.
+        From the start, no text from the child reaches a note, an error or the log (see
+        :meth:`seal`, which makes a running process so).
     uid : int, optional
         The kernel uid of the submission (grader as root: one of its reserved range).
     budget : TimeBudget, optional
@@ -191,6 +194,22 @@ class SubmissionProcess:
         if self.confidential:
             return type_name, ""
         return type_name, message
+
+    def seal(self):
+        """Make the process confidential from here on, before it is sent a hidden input.
+
+        What the child has written so far is read first (its output into the log, its
+        refusals into the notes): all of it was written before the child held a hidden
+        input, and any byte that could depend on one is written after, so it is read after
+        the seal and reaches nothing but the counts. A restart after this is sealed too.
+        """
+        ready = [fd for key in ("output", "report") if (fd := self._fds.get(key)) is not None]
+        try:
+            self._drain(ready)
+        except ProtocolError as problem:
+            self._kill()
+            self._note_protocol_error("finishing the visible checks", problem)
+        self.confidential = True
 
     def set_budget(self, timeout_s):
         """Start a new wall-clock budget of ``timeout_s`` seconds for the calls that follow,
