@@ -38,8 +38,10 @@ import argparse
 import contextlib
 import json
 import os
+import shutil
 import signal
 import sys
+import tempfile
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -284,6 +286,11 @@ def run_class(args):
                           all_notebooks_errors=problems, all_notebooks_seconds=seconds)
     finally:
         watchdog.cancel()
+        if result.get("errors") and hub.log_path.exists():
+            # The class's folder goes with the clean-up: the hub's log is what says why.
+            kept = Path(tempfile.mkstemp(prefix="hub_load-", suffix=".log")[1])
+            shutil.copyfile(hub.log_path, kept)
+            print(f"errors: the hub's log is kept in {kept}", file=sys.stderr)
         problems = hub.close()
         if problems:
             print(f"clean-up: {'; '.join(problems)}", file=sys.stderr)

@@ -37,14 +37,31 @@ CULL_ARGS = (
     f"--ServerApp.shutdown_no_activity_timeout={SERVER_IDLE_TIMEOUT_S}",
 )
 
+#: What a class's server does without (every server of a class starts on the same few cores;
+#: py-spy over a cold class of 10 put each at a share of a server's CPU):
+#: - the read-only extension manager: no student can install into the class's shared
+#:   environment, and the default PyPI one builds an HTTP client and an SSL context at every
+#:   start (9 %) and queries PyPI when its panel opens;
+#: - no jupyter_lsp (5 %: it searches for language servers at start): JupyterLab's language
+#:   server features are off by default (@jupyterlab/lsp-extension's "activate") and the class
+#:   installs none;
+#: - no notebook_shim server extension (2.5 %: it compares the classic notebook's settings
+#:   with the server's), which carries over classic notebook configuration: the server reads
+#:   none but the environment's (``disable_user_config``).
+SERVER_ARGS = (
+    "--LabApp.extension_manager=readonly",
+    "--ServerApp.jpserver_extensions=jupyter_lsp=False",
+    "--ServerApp.jpserver_extensions=notebook_shim=False",
+)
+
 #: One machine: kernels on unix sockets. At 45 students on one host TCP kernels raced for
 #: ports ("Address already in use"); the sockets sit beside each kernel's connection file,
 #: in a short runtime folder of the mode-700 home (jupyterhub_config.py).
-ONE_MACHINE_ARGS = ("--KernelManager.transport=ipc", *CULL_ARGS)
+ONE_MACHINE_ARGS = ("--KernelManager.transport=ipc", *SERVER_ARGS, *CULL_ARGS)
 
 #: Kubernetes: one pod per student has no port race, and unix sockets on a network home
 #: volume (NFS, SMB, FUSE) can fail: the default TCP on the pod's loopback.
-POD_ARGS = CULL_ARGS
+POD_ARGS = (*SERVER_ARGS, *CULL_ARGS)
 
 
 def lab_overrides() -> dict:

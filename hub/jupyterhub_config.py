@@ -118,6 +118,9 @@ c.Spawner.disable_user_config = True
 c.Spawner.mem_limit = os.environ.get("WORKBOOK_MEM_LIMIT", "2G")
 c.Spawner.cpu_limit = float(os.environ.get("WORKBOOK_CPU_LIMIT", "1"))
 c.WorkbookSpawner.pids_limit = int(os.environ.get("WORKBOOK_PIDS_LIMIT", "512"))
+# Servers start a few at a time when a class logs in at once (workbook_spawner's queue).
+if os.environ.get("WORKBOOK_START_CONCURRENCY"):
+    c.WorkbookSpawner.start_concurrency = int(os.environ["WORKBOOK_START_CONCURRENCY"])
 c.Spawner.notebook_dir = "~"
 if HANDOUT == "copy":
     c.Spawner.default_url = f"/lab/tree/{FIRST_NOTEBOOK}"

@@ -19,6 +19,15 @@ process that left the server's process group (``setsid``, ``nohup``, a double fo
   which JupyterHub calls after every stop (its ``stop()`` is skipped when the server has
   already died).
 
+Servers start a few at a time (:attr:`WorkbookSpawner.start_concurrency`, one per core: a
+hub-wide queue held from the server's launch until its port answers). When a whole class
+logs in at once, forty servers importing and initialising together thrash the cores: in
+``benchmarks/hub_load.py --students 40`` on 2 cores the class's processes used 229 s of CPU
+unqueued, 206 s with four starting at a time and 187 s with two, and the last first check
+came 107, 97 and 91 s after the logins (the median student's 94, 59 and 56 s). A queued
+student's spawn page says "Server requested" until their turn; the hub's ``start_timeout``
+counts the wait.
+
 The cgroup code is the grader's (``workshop_lib/grading/limits.py``, copied beside this file
 by ``hub/install.sh`` as ``workbook_limits.py``: the shared environment holds the student
 release, which leaves the grader out). Where no cgroup can be made (no delegation, not root)
@@ -27,6 +36,7 @@ the hub says so once in its log and the uid sweep still ends every process at st
 
 from __future__ import annotations
 
+import asyncio
 import os
 import pwd
 import subprocess
@@ -129,7 +139,15 @@ class WorkbookSpawner(LocalProcessSpawner):
         help="Most processes and threads of one student's server and its kernels in all "
              "(a kernel's numerical libraries start one thread per core).")
 
+    start_concurrency = Integer(
+        os.cpu_count() or 1, config=True,
+        help="Most servers starting at once, hub-wide (the rest wait their turn): one per "
+             "core by default (WORKBOOK_START_CONCURRENCY); a started server's kernels are "
+             "not counted.")
+
     _warned = False
+    #: The hub-wide queue of starting servers (made in the hub's event loop, on first use).
+    _starting: asyncio.Semaphore | None = None
 
     def _limits(self):
         memory_mb = (self.mem_limit or 0) // 2**20 or 2**40 // 2**20
@@ -178,7 +196,27 @@ class WorkbookSpawner(LocalProcessSpawner):
                 group.remove()
                 raise RuntimeError(f"the cgroup for {self.user.name}'s server cannot be made: "
                                    f"{error}") from None
-        return await super().start()
+        if WorkbookSpawner._starting is None:
+            WorkbookSpawner._starting = asyncio.Semaphore(max(1, self.start_concurrency))
+        async with WorkbookSpawner._starting:
+            ip, port = await super().start()
+            await self._until_listening(ip, port)
+        return ip, port
+
+    async def _until_listening(self, ip, port):
+        """Until the new server accepts connections on its port (its imports and extensions
+        done: the costly part of a start), or its process has ended (the hub then reports
+        it as it would), or ``start_timeout`` has passed."""
+        deadline = time.monotonic() + self.start_timeout
+        while time.monotonic() < deadline and self.proc is not None \
+                and self.proc.poll() is None:
+            try:
+                _, writer = await asyncio.wait_for(asyncio.open_connection(ip, port), 1)
+            except (OSError, asyncio.TimeoutError):
+                await asyncio.sleep(0.1)
+                continue
+            writer.close()
+            return
 
     def make_preexec_fn(self, name):
         """Enter the server's cgroup (as root, before the uid changes), then become the user."""

@@ -37,6 +37,9 @@ hub:
       # and servers; kernels on TCP (hub_settings.POD_ARGS: one pod per student has no
       # port race, and unix sockets on a network home volume can fail).
       c.KubeSpawner.args = [
+          "--LabApp.extension_manager=readonly",
+          "--ServerApp.jpserver_extensions=jupyter_lsp=False",
+          "--ServerApp.jpserver_extensions=notebook_shim=False",
           "--MappingKernelManager.cull_idle_timeout=1200",
           "--MappingKernelManager.cull_interval=60",
           "--MappingKernelManager.cull_connected=True",
