@@ -111,11 +111,19 @@ def test_a_warmed_class_logs_in_to_running_servers(real_data_dir, tmp_path, hub_
             status = path.stat()
             assert status.st_uid == 0, path
             assert oct(status.st_mode & 0o777) == ("0o755" if path.is_dir() else "0o444"), path
-        # What only slowed every server's start is not in the class's environment.
+        # What only slowed every server's start is not in the class's environment (each
+        # package of hub/requirements-hub-remove.txt, as its metadata names it).
+        removed = [line.strip() for line in (ROOT / "hub" / "requirements-hub-remove.txt")
+                   .read_text(encoding="utf-8").splitlines()
+                   if line.strip() and not line.startswith("#")]
         probe = subprocess.run([str(hub.env / "bin" / "python"), "-c",
-                                "import importlib.util as u; print(u.find_spec('rfc3987_syntax'))"],
+                                "import importlib.metadata as m, sys\n"
+                                "for name in sys.argv[1:]:\n"
+                                "    try: print(m.distribution(name).name)\n"
+                                "    except m.PackageNotFoundError: pass", *removed],
                                capture_output=True, text=True, timeout=60)
-        assert probe.stdout.strip() == "None", probe.stdout + probe.stderr
+        assert removed and probe.returncode == 0 and probe.stdout.strip() == "", \
+            probe.stdout + probe.stderr
         hub.start()
         token = hub.class_dir / "state" / hub_settings.WARM_TOKEN_NAME
         assert oct(token.stat().st_mode & 0o777) == "0o600" and token.stat().st_uid == 0
@@ -215,3 +223,74 @@ def test_the_warm_kernel_imports_what_the_first_cell_imports(notebook):
     imported = {module_of(node, alias) for node in ast.walk(ast.parse(first))
                 if isinstance(node, (ast.Import, ast.ImportFrom)) for alias in node.names}
     assert imported == set(warm_class.PRELOAD_MODULES)
+
+
+def starting_servers(uids):
+    """{pid: listening?} of the single-user servers of ``uids`` now: a server is starting
+    from its launch until its port (in its JUPYTERHUB_SERVICE_URL) accepts a connection."""
+    import socket
+    from urllib.parse import urlparse
+
+    import psutil
+    found = {}
+    for process in psutil.process_iter(["uids", "cmdline"]):
+        cmdline = process.info["cmdline"] or []
+        if not (process.info["uids"] and process.info["uids"].real in uids
+                and any(part.endswith("jupyterhub-singleuser") for part in cmdline)):
+            continue
+        try:
+            url = process.environ().get("JUPYTERHUB_SERVICE_URL", "")
+        except psutil.Error:
+            continue
+        with socket.socket() as probe:
+            probe.settimeout(0.2)
+            found[process.pid] = probe.connect_ex(("127.0.0.1", urlparse(url).port or 0)) == 0
+    return found
+
+
+def most_starting_at_once(hub, names):
+    """The students ``names`` log in and start their servers all at once; the most servers
+    seen starting (launched, port not yet answering) at one moment, polled every 20 ms."""
+    import concurrent.futures
+
+    uids = set(hub.uids()[name] for name in names)
+    most, done = 0, []
+
+    def start(name):
+        student = Student(hub, name)
+        student.login()
+        student.start_server(timeout=240)
+
+    with concurrent.futures.ThreadPoolExecutor(len(names)) as pool:
+        futures = [pool.submit(start, name) for name in names]
+        while not all(future.done() for future in futures):
+            most = max(most, sum(not up for up in starting_servers(uids).values()))
+            time.sleep(0.02)
+        done = [future.result() for future in futures]      # re-raises a student's error
+    assert len(done) == len(names)
+    return most
+
+
+@pytest.mark.parametrize("concurrency", [1, 8])
+def test_servers_start_one_at_a_time_when_the_class_logs_in_at_once(real_data_dir, hub_env,
+                                                                    concurrency):
+    """workbook_spawner's queue: with WORKBOOK_START_CONCURRENCY=1 no two of three servers
+    are ever starting at once (each launched only when the one before answers on its
+    port), and every student still gets their server; with 8 (the control) the same three
+    logins are seen starting together, so the measure can fail."""
+    reason = hub_missing_reason()
+    if reason:
+        pytest.skip(reason)
+    hub = ClassHub(3, handout="copy", env=hub_env, data=real_data_dir,
+                   extra_env={"WORKBOOK_START_CONCURRENCY": str(concurrency)})
+    try:
+        hub.install()
+        hub.start()
+        most = most_starting_at_once(hub, hub.names)
+    finally:
+        problems = hub.close()
+    assert not problems, problems
+    if concurrency == 1:
+        assert most == 1, most
+    else:
+        assert most >= 2, most

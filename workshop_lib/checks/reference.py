@@ -30,8 +30,10 @@ from __future__ import annotations
 import hashlib
 import importlib
 import importlib.util
+import io
 import os
 import tempfile
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -123,6 +125,39 @@ def _unpack(packed, shape, dtype):
     return ints.view(dtype).astype(np.float64)
 
 
+class PackedArrays(Mapping):
+    """One dataset's expected arrays in a baked bundle, each decompressed and unpacked on
+    first use (then kept).
+
+    A check reads only its own exercise's arrays: reading the student release's whole bundle
+    cost a kernel 0.16 s of CPU at its first ``check()``, which every student's kernel pays
+    at once when a class starts; read this way, 0.02 s for notebook 01's check. ``names``
+    maps each array's name to the dtype it was packed as; :meth:`Reference.load` has checked
+    that each is in ``bundle``.
+    """
+
+    def __init__(self, bundle, prefix, names, path):
+        self._bundle, self._prefix, self._names, self._path = bundle, prefix, names, path
+        self._unpacked: dict[str, np.ndarray] = {}
+
+    def __getitem__(self, name):
+        if name not in self._unpacked:
+            dtype, key = self._names[name], self._prefix + name
+            try:
+                self._unpacked[name] = _unpack(self._bundle[key], self._bundle[key + "__shape"],
+                                               dtype)
+            except Exception as error:  # noqa: BLE001  (a damaged entry: np.load raises many)
+                raise ReferenceUnavailable(f"{self._path}: entry {key} is not readable "
+                                           f"({type(error).__name__}: {error})") from None
+        return self._unpacked[name]
+
+    def __iter__(self):
+        return iter(self._names)
+
+    def __len__(self):
+        return len(self._names)
+
+
 @dataclass
 class DatasetCase:
     """Everything the full-dataset checks need for one dataset.
@@ -133,7 +168,7 @@ class DatasetCase:
     """
 
     fingerprint: str
-    expected: dict
+    expected: Mapping[str, np.ndarray]
     inputs: dict | None = None
     label: str = ""
     #: True when read from a file saved with include_inputs=True: such a case stands for its
@@ -176,7 +211,7 @@ def compute_dataset_case(dataset, solution):
     dt = np.diff(dataset.time)[:, None]
     increment = np.asarray(solution.activation_increment(emg[:-1], activation[:-1], dt),
                            dtype=np.float64)
-    expected = dict(
+    expected: dict[str, Any] = dict(
         emg=emg, activation=activation, increment=increment, l_norm=results.l_norm,
         force_length=results.force_length, torque_flexion=results.torque_flexion_muscles,
         torque_deviation=results.torque_deviation_muscles,
@@ -292,17 +327,27 @@ class Reference:
         """Read a reference written by :meth:`save`; ReferenceUnavailable if unusable."""
         path = Path(path)
         try:
-            with np.load(path, allow_pickle=False) as stored:
-                arrays = {key: stored[key] for key in stored.files}
+            # The bytes in memory, the entries read from them when used (PackedArrays): the
+            # bundle's file is not held open, and may be replaced by a new release meanwhile.
+            bundle = np.load(io.BytesIO(path.read_bytes()), allow_pickle=False)
+            names = list(bundle.files)
+            version = int(bundle["version"]) if "version" in names else -1
         except FileNotFoundError:
             raise ReferenceUnavailable(f"{path}: baked reference not found") from None
         except Exception as error:  # noqa: BLE001  (np.load raises many types on a broken file)
             raise ReferenceUnavailable(f"{path}: not a readable reference bundle "
                                        f"({type(error).__name__}: {error})") from None
-        version = int(arrays.get("version", -1))
         if version != BUNDLE_VERSION:
             raise ReferenceUnavailable(f"{path}: reference bundle version {version}, expected "
                                        f"{BUNDLE_VERSION}: rebuild it")
+        packed = dict.fromkeys(EXACT_ARRAYS, "<f8") | dict.fromkeys(ROUNDED_ARRAYS, "<f4")
+        small = [key for key in names if not (key.startswith("data/")
+                                              and key.split("/", 2)[2] in packed)]
+        try:
+            arrays = {key: bundle[key] for key in small}
+        except Exception as error:  # noqa: BLE001  (a damaged entry)
+            raise ReferenceUnavailable(f"{path}: not a readable reference bundle "
+                                       f"({type(error).__name__}: {error})") from None
         hand: dict[str, dict[str, np.ndarray]] = {}
         hand_keys: dict[str, dict[str, str]] = {}
         grouped: dict[str, dict[str, np.ndarray]] = {}
@@ -316,10 +361,13 @@ class Reference:
                 grouped.setdefault(parts[1], {})["/".join(parts[2:])] = value
         cases = {}
         for fingerprint, stored in grouped.items():
-            expected = {}
-            for names, dtype in ((EXACT_ARRAYS, "<f8"), (ROUNDED_ARRAYS, "<f4")):
-                for name in names:
-                    expected[name] = _unpack(stored[name], stored[name + "__shape"], dtype)
+            prefix = f"data/{fingerprint}/"
+            missing = [prefix + name for name in packed
+                       if prefix + name not in names or name + "__shape" not in stored]
+            if missing:
+                raise ReferenceUnavailable(f"{path}: not a readable reference bundle "
+                                           f"({missing[0]} is missing)")
+            expected = PackedArrays(bundle, prefix, packed, path)
             inputs: dict[str, Any] | None = None
             if "input/time" in stored:
                 inputs = {name: stored["input/" + name].astype(np.float64)

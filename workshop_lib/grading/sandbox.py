@@ -42,17 +42,13 @@ prints reaches the log.
 from __future__ import annotations
 
 import io
-import json
 import linecache
 import os
 import select
 import shutil
 import signal
 import subprocess
-import sys
-import tempfile
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -66,7 +62,7 @@ from .schema import (
     validate_call_reply,
     validate_import_reply,
 )
-from .site import child_environment, enlarge_pipe
+from .site import enlarge_pipe
 from .statuses import PROCESS_STATUSES
 from .untrusted import source_lines
 
@@ -142,37 +138,17 @@ class SubmissionProcess:
         for fd in (request_w, reply_w):
             enlarge_pipe(fd)
         cpu_s = str(int(5 * timeout_s + 30))
-        child_ends = [request_r, reply_w, output_w, report_w]
-        if self.site.sandboxed:
-            source_fd = os.memfd_create("exercises.py")
-            filter_fd = self.site.seccomp_fd()
-            child_ends += [source_fd, filter_fd]
-            os.write(source_fd, self.source)
-            os.lseek(source_fd, 0, os.SEEK_SET)
-            command = self.site.runner_command(
-                source_fd, filter_fd, ["sandbox", str(report_w), str(self.memory_mb), cpu_s])
-            self._group = self.site.limits.new_group() if self.site.limits else None
-            # The launcher joins the cgroup (before bwrap starts, so every process of the
-            # sandbox is in it from its first instruction), becomes the submission's uid and
-            # a fresh session keyring, then execs bwrap.
-            command = self.site.launch_command(
-                command, self._group.procs_files if self._group is not None else (), self.uid)
-            cwd, env = self.site.root, {"PATH": "/usr/bin:/bin", "LANG": "C.UTF-8"}
-            pass_fds: tuple[int, ...] = (report_w, source_fd, filter_fd)
-        else:
-            self._scratch = Path(tempfile.mkdtemp(dir=self.site.scratch_parent))
-            (self._scratch / "exercises.py").write_bytes(self.source)
-            roots = json.dumps({"allowed": self.site.allowed_read_roots,
-                                "forbidden": self.site.forbidden_roots})
-            command = [sys.executable, "-I", "-S", "-B", str(self.site.site / "runner.py"),
-                       "guard", str(report_w), str(self.memory_mb), cpu_s,
-                       str(self._scratch), roots]
-            cwd, env = self._scratch, child_environment(self._scratch)
-            pass_fds = (report_w,)
+        if self.site.sandboxed and self.site.limits:
+            self._group = self.site.limits.new_group()
+        launch = self.site.runner_launch(self.source, report_w, self.memory_mb, cpu_s,
+                                         self._group, self.uid)
+        self._scratch = launch.scratch
+        child_ends = [request_r, reply_w, output_w, report_w, *launch.close_fds]
         try:
             self.process = subprocess.Popen(
-                command, stdin=request_r, stdout=reply_w, stderr=output_w, pass_fds=pass_fds,
-                cwd=cwd, env=env, start_new_session=True, close_fds=True)
+                launch.command, stdin=request_r, stdout=reply_w, stderr=output_w,
+                pass_fds=launch.pass_fds, cwd=launch.cwd, env=launch.env,
+                start_new_session=True, close_fds=True)
         finally:
             for fd in child_ends:
                 os.close(fd)

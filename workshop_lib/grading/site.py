@@ -18,7 +18,9 @@ import sys
 import sysconfig
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -86,6 +88,19 @@ def find_bwrap():
         raise SandboxUnavailable(f"grading runs every submission in a bubblewrap sandbox, "
                                  f"but bwrap is not installed: {INSTALL_HINT}")
     return path
+
+
+@dataclass
+class ChildLaunch:
+    """One runner's start: its command, folder and environment, the descriptors it inherits,
+    those the parent closes once it has started, and its scratch folder (no sandbox only)."""
+
+    command: list
+    cwd: Any
+    env: dict
+    pass_fds: tuple
+    close_fds: tuple
+    scratch: Path | None = None
 
 
 class SandboxSite:
@@ -294,6 +309,34 @@ class SandboxSite:
 
     def runner_command(self, source_fd, seccomp_fd, child_args):
         return self.bwrap_command(source_fd, seccomp_fd, ["/grader/runner.py", *child_args])
+
+    def runner_launch(self, source, report_fd, memory_mb, cpu_s, group=None, uid=None):
+        """How to start the runner of one submission's ``source`` (bytes): sandboxed, through
+        the launcher (``group``'s cgroup, ``uid``) and bubblewrap, the source from memory;
+        otherwise the runner's guard alone, the source in a scratch folder of its own.
+        ``report_fd`` is the refusal pipe's write end, passed to the child."""
+        if self.sandboxed:
+            source_fd = os.memfd_create("exercises.py")
+            filter_fd = self.seccomp_fd()
+            os.write(source_fd, source)
+            os.lseek(source_fd, 0, os.SEEK_SET)
+            command = self.runner_command(
+                source_fd, filter_fd, ["sandbox", str(report_fd), str(memory_mb), cpu_s])
+            # The launcher joins the cgroup (before bwrap starts, so every process of the
+            # sandbox is in it from its first instruction), becomes the submission's uid and
+            # a fresh session keyring, then execs bwrap.
+            command = self.launch_command(
+                command, group.procs_files if group is not None else (), uid)
+            return ChildLaunch(command, self.root, {"PATH": "/usr/bin:/bin", "LANG": "C.UTF-8"},
+                               (report_fd, source_fd, filter_fd), (source_fd, filter_fd))
+        scratch = Path(tempfile.mkdtemp(dir=self.scratch_parent))
+        (scratch / "exercises.py").write_bytes(source)
+        roots = json.dumps({"allowed": self.allowed_read_roots,
+                            "forbidden": self.forbidden_roots})
+        command = [sys.executable, "-I", "-S", "-B", str(self.site / "runner.py"), "guard",
+                   str(report_fd), str(memory_mb), cpu_s, str(scratch), roots]
+        return ChildLaunch(command, scratch, child_environment(scratch), (report_fd,), (),
+                           scratch)
 
     def _probe(self):
         """Start one empty sandbox (numpy imported) through the launcher: it must work, the
