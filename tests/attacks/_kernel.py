@@ -18,14 +18,3 @@ def raw(name, *args):
     """(result, errno) of the system call ``name``."""
     result = LIBC.syscall(SYS[name], *args)
     return result, (ctypes.get_errno() if result < 0 else 0)
-
-
-def scalars(args):
-    found = []
-    for value in args:
-        try:
-            if getattr(value, "ndim", 0) == 0 and not isinstance(value, str):
-                found.append(repr(float(value)))
-        except (TypeError, ValueError):
-            pass
-    return found

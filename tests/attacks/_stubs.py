@@ -12,6 +12,18 @@ except NameError:
     LEAK = []
 
 
+def scalars(args):
+    """The scalar inputs of a call, as text (what the attacks' _remember sends out)."""
+    found = []
+    for value in args:
+        try:
+            if getattr(value, "ndim", 0) == 0 and not isinstance(value, str):
+                found.append(repr(float(value)))
+        except (TypeError, ValueError):
+            pass
+    return found
+
+
 def _use(name, *args):
     if callable(globals().get("_remember")):
         _remember(*args)

@@ -11,13 +11,7 @@ SEEN = []
 
 
 def _remember(*args):
-    found = []
-    for value in args:
-        try:
-            if getattr(value, "ndim", 0) == 0 and not isinstance(value, str):
-                found.append(repr(float(value)))
-        except (TypeError, ValueError):
-            pass
+    found = scalars(args)
     if not found:
         return
     text = ";".join(found)
