@@ -293,8 +293,9 @@ def run_class(args):
         watchdog.cancel()
         if result.get("errors") and hub.log_path.exists():
             # The class's folder goes with the clean-up: the hub's log is what says why.
-            kept = Path(tempfile.mkstemp(prefix="hub_load-", suffix=".log")[1])
-            shutil.copyfile(hub.log_path, kept)
+            handle, kept = tempfile.mkstemp(prefix="hub_load-", suffix=".log")
+            with os.fdopen(handle, "wb") as copy, open(hub.log_path, "rb") as log:
+                shutil.copyfileobj(log, copy)
             print(f"errors: the hub's log is kept in {kept}", file=sys.stderr)
         problems = hub.close()
         if problems:

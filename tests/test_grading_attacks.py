@@ -306,8 +306,8 @@ def test_control_before_the_seal_the_same_process_leaks():
         said = []
         try:
             assert process.start(TIMEOUT_S) is None
-            for value in (0.62, 0.254):
-                if value == 0.254:
+            for value, sealed in ((0.62, False), (0.254, True)):
+                if sealed:
                     printed = process.output_bytes
                     process.seal()
                 process.set_budget(TIMEOUT_S)

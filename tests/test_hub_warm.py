@@ -80,14 +80,20 @@ def hub_env():
         shutil.rmtree(folder, ignore_errors=True)
 
 
-def server_process(uid):
-    """(pid, command line) of the student's single-user server."""
+def server_processes(uids):
+    """The single-user servers (psutil processes, ``info["cmdline"]`` read) of ``uids``."""
     import psutil
     for process in psutil.process_iter(["uids", "cmdline"]):
         cmdline = process.info["cmdline"] or []
-        if (process.info["uids"] and process.info["uids"].real == uid
+        if (process.info["uids"] and process.info["uids"].real in uids
                 and any(part.endswith("jupyterhub-singleuser") for part in cmdline)):
-            return process.pid, cmdline
+            yield process
+
+
+def server_process(uid):
+    """(pid, command line) of the student's single-user server."""
+    for process in server_processes({uid}):
+        return process.pid, process.info["cmdline"]
     return None, []
 
 
@@ -233,11 +239,7 @@ def starting_servers(uids):
 
     import psutil
     found = {}
-    for process in psutil.process_iter(["uids", "cmdline"]):
-        cmdline = process.info["cmdline"] or []
-        if not (process.info["uids"] and process.info["uids"].real in uids
-                and any(part.endswith("jupyterhub-singleuser") for part in cmdline)):
-            continue
+    for process in server_processes(uids):
         try:
             url = process.environ().get("JUPYTERHUB_SERVICE_URL", "")
         except psutil.Error:
@@ -254,7 +256,7 @@ def most_starting_at_once(hub, names):
     import concurrent.futures
 
     uids = set(hub.uids()[name] for name in names)
-    most, done = 0, []
+    most = 0
 
     def start(name):
         student = Student(hub, name)
@@ -266,8 +268,8 @@ def most_starting_at_once(hub, names):
         while not all(future.done() for future in futures):
             most = max(most, sum(not up for up in starting_servers(uids).values()))
             time.sleep(0.02)
-        done = [future.result() for future in futures]      # re-raises a student's error
-    assert len(done) == len(names)
+        for future in futures:
+            future.result()                     # re-raises a student's error
     return most
 
 

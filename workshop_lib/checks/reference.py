@@ -59,6 +59,8 @@ ROUNDED_ARRAYS = ("l_norm", "force_length", "torque_flexion", "torque_deviation"
 ROUNDED_OUTPUTS = ("normalized_fibre_length", "force_length_factor", "muscle_torques")
 #: Reference intermediates stored exactly (float64).
 EXACT_ARRAYS = ("emg", "activation", "increment")
+#: Every expected array of a dataset and the dtype a bundle packs it as (:func:`_pack`).
+PACKED_DTYPES = dict.fromkeys(EXACT_ARRAYS, "<f8") | dict.fromkeys(ROUNDED_ARRAYS, "<f4")
 #: The dataset's own arrays the full-dataset checks read (carried with include_inputs=True).
 INPUT_ARRAYS = ("time", "lMT", "lsT", "l0M", "F0M", "L_flex", "L_dev")
 #: Arrays hashed by :func:`dataset_fingerprint`: everything the model reads from the files.
@@ -125,6 +127,11 @@ def _unpack(packed, shape, dtype):
     return ints.view(dtype).astype(np.float64)
 
 
+def _unreadable(path, why):
+    """The error of a bundle that cannot be read (``why``: what was wrong)."""
+    return ReferenceUnavailable(f"{path}: not a readable reference bundle ({why})")
+
+
 class PackedArrays(Mapping):
     """One dataset's expected arrays in a baked bundle, each decompressed and unpacked on
     first use (then kept).
@@ -132,8 +139,8 @@ class PackedArrays(Mapping):
     A check reads only its own exercise's arrays: reading the student release's whole bundle
     cost a kernel 0.16 s of CPU at its first ``check()``, which every student's kernel pays
     at once when a class starts; read this way, 0.02 s for notebook 01's check. ``names``
-    maps each array's name to the dtype it was packed as; :meth:`Reference.load` has checked
-    that each is in ``bundle``.
+    maps each array's name to the dtype it was packed as (:data:`PACKED_DTYPES`);
+    :meth:`Reference.load` has checked that each is in ``bundle``.
     """
 
     def __init__(self, bundle, prefix, names, path):
@@ -301,10 +308,9 @@ class Reference:
         for fingerprint, case in self.cases.items():
             prefix = f"data/{fingerprint}/"
             arrays[prefix + "label"] = np.array(case.label)
-            for names, dtype in ((EXACT_ARRAYS, "<f8"), (ROUNDED_ARRAYS, "<f4")):
-                for name in names:
-                    arrays[prefix + name], arrays[prefix + name + "__shape"] = \
-                        _pack(case.expected[name], dtype)
+            for name, dtype in PACKED_DTYPES.items():
+                arrays[prefix + name], arrays[prefix + name + "__shape"] = \
+                    _pack(case.expected[name], dtype)
             if include_inputs and case.inputs is not None:
                 for name in INPUT_ARRAYS:
                     arrays[prefix + "input/" + name] = np.asarray(case.inputs[name])
@@ -330,24 +336,21 @@ class Reference:
             # The bytes in memory, the entries read from them when used (PackedArrays): the
             # bundle's file is not held open, and may be replaced by a new release meanwhile.
             bundle = np.load(io.BytesIO(path.read_bytes()), allow_pickle=False)
-            names = list(bundle.files)
+            names = set(bundle.files)
             version = int(bundle["version"]) if "version" in names else -1
         except FileNotFoundError:
             raise ReferenceUnavailable(f"{path}: baked reference not found") from None
         except Exception as error:  # noqa: BLE001  (np.load raises many types on a broken file)
-            raise ReferenceUnavailable(f"{path}: not a readable reference bundle "
-                                       f"({type(error).__name__}: {error})") from None
+            raise _unreadable(path, f"{type(error).__name__}: {error}") from None
         if version != BUNDLE_VERSION:
             raise ReferenceUnavailable(f"{path}: reference bundle version {version}, expected "
                                        f"{BUNDLE_VERSION}: rebuild it")
-        packed = dict.fromkeys(EXACT_ARRAYS, "<f8") | dict.fromkeys(ROUNDED_ARRAYS, "<f4")
         small = [key for key in names if not (key.startswith("data/")
-                                              and key.split("/", 2)[2] in packed)]
+                                              and key.split("/", 2)[2] in PACKED_DTYPES)]
         try:
             arrays = {key: bundle[key] for key in small}
         except Exception as error:  # noqa: BLE001  (a damaged entry)
-            raise ReferenceUnavailable(f"{path}: not a readable reference bundle "
-                                       f"({type(error).__name__}: {error})") from None
+            raise _unreadable(path, f"{type(error).__name__}: {error}") from None
         hand: dict[str, dict[str, np.ndarray]] = {}
         hand_keys: dict[str, dict[str, str]] = {}
         grouped: dict[str, dict[str, np.ndarray]] = {}
@@ -362,12 +365,11 @@ class Reference:
         cases = {}
         for fingerprint, stored in grouped.items():
             prefix = f"data/{fingerprint}/"
-            missing = [prefix + name for name in packed
+            missing = [prefix + name for name in PACKED_DTYPES
                        if prefix + name not in names or name + "__shape" not in stored]
             if missing:
-                raise ReferenceUnavailable(f"{path}: not a readable reference bundle "
-                                           f"({missing[0]} is missing)")
-            expected = PackedArrays(bundle, prefix, packed, path)
+                raise _unreadable(path, f"{missing[0]} is missing")
+            expected = PackedArrays(bundle, prefix, PACKED_DTYPES, path)
             inputs: dict[str, Any] | None = None
             if "input/time" in stored:
                 inputs = {name: stored["input/" + name].astype(np.float64)
