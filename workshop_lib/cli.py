@@ -259,6 +259,7 @@ def command_run(args):
     elapsed = time.perf_counter() - started
 
     flex, dev = results.torque_flexion, results.torque_deviation
+    assert flex is not None and dev is not None       # simulate ran every stage
     print(f"data:    {dataset.source or resolve_data_dir(args.data)} "
           f"({dataset.n_samples} samples, {dataset.time[-1] - dataset.time[0]:.3f} s)")
     print(f"angle:   {convention_note(dataset)}")

@@ -28,8 +28,9 @@ class Dataset:
         Raw EMG of the task, one column per armband channel.
     mvc_flexion_raw, mvc_extension_raw : ndarray, shape (M, 12)
         Raw EMG of the flexion and extension maximal voluntary contractions.
-    labels : ndarray, shape (K, 2)
-        The cues the subject followed (column 0 deviation, column 1 flexion), in % of range.
+    labels : ndarray, shape (K, 2), or None
+        The cues the subject followed (column 0 deviation, column 1 flexion), in % of range;
+        None for a recording without them.
     angle_convention : str
         How the cue became the wrist angle behind lMT and the moment arms
         (:data:`workshop_lib.data.kinematics.CONVENTIONS`): "workshop" for a folder without
@@ -50,7 +51,7 @@ class Dataset:
     emg_raw: np.ndarray
     mvc_flexion_raw: np.ndarray
     mvc_extension_raw: np.ndarray
-    labels: np.ndarray
+    labels: np.ndarray | None
     source: str = ""
     angle_convention: str = "workshop"
     notes: tuple = field(default=())

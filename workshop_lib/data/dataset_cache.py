@@ -128,7 +128,7 @@ def load_through_cache(folder, parse: Callable[[Path], Dataset]) -> Dataset:
 def _parse_and_digest(folder, parse):
     """(parse(folder), dataset_key(folder)), the digest on a second thread where there are
     threads (the browser's Pyodide has none: one after the other there)."""
-    found = {}
+    found: dict[str, str | None] = {}
     thread = threading.Thread(target=lambda: found.update(key=dataset_key(folder)),
                               name="dataset-digest", daemon=True)
     try:

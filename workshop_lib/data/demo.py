@@ -312,7 +312,7 @@ def cache_root():
     return user_cache_dir("demo_subject")
 
 
-_UNCACHED = {}
+_UNCACHED: dict[str, Path] = {}
 
 
 def _uncached_demo_dir(cache_folder):

@@ -142,7 +142,7 @@ def wheel_from_installed(name, target, error):
             if base in ("RECORD", "INSTALLER", "REQUESTED", "direct_url.json"):
                 continue
             posix = f"{dist_info}/{base}"
-        path = Path(distribution.locate_file(file))
+        path = Path(str(distribution.locate_file(file)))
         if path.is_file():
             members[posix] = path.read_bytes()
     members[f"{dist_info}/WHEEL"] = (b"Wheel-Version: 1.0\nGenerator: workshop_lib lite\n"

@@ -87,7 +87,8 @@ def solution_body_lines(path=None):
                     getattr(body[0], "value", None), ast.Constant):
                 body = body[1:]                       # the docstring
             for statement in body:
-                for number in range(statement.lineno, statement.end_lineno + 1):
+                last = statement.end_lineno or statement.lineno   # None only for made-up nodes
+                for number in range(statement.lineno, last + 1):
                     text = lines[number - 1].split("#", 1)[0].strip()
                     if text.startswith("return ") or len(text) >= MIN_LEAK_CHARACTERS:
                         found.append(text)

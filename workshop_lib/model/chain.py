@@ -23,7 +23,7 @@ from ..data.formats import EXTENSOR_GROUP, EXTENSOR_MUSCLES, FLEXOR_GROUP, FLEXO
 from ..data.kinematics import apply_convention
 from ..errors import WorkshopError
 from . import stiffness as stiff
-from .functions import ModelFunctions, call_exercise, exercise_error
+from .functions import ExerciseFunctions, call_exercise, exercise_error
 from .signal_cache import emg_and_cue_angle
 from .student_code import describe_exception, unprotected
 
@@ -276,7 +276,7 @@ def _unchanged(_name: str, value: np.ndarray) -> np.ndarray:
     return value
 
 
-def simulate(dataset: Dataset, functions: ModelFunctions, until: str = "stiffness", *,
+def simulate(dataset: Dataset, functions: ExerciseFunctions, until: str = "stiffness", *,
              matlab_compatible: bool = False, emg: np.ndarray | None = None,
              initial_activation: float = INITIAL_ACTIVATION,
              activation: np.ndarray | None = None,
@@ -287,7 +287,7 @@ def simulate(dataset: Dataset, functions: ModelFunctions, until: str = "stiffnes
     Parameters
     ----------
     dataset : Dataset
-    functions : ModelFunctions
+    functions : ModelFunctions or StudentModel
         The four exercise functions (student's, solution's or a submission's).
     until : str
         The last stage to compute, one of :data:`STAGES` (default: all of them). A section
@@ -385,7 +385,7 @@ def stiffness_notes(geometry: dict) -> list:
     return notes
 
 
-def driven_muscle_stiffness(dataset: Dataset, functions: ModelFunctions,
+def driven_muscle_stiffness(dataset: Dataset, functions: ExerciseFunctions,
                             results: Results) -> np.ndarray:
     """k = ∂F^M/∂l^M (N/m) of the EMG-driven muscles at fixed activation, shape (N, 24),
     from the model's own force-length function (columns: ``dataset_geometry``'s ``driven``).
@@ -397,7 +397,7 @@ def driven_muscle_stiffness(dataset: Dataset, functions: ModelFunctions,
     return stiff.analytic_muscle_stiffness(dataset.F0M[driven], dataset.l0M[driven], a, slope)
 
 
-def joint_stiffness_estimates(dataset: Dataset, geometry: dict, functions: ModelFunctions,
+def joint_stiffness_estimates(dataset: Dataset, geometry: dict, functions: ExerciseFunctions,
                               results: Results) -> dict:
     """The three joint-stiffness estimates about flexion and deviation (see stiffness.py).
 

@@ -204,6 +204,11 @@ class StudentModel:
 _STUDENT_MODEL = StudentModel()
 
 
+#: Either kind of exercise functions the chain and the checks take: a fixed set, or the
+#: student's file as saved at each access.
+ExerciseFunctions = ModelFunctions | StudentModel
+
+
 def student_functions() -> ModelFunctions:
     """The student's functions from their workshop_lib/exercises.py as saved now (a
     snapshot)."""

@@ -37,10 +37,13 @@ from __future__ import annotations
 import html
 import io
 import textwrap
+from typing import Callable, ClassVar, cast
 
 import ipywidgets
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from PIL import Image as _PILImage
 
 from ..data.formats import EXTENSOR_GROUP, FLEXOR_GROUP, muscle_group
@@ -125,9 +128,25 @@ class _ModelRuns:
 
 
 class _Explorer:
-    """Sliders + reset button + one figure rendered to an Image widget."""
+    """Sliders + reset button + one figure rendered to an Image widget.
 
-    defaults = {}
+    A subclass sets ``muscles`` (or its own runs), ``figure`` and ``torque_note`` before
+    calling ``__init__`` and provides :meth:`_make_sliders` and :meth:`update`.
+    """
+
+    #: Each slider's handout value, which the reset button restores.
+    defaults: ClassVar[dict[str, float]] = {}
+    figure: Figure
+    muscles: _ModelRuns
+    #: Why the torque panel is empty (an exercise not ready), or None.
+    torque_note: str | None = None
+    #: The moving torque line, or None while the torque could not be computed.
+    torque_line: Line2D | None = None
+
+    #: The sliders by name (a subclass's method).
+    _make_sliders: Callable[[], dict[str, ipywidgets.FloatSlider]]
+    #: Recompute and redraw for slider values given by name (a subclass's method).
+    update: Callable[..., object]
 
     def __init__(self):
         self.sliders = self._make_sliders()
@@ -208,6 +227,14 @@ class _Explorer:
         axis.legend(fontsize=7, loc="upper right")
         axis.set_title(title, **title_kw)
 
+    def _show_torque(self, torque):
+        """Move the torque line to ``torque`` (N·m); None (no torque panel: an exercise was
+        not ready when the explorer was drawn) leaves the panel's note as it is."""
+        if torque is None or self.torque_line is None:
+            return
+        self.torque_line.set_ydata(torque)
+        self._fit_y(self.torque_line, torque)
+
     def _prepare_canvas(self, dynamic_artists):
         """Draw with Agg; only ``dynamic_artists`` are redrawn on a slider move (blitting)."""
         FigureCanvasAgg(self.figure)
@@ -234,7 +261,7 @@ class _Explorer:
         The first call (and any call after an axis grew) draws the whole figure, fixes the
         layout and caches everything that does not move.
         """
-        canvas = self.figure.canvas
+        canvas = cast(FigureCanvasAgg, self.figure.canvas)    # _prepare_canvas made it Agg
         if self._background is None:
             canvas.draw()
             self.figure.set_layout_engine("none")
@@ -341,9 +368,7 @@ class ActivationExplorer(_Explorer):
         for column, line in enumerate(self.activation_lines):
             line.set_ydata(activation[:, column])
         self._fit_y(self.activation_lines[0], activation)
-        if torque is not None:
-            self.torque_line.set_ydata(torque)
-            self._fit_y(self.torque_line, torque)
+        self._show_torque(torque)
         self.render()
         return activation, torque
 
@@ -458,9 +483,7 @@ class ForceLengthExplorer(_Explorer):
         self.points[1].set_ydata(points[~self.scatter_is_flexor])
         optimum = 1.0 + shift * (1.0 - activation)
         self.optimum_line.set_xdata([optimum, optimum])
-        if torque is not None:
-            self.torque_line.set_ydata(torque)
-            self._fit_y(self.torque_line, torque)
+        self._show_torque(torque)
         self.render()
         return curve, torque
 

@@ -130,6 +130,9 @@ def compare_opensim(dataset, functions, model_path, every=DEFAULT_EVERY, angle=N
     # Fibre velocity with a rigid tendon, from the angle's rate: dlMT/dt = -L·dθ/dt.
     rate_flexion = np.gradient(flexion, time)[samples, None]
     rate_deviation = np.gradient(deviation, time)[samples, None]
+    # simulate(..., "torque") ran every stage these come from
+    assert (results.L_flex is not None and results.L_dev is not None
+            and results.muscle_activation is not None and results.muscle_force is not None)
     L_flex, L_dev = results.L_flex[samples], results.L_dev[samples]
     velocity = -(L_flex * rate_flexion + L_dev * rate_deviation)
     forces = millard_forces(model_path, dataset.muscles, flexion[samples], deviation[samples],

@@ -288,8 +288,7 @@ class DelayShapeExplorer(_Explorer):
         u, torque = self.compute(delay_ms, A)
         for column, line in enumerate(self.excitation_lines):
             line.set_ydata(u[:, column])
-        self.torque_line.set_ydata(torque)
-        self._fit_y(self.torque_line, torque)
+        self._show_torque(torque)
         self.render()
         return u, torque
 
