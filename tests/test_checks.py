@@ -349,7 +349,7 @@ def test_a_negative_envelope_is_explained_only_where_it_is_the_difference(real_d
     """The workshop's flexor envelope dips below 0 (-0.003772 at sample 0): the aside that
     says why is given when the differences are all there (issue 24: not added to every
     failure whose example sample happens to be negative)."""
-    from workshop_lib.checks.diagnoses import NEGATIVE_ENVELOPE
+    from workshop_lib.checks.value_signatures import NEGATIVE_ENVELOPE
 
     results = run_checks("activation_increment", mistakes.activation_returns_new_state,
                          real_dataset)

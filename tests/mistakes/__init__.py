@@ -244,6 +244,51 @@ def activation_clamps_negative_emg(emg, a, dt):
     return _increment(np.maximum(emg, 0.0), a, dt)
 
 
+# --- mistakes whose hints sent the student the wrong way (issue 35) ---------------------------
+
+def fibre_transposes_result(lMT, lsT, l0M):
+    # `.T` "to be safe": the function is also called with plain floats
+    return ((lMT - lsT) / l0M).T
+
+
+def activation_floor_division_in_tau(emg, a, dt):
+    shape = 0.5 + 1.5 * a
+    return (emg - a) / np.where(emg > a, 0.01 * shape, 0.04 // shape) * dt
+
+
+def activation_floor_division_of_da(emg, a, dt):
+    shape = 0.5 + 1.5 * a
+    tau = np.where(emg > a, 0.01 * shape, 0.04 / shape)
+    return (emg - a) // tau * dt
+
+
+def activation_tau_in_a_bool_array(emg, a, dt):
+    # the array to fill is made from the comparison: dtype bool, so every τ becomes True (1)
+    emg, a = np.broadcast_arrays(np.asarray(emg, float), np.asarray(a, float))
+    rising = emg > a
+    tau = np.zeros_like(emg > a)
+    tau[rising] = (0.01 * (0.5 + 1.5 * a))[rising]
+    tau[~rising] = (0.04 / (0.5 + 1.5 * a))[~rising]
+    return (emg - a) / tau * dt
+
+
+def fl_square_outside_exp(l_norm, a):
+    return np.exp(-((l_norm - (1 + 0.15 * (1 - a))) / 0.45)) ** 2
+
+
+def torques_magnitude(L, F_M):
+    # "a torque is a size"
+    return np.abs(L) * F_M
+
+
+def fibre_lengths_swapped(lMT, lsT, l0M):
+    return (lMT - l0M) / lsT
+
+
+def fibre_lMT_in_mm(lMT, lsT, l0M):
+    return (1000 * lMT - lsT) / l0M
+
+
 MISTAKES = [
     ("activation_increment", "wrong constant (tau_act = 0.04 s)",
      activation_tau_swapped_constant,
@@ -330,6 +375,22 @@ MISTAKES = [
     ("muscle_torques", "F_m: did you mean", torques_typo_parameter, "did you mean `F_M`?"),
     ("activation_increment", "clamps a negative EMG to 0", activation_clamps_negative_emg,
      "differs only where the EMG envelope is below 0"),
+    # Named wrong before issue 35: what the code or the value shows, named before a parameter.
+    ("normalized_fibre_length", ".T on a plain number", fibre_transposes_result,
+     "calls `.T` on a float, which has no `.T` (only NumPy arrays do)"),
+    ("activation_increment", "`//` inside τ", activation_floor_division_in_tau,
+     "uses `//`, floor division"),
+    ("activation_increment", "`//` for da", activation_floor_division_of_da,
+     "uses `//`, floor division"),
+    ("activation_increment", "τ kept in a bool array", activation_tau_in_a_bool_array,
+     "makes an array from a comparison, so its dtype is bool"),
+    ("force_length_factor", "exp(−x)² for exp(−x²)", fl_square_outside_exp,
+     "squares the exponential, exp(−x)², instead of x inside it"),
+    ("muscle_torques", "abs(L)", torques_magnitude, "returns the size of T without its sign"),
+    ("normalized_fibre_length", "lsT and l0M swapped", fibre_lengths_swapped,
+     "lsT and l0M are swapped"),
+    ("normalized_fibre_length", "lMT in mm", fibre_lMT_in_mm,
+     "converts lMT to mm (×1000) but not the other lengths"),
 ]
 
 #: Mistakes only the workshop's own data shows (the synthetic demo subject has no such values),
@@ -348,4 +409,14 @@ MISREAD = [
     ("activation_increment", activation_returns_new_state, "can dip slightly below 0"),
     ("activation_increment", activation_tau_swapped_constant, "can dip slightly below 0"),
     ("activation_increment", activation_body_left_as_ellipsis, "did you forget `return`"),
+    # Issue 35: each was told something that sent the student the wrong way.
+    ("normalized_fibre_length", fibre_transposes_result,
+     "check the spelling of the name after the dot"),
+    ("activation_increment", activation_floor_division_in_tau,
+     "tau for emg <= a does not change with a"),
+    ("activation_increment", activation_tau_in_a_bool_array,
+     "tau for emg > a does not change with a"),
+    ("force_length_factor", fl_square_outside_exp, "did you forget the square?"),
+    ("muscle_torques", torques_magnitude, "check the order of the subtraction or a stray minus"),
+    ("normalized_fibre_length", fibre_lengths_swapped, "l̄ does not scale as 1/l0M"),
 ]

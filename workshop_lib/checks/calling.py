@@ -4,7 +4,7 @@ raising, noticing inputs changed in place; failures described by the one transla
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -34,6 +34,8 @@ class Call:
     modified: tuple = ()      # parameter names changed in place
     container: str = ""       # "list" when the function returned a Python list
     dtype: str = ""           # the numpy dtype of what it returned, e.g. "int64", "float64"
+    #: The function called, for what its source shows (:mod:`.code_signatures`).
+    function: Callable | None = field(default=None, repr=False, compare=False)
 
     @property
     def ok(self):
@@ -56,26 +58,28 @@ def call_student(name: str, function: Callable, args: Sequence[Any]) -> Call:
         raise
     except BaseException as error:  # noqa: BLE001  (student code may raise anything)
         problem, hint = describe_exception(function, error)
-        return Call(kind="error", problem=problem, hint=hint)
+        return Call(kind="error", problem=problem, hint=hint, function=function)
     modified = tuple(PARAMETERS[name][i] for i, (before, after) in
                      enumerate(zip(args, working))
                      if isinstance(after, np.ndarray) and i < len(PARAMETERS[name])
                      and not _same_array(before, after))
     if raw is None:
         problem, hint = returned_none(name, function)
-        return Call(kind="error", problem=problem, hint=hint, modified=modified)
+        return Call(kind="error", problem=problem, hint=hint, modified=modified,
+                    function=function)
     if isinstance(raw, tuple):
         return Call(kind="error", problem=f"returned a tuple of {len(raw)} values: return a "
                     f"single array", hint="`return x, y` returns a tuple: return only the "
-                    "result", modified=modified)
+                    "result", modified=modified, function=function)
     try:
         with quiet_numerics():
             returned = np.asarray(raw)
             value = np.array(returned, dtype=np.float64)
     except Exception:  # noqa: BLE001  (10**399's OverflowError, MemoryError...: the student's value)
         return Call(kind="error", problem=f"returned a {type(raw).__name__}, expected numbers",
-                    hint="return a NumPy array (or a float) of numbers", modified=modified)
-    return Call(value=value, modified=modified,
+                    hint="return a NumPy array (or a float) of numbers", modified=modified,
+                    function=function)
+    return Call(value=value, modified=modified, function=function,
                 container="list" if isinstance(raw, list) else "", dtype=str(returned.dtype))
 
 

@@ -1,8 +1,8 @@
 """Recognising typical mistakes from a function's outputs, as :class:`Finding` (message, hint).
 
-What the returned value itself shows is named first, whatever the exercise (a Python list,
-whole numbers, a clipped range, differences only where an EMG envelope is below 0):
-:func:`explain_value`, :func:`explain_difference`. Then the exercise's own diagnosis (the
+What the student's source shows is named first (a construct no exercise needs, such as `//`:
+:mod:`.code_signatures`), then what the returned value itself shows, whatever the exercise
+(:mod:`.value_signatures`). Then the exercise's own diagnosis (the
 one its spec names, ``ExerciseSpec.diagnosis``) reads the hand-made cases for the signature
 of a mistake in its equation; :func:`diagnose` runs both, most specific first. Messages are built
 with an explicit ``+`` (ruff's ISC rules, see pyproject.toml).
@@ -10,23 +10,24 @@ with an explicit ``+`` (ruff's ISC rules, see pyproject.toml).
 
 from __future__ import annotations
 
-from typing import Any, Callable, Sequence
+from typing import Any, Callable
 
 import numpy as np
 
+from ..model.handout import FL_WIDTH
 from .calling import Call
-from .cases import A_GRID, GENERAL_HINT, HAND_CASES, L_CURVE, OUTPUT_SYMBOL, PARAMETERS
+from .cases import A_GRID, GENERAL_HINT, HAND_CASES, L_CURVE
+from .code_signatures import code_findings
 from .compare import (
     all_close,
-    close_mask,
     describe_inputs,
     fmt,
     fmt_array,
-    fmt_shape,
     nearly,
     nearly_array,
 )
 from .outcome import Finding
+from .value_signatures import explain_value, magnitude_only
 
 
 class HandOutputs:
@@ -51,132 +52,24 @@ class HandOutputs:
         return describe_inputs(self.name, self.args[case_id], (), ())
 
 
-# ---------------------------------------------------------------------------------------------
-# What the returned value shows, whatever the exercise
-
-#: Why the EMG envelope can be negative, for when it matters: students rightly find it odd.
-NEGATIVE_ENVELOPE = "an EMG envelope can dip slightly below 0: the 6 Hz low-pass that " \
-    + "smooths the rectified EMG undershoots after a burst ends"
-
-
-def explain_value(name: str, call: Call, expected: Any) -> Finding | None:
-    """Finding when the value is a list of the wrong shape, or whole numbers where the
-    expected values are not (an integer array, ``//``, rounding); None otherwise."""
-    got, expected = call.value, np.asarray(expected, dtype=np.float64)
-    if not call.ok or got is None:
-        return None
-    if call.container == "list" and got.shape != expected.shape:
-        values = f"{got.size} value{'s' * (got.size != 1)}"
-        return Finding(f"returns a Python list of {values} (a loop or a list comprehension?), "
-                      + f"not an array of shape {fmt_shape(expected.shape)}",
-                      "write the formula once on the whole input arrays, without a loop: "
-                      + "NumPy's operators and functions (*, /, np.exp, np.where) work on "
-                      + "every element and keep the shape")
-    if got.shape != expected.shape or all_close(got, expected):
-        return None
-    finite = np.isfinite(got) & np.isfinite(expected)
-    # Clearly not whole (0.9999999 from (0.31 - 0.23)/0.08 is 1 to the reader).
-    fractional = finite & (np.abs(expected - np.round(expected)) > 1e-6)
-    integers = call.dtype.startswith(("int", "uint", "bool"))
-    # All zeros is whole too, but says nothing (a = 0 times F_FL) unless the type is int.
-    if not np.any(fractional) or not (integers or np.any(got[finite])) or \
-            not np.all(got[finite] == np.round(got[finite])):
-        return None
-    index = np.unravel_index(int(np.argmax(fractional)), got.shape) if got.ndim else ()
-    symbol, unit = OUTPUT_SYMBOL[name]
-    example = f"expected {symbol} = {fmt(expected[index])}{unit}, got {fmt(got[index])}{unit}"
-    rounded = {way: np.all(got[fractional] == cut(expected[fractional]))
-               for way, cut in (("floor", np.floor), ("trunc", np.trunc), ("round", np.round))}
-    if integers and any(rounded.values()):
-        return Finding(f"returns whole numbers (an array of dtype {call.dtype}: the fractional "
-                      + f"part is cut off; {example})",
-                      "an array made with dtype=int (np.zeros_like(x, dtype=int)) holds whole "
-                      + "numbers only: compute the result directly, or make the array with "
-                      + "dtype=float")
-    if rounded["floor"]:
-        return Finding(f"rounds down to whole numbers ({example}): `//` is floor division in "
-                      + "Python", "use `/` to divide: `//` keeps only the whole part")
-    return Finding(f"returns whole numbers only ({example}): something rounds the result",
-                  "remove round(), np.round or int(): the result has decimals") \
-        if rounded["round"] or rounded["trunc"] else None
-
-
-def _clipped(name: str, got: np.ndarray, expected: np.ndarray) -> Finding | None:
-    """Finding when every wrong element sits at the result's own minimum or maximum while the
-    expected value lies beyond it (np.clip, np.minimum, np.maximum)."""
-    wrong = ~close_mask(got, expected)
-    low, high = float(got.min()), float(got.max())
-    if not np.any(wrong) or not np.all(np.isfinite(got)) or low == high:   # a constant
-        return None
-    below = wrong & (got == low) & (expected < low)
-    above = wrong & (got == high) & (expected > high)
-    if not np.array_equal(wrong, below | above):
-        return None
-    symbol = OUTPUT_SYMBOL[name][0]
-    limits = " and ".join(text for text, hit in ((f"at least {fmt(low)}", below.any()),
-                                                 (f"at most {fmt(high)}", above.any())) if hit)
-    return Finding(f"limits {symbol} to {limits} (like np.clip, np.minimum or np.maximum): "
-                  + f"the {int(wrong.sum())} of {wrong.size} values that differ are all where "
-                  + f"the expected {symbol} is beyond that limit",
-                  f"return the formula's value everywhere: the task's data reach {symbol} "
-                  + "beyond that limit, and the model takes them as they are")
-
-
-def _only_where_envelope_negative(name: str, args: Sequence[Any], got: np.ndarray,
-                                  expected: np.ndarray) -> Finding | None:
-    """Finding when the activation differs only at samples whose EMG envelope is below 0."""
-    if name != "activation_increment":
-        return None
-    emg = np.asarray(args[0], dtype=np.float64)
-    wrong = ~close_mask(got, expected)
-    if emg.shape != got.shape or not np.any(wrong) or not np.all(emg[wrong] < 0):
-        return None
-    return Finding(f"differs only where the EMG envelope is below 0 ({NEGATIVE_ENVELOPE})",
-                  "the equation holds for any e: do not treat e < 0 apart (no np.maximum(emg, "
-                  + "0), no square root or log of emg)")
-
-
-def explain_difference(name: str, call: Call, args: Sequence[Any],
-                       expected: Any) -> Finding | None:
-    """Finding for a full-dataset difference that the value itself explains; None otherwise."""
-    named = explain_value(name, call, expected)
-    if named is not None or call.value is None:
-        return named
-    expected = np.asarray(expected, dtype=np.float64)
-    if call.value.shape != expected.shape:
-        return None
-    return (_only_where_envelope_negative(name, args, call.value, expected)
-            or _clipped(name, call.value, expected))
-
-
-def returns_an_input(name: str, args: Sequence[Any], got: np.ndarray | None,
-                     expected: Any) -> str | None:
-    """The parameter name when the function hands back one of its inputs unchanged.
-
-    An input made only of 0s and 1s is no evidence (a zero result equals a = 0 by chance).
-    """
-    if got is None:
-        return None
-    for parameter, value in zip(PARAMETERS[name], args):
-        value = np.asarray(value, dtype=np.float64)
-        if np.all((value == 0) | (value == 1)):
-            continue
-        if value.shape == got.shape and np.array_equal(value, got) and \
-                not all_close(value, expected):
-            return parameter
-    return None
-
-
 def diagnose(name: str, cases: HandOutputs,
              diagnosis: Callable[[HandOutputs], list[Finding]]) -> list[Finding]:
-    """What the hand-made cases show: the value's own problem, else the exercise's
-    diagnosis (``diagnosis``, the one its spec names; most specific first)."""
+    """What the hand-made cases show: the value's own problem (a list, whole numbers), else
+    what the source shows (`//` inside, an array made from a comparison), else the size
+    without its sign, else the exercise's diagnosis (``diagnosis``, the one its spec names;
+    most specific first)."""
     # The largest case first: its shape says most about a list.
     for case_id in sorted(cases.args, key=lambda case_id: -np.size(cases.exp(case_id))):
         named = explain_value(name, cases.calls[case_id], cases.exp(case_id))
         if named is not None:
             return [named]
-    return diagnosis(cases)
+    in_code = code_findings(next((call.function for call in cases.calls.values()
+                                  if call.function), None))
+    if in_code:
+        return in_code
+    sign_lost = magnitude_only(name, [(cases.got(case_id), cases.exp(case_id),
+                                       cases.inputs(case_id)) for case_id in cases.args])
+    return [sign_lost] if sign_lost is not None else diagnosis(cases)
 
 
 # --- activation_increment ---------------------------------------------------------------------
@@ -332,6 +225,41 @@ def _fibre_scale_with_l0M(scale: float, expected_scale: float) -> Finding | None
     return Finding(message, "divide (once) by the optimal fibre length l0M")
 
 
+_UNIT_HINT = "use the lengths as they come: all three are in m, and l̄ has no unit"
+
+
+def _fibre_inputs_wrong_ways(lMT: float, lsT: float, l0M: float
+                             ) -> list[tuple[float, str, str]]:
+    """(the l̄ it gives, message, hint) of each way of getting l̄ = (lMT − lsT)/l0M wrong
+    by what goes in: lsT and l0M swapped, or one length turned into mm or cm."""
+    ways = [((lMT - l0M) / lsT, "lsT and l0M are swapped: (lMT − l0M)/lsT",
+             "subtract the tendon slack length lsT, then divide by the optimal fibre "
+             + "length l0M")]
+    lengths = {"lMT": lMT, "lsT": lsT, "l0M": l0M}
+    for name in lengths:
+        for factor, unit in ((1000.0, "mm"), (100.0, "cm")):
+            scaled = {key: value * (factor if key == name else 1.0)
+                      for key, value in lengths.items()}
+            ways.append(((scaled["lMT"] - scaled["lsT"]) / scaled["l0M"],
+                         f"converts {name} to {unit} (×{factor:g}) but not the other lengths",
+                         _UNIT_HINT))
+    return ways
+
+
+def _fibre_inputs_wrong(cases: HandOutputs, got: dict[str, float],
+                        exp: dict[str, float]) -> Finding | None:
+    """Finding when every case's l̄ is what one way of :func:`_fibre_inputs_wrong_ways`
+    gives (the same way for every case), with a case where it shows."""
+    per_case = [(value, _fibre_inputs_wrong_ways(*(float(x) for x in cases.args[case_id])))
+                for case_id, value in got.items()]
+    for k, (_, message, hint) in enumerate(per_case[0][1]):
+        if all(nearly(value, ways[k][0]) for value, ways in per_case):
+            shown = next(c for c in got if not nearly(got[c], exp[c]))
+            return Finding(f"{message}: for {cases.inputs(shown)} expected l̄ = "
+                           + f"{fmt(exp[shown])}, got {fmt(got[shown])}", hint)
+    return None
+
+
 def _diagnose_fibre_length(cases: HandOutputs) -> list[Finding]:
     scalars = ("optimal", "long", "lMT_up", "lsT_up", "l0M_up")
     values = {case_id: cases.got(case_id) for case_id in scalars}
@@ -346,6 +274,9 @@ def _diagnose_fibre_length(cases: HandOutputs) -> list[Finding]:
     if all(nearly(got[c], -exp[c]) for c in scalars):
         return [Finding(f"wrong sign: {example}", "l̄ is positive: the fibre is the muscle-tendon "
                        + "length lMT minus the tendon slack length lsT")]
+    inputs_wrong = _fibre_inputs_wrong(cases, got, exp)
+    if inputs_wrong is not None:
+        return [inputs_wrong]
     if nearly(base, expected_base * l0M) and nearly(got["l0M_up"], exp["l0M_up"] * 0.16):
         return [Finding(f"not divided by l0M: {example} (a length in m; l̄ is dimensionless)",
                        "divide the fibre length by the optimal fibre length l0M")]
@@ -410,7 +341,8 @@ def _fl_shape(curve0: np.ndarray, curve1: np.ndarray, optimum1: float) -> Findin
     centre = _curve_peak(curve1) or optimum1
     left, right = (int(np.argmin(np.abs(L_CURVE - (centre + d)))) for d in (-0.3, 0.3))
     if np.all(np.isfinite(curve1)) and not nearly(curve1[left], curve1[right], 1e-3):
-        return Finding("F_FL is not symmetric about its optimum: at a = 1, l̄ = "
+        return _square_outside(curve1, optimum1) or Finding(
+                      "F_FL is not symmetric about its optimum: at a = 1, l̄ = "
                       + f"{fmt(L_CURVE[left])} gives {fmt(curve1[left])} but l̄ = "
                       + f"{fmt(L_CURVE[right])} gives {fmt(curve1[right])}: did you forget the "
                       + "square?", "F_FL = exp(−x²) with x = (l̄ − l0(a))/0.45: square x")
@@ -422,6 +354,20 @@ def _fl_shape(curve0: np.ndarray, curve1: np.ndarray, optimum1: float) -> Findin
                       + f"a = {a}): it must peak at 1 at the optimum",
                       GENERAL_HINT["force_length_factor"])
     return None
+
+
+def _square_outside(curve1: np.ndarray, optimum1: float) -> Finding | None:
+    """Finding when the curve at a = 1 is exp(−x)² (= exp(−2x)): squared outside np.exp,
+    where the handout squares x inside it."""
+    x = (L_CURVE - optimum1) / FL_WIDTH
+    if not nearly_array(curve1, np.exp(-x) ** 2):
+        return None
+    i = int(np.argmin(np.abs(L_CURVE - (optimum1 - 0.3))))
+    return Finding("squares the exponential, exp(−x)², instead of x inside it: at a = 1, l̄ = "
+                   + f"{fmt(L_CURVE[i])} gives {fmt(curve1[i])}, expected "
+                   + f"{fmt(np.exp(-x[i] ** 2))}",
+                   "F_FL = exp(−x²) with x = (l̄ − l0(a))/0.45: the square goes on x, inside "
+                   + "np.exp: np.exp(-(x ** 2))")
 
 
 def _fl_optimum(peaks: tuple[float, float], optima: tuple[float, float]) -> Finding | None:

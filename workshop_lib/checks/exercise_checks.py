@@ -27,7 +27,7 @@ from . import diagnoses, optional_diagnoses
 from .calling import Call, call_student
 from .cases import GENERAL_HINT, HAND_CASES
 from .compare import compare_values, describe_inputs
-from .diagnoses import HandOutputs, diagnose, returns_an_input
+from .diagnoses import HandOutputs, diagnose
 from .full_dataset import full_dataset_check
 from .outcome import (
     CheckResult,
@@ -38,6 +38,7 @@ from .outcome import (
     same_for_all_checks,
 )
 from .reference import DatasetCase, Reference, ReferenceUnavailable, hand_case_key, load_reference
+from .value_signatures import returns_an_input
 
 #: Wall-clock limit (s) of check() for one function: an endless loop becomes a message.
 CHECK_TIME_LIMIT_S = CALL_TIME_LIMIT_S

@@ -19,9 +19,9 @@ from ..model.student_code import CallTimeout, PrintCounter, describe_exception, 
 from .calling import Call, call_student
 from .cases import GENERAL_HINT
 from .compare import close_mask, compare_values, describe_inputs, fmt
-from .diagnoses import explain_difference
 from .outcome import CheckResult, result_for
 from .reference import DatasetCase
+from .value_signatures import explain_difference
 
 
 def _sample_where(case, group_names=None):

@@ -299,8 +299,21 @@ def _name_not_defined(function: Callable | None, error: NameError,
             f"top of {STUDENT_FILE}, like `import numpy as np`)")
 
 
+#: What a plain number is called in a message, by its Python type.
+_PLAIN_NUMBERS = {bool: "a bool", int: "an int", float: "a float", complex: "a complex number"}
+
+
 def _no_such_attribute(error: AttributeError, text: str, where: str) -> tuple[str, str]:
     name, owner = getattr(error, "name", None), getattr(error, "obj", None)
+    if name and type(owner) in _PLAIN_NUMBERS and hasattr(np.ndarray, name):
+        # An array's method on a plain number: the function works on arrays, and is also
+        # called with single numbers (Python floats), which have no such method.
+        return (f"calls `.{name}` on {_PLAIN_NUMBERS[type(owner)]}, which has no `.{name}` "
+                f"(only NumPy arrays do){where}: your function is also called with single "
+                f"numbers, not only arrays",
+                f"write it so that it works for numbers and arrays alike: NumPy's functions "
+                f"take both (np.asarray(x), np.transpose(x)), and the inputs already come in "
+                f"the shape the result needs, so `.{name}` is usually not needed")
     typo = closest_name(name, dir(owner)) if name and owner is not None else None
     if typo is None:
         return (f"raised AttributeError: {text}{where}",
