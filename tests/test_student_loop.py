@@ -117,8 +117,9 @@ def _shown(cell):
 
 @pytest.mark.slow
 def test_in_a_kernel_out_of_order_cells_and_edits_never_show_a_traceback(dataset, tmp_path):
-    """Stub, then a missing result, then a syntax error, then the fix: in one kernel, with the
-    student's file edited between cells as JupyterLab's editor saves it."""
+    """A cell before the setup cell, a stub, then a missing result, then a syntax error, then
+    the fix: in one kernel, with the student's file edited between cells as JupyterLab's
+    editor saves it."""
     workbook = _copy_of_the_workbook(tmp_path)
     student_file = workbook / "workshop_lib" / "exercises.py"
     original = student_file.read_text()
@@ -130,6 +131,9 @@ def test_in_a_kernel_out_of_order_cells_and_edits_never_show_a_traceback(dataset
         Path(workshop_lib.__file__).with_name("exercises.py").write_text({text!r})
         """)
     cells = _run_cells(workbook, [
+            # A plot cell before the setup cell (issue 35): the environment's kernel
+            # configuration says which cell to run, before setup() ever ran.
+            'results = run(dataset, model, until="activation")',
             "from workshop_lib.teaching.notebook import run, setup\n"
             "from workshop_lib.checks import check\ndataset, model = setup()\n"
             "import workshop_lib\nprint('package:', workshop_lib.__file__)",
@@ -144,7 +148,9 @@ def test_in_a_kernel_out_of_order_cells_and_edits_never_show_a_traceback(dataset
                 'NotImplementedError(\n        "Student exercise: normalized_fibre_length')),
             'results = run(dataset, model, until="fibre_length")\nprint(results.l_norm.shape)',
         ])
-    shown = [_shown(cell) for cell in cells]
+    before_setup, *shown = [_shown(cell) for cell in cells]
+    assert before_setup.startswith("✗ `run` is not defined yet: run the cells above this one "
+                                   "first"), before_setup
     assert f"package: {workbook}" in shown[0], shown[0]
     assert "Traceback" not in "\n".join(shown), "\n---\n".join(shown)
     assert ("✗ not implemented yet: edit workshop_lib/exercises.py, function "

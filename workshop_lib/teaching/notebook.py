@@ -27,7 +27,6 @@ import contextlib
 import io
 import os
 import sys
-import traceback
 
 import numpy as np
 
@@ -46,6 +45,7 @@ from ..model.functions import (
 )
 from ..model.memory import keep_freed_memory
 from ..model.student_code import PrintCounter, count_prints
+from .cell_messages import install_cell_messages
 
 #: Modes a notebook can run in.
 MODES = ("student", "solution")
@@ -62,41 +62,6 @@ class ExerciseNotReady(Exception):
         return [f"✗ {self}",
                 "(fix it, save the file, then run this cell again: every cell reads "
                 "exercises.py as saved)"]
-
-
-def _in_library(filename: str) -> bool:
-    """True for a frame of an installed module or of this package (not a notebook cell)."""
-    package_dir = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    return (filename.startswith(package_dir) or "site-packages" in filename
-            or filename.startswith(sys.prefix) or filename.startswith(sys.base_prefix))
-
-
-def _name_not_defined(shell, etype, value, tb, tb_offset=None):
-    """IPython handler for a NameError raised in a notebook cell: one line saying which cell
-    to run first. A NameError raised inside a library is a real bug: its full traceback."""
-    frames = traceback.extract_tb(tb)
-    if not frames or _in_library(frames[-1].filename):
-        return shell.showtraceback((etype, value, tb), tb_offset=tb_offset)
-    name = getattr(value, "name", None) or str(value)
-    message = (f"`{name}` is not defined yet: run the cells above this one first (Run > Run "
-               f"All Above Selected Cell); if one of them stopped with ✗, fix what it says "
-               f"and run it again")
-    shell._showtraceback(etype, value, [f"✗ {message}"])
-    return None
-
-
-def install_cell_messages() -> bool:
-    """In a notebook kernel, show a NameError of a cell (a result an earlier cell did not
-    make) as one line instead of a traceback. Returns False outside IPython."""
-    try:
-        from IPython import get_ipython
-    except ImportError:
-        return False
-    shell = get_ipython()
-    if shell is None or not hasattr(shell, "set_custom_exc"):
-        return False
-    shell.set_custom_exc((NameError,), _name_not_defined)
-    return True
 
 
 @contextlib.contextmanager
