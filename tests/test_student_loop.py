@@ -7,6 +7,7 @@ slow one runs cells in a real Jupyter kernel (nbclient) in student mode.
 
 import os
 import re
+import sys
 import textwrap
 from pathlib import Path
 
@@ -427,3 +428,34 @@ def test_mistakes_once_misread_are_not_told_the_old_words(dataset):
     for name, implementation, words in MISREAD:
         text = str(CheckReport(run_checks(name, implementation, dataset)))
         assert "✗" in text and words not in text, (implementation.__name__, text)
+
+
+def test_an_endless_loop_stops_where_no_interval_timer_exists(tmp_path, dataset):
+    """Issue 35, item 3: in the JupyterLite site (Pyodide: no setitimer, no interrupt) the
+    check's time limit comes from a trace function. An endless loop in the student's saved
+    file becomes the one-line verdict after the limit, and the trace is gone afterwards."""
+    import time
+
+    from workshop_lib.checks import run_checks
+    from workshop_lib.model.student_code import traced_time_limit
+
+    student_file = tmp_path / "exercises.py"
+    write(student_file, SOLUTION.replace("    return L * F_M\n",
+                                         "    while True:\n        L = L + 0\n"))
+    endless = StudentModel(student_file).muscle_torques
+    before = sys.gettrace()
+    started = time.monotonic()
+    with traced_time_limit(0.5):
+        results = run_checks("muscle_torques", endless, dataset)
+    elapsed = time.monotonic() - started
+    assert 0.5 <= elapsed < 5, elapsed
+    assert sys.gettrace() is before
+    assert all(not result.passed for result in results)
+    assert "did not finish within 0.5 s: is there a loop that never ends?" in results[0].message
+    # A right answer passes under the trace, the activation's Euler loop (one call per
+    # sample) included.
+    from solutions import exercises
+
+    with traced_time_limit(15.0):
+        results = run_checks("activation_increment", exercises.activation_increment, dataset)
+    assert all(result.passed for result in results), results

@@ -5,8 +5,8 @@ silent ``[*]``.
 The line is a Jupyter display with an id, updated in place from a background thread while the
 kernel's main thread runs the student's code (JupyterLab, Jupyter Notebook and nbclient all
 apply ``update_display_data``); when the code returns, the line is emptied. Outside a Jupyter
-kernel (the grader, the command line, tests) and where no thread can start (Pyodide in the
-JupyterLite site) it does nothing, or shows the first line only.
+kernel (the grader, the command line, tests) it does nothing; where no thread can start
+(Pyodide in the JupyterLite site) it shows one line that says how the code will stop.
 """
 
 from __future__ import annotations
@@ -61,6 +61,14 @@ class RunningNotice:
         return (f"{self.what}: running for {elapsed_s:.0f} s{limit}. A loop that never "
                 f"ends? Stop it with {HOW_TO_STOP}")
 
+    def unattended_text(self) -> str:
+        """The one line shown where it cannot be updated (no threads: Pyodide, in the
+        JupyterLite site, where Kernel > Interrupt cannot stop Python either)."""
+        if self.limit_s is not None:
+            return f"{self.what} … (the check stops it at {self.limit_s:.0f} s if it runs on)"
+        return (f"{self.what} … (if it never ends: Kernel > Restart Kernel, then run the "
+                f"cells again)")
+
     def _show(self, text: str) -> None:
         bundle = {"text/plain": text,
                   "text/html": f"<div style='font-family:monospace;color:#57606a'>"
@@ -93,8 +101,9 @@ class RunningNotice:
                                             daemon=True)
             try:
                 self._thread.start()
-            except RuntimeError:   # no threads (Pyodide): the first line stays until the end
+            except RuntimeError:   # no threads (Pyodide): one line, which stays until the end
                 self._thread = None
+                self._show(self.unattended_text())
         return self
 
     def __exit__(self, kind: type[BaseException] | None, error: BaseException | None,

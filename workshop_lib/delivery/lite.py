@@ -64,12 +64,14 @@ DRIVE = "/drive"
 SITE_WHEELS = ("ipywidgets", "comm", "jupyterlab_widgets")
 #: Pyodide packages loaded when the kernel starts (numpy, scipy, matplotlib and their deps).
 KERNEL_PACKAGES = ("numpy", "scipy", "matplotlib")
-#: JupyterLab settings of the site: no news toasts; every cell rendered (a figure or a slider
-#: below the fold is drawn when its cell runs, not when it is scrolled to); closing a
+#: The workbook's JupyterLab settings, the ones `requirements.txt` installs for JupyterLab
+#: (autosave every 5 s, so that a check reads the student's edit as in JupyterLab; no news).
+WORKBOOK_SETTINGS_FILE = PROJECT_ROOT / "jupyterlab_settings" / "wrist-torque-workbook.json"
+#: JupyterLab settings of the site: the workbook's, and every cell rendered (a figure or a
+#: slider below the fold is drawn when its cell runs, not when it is scrolled to); closing a
 #: notebook's tab shuts its kernel (each is a whole Python in the page, hundreds of MB).
 LAB_SETTINGS = {
-    "@jupyterlab/apputils-extension:notification": {"fetchNews": "false",
-                                                    "checkForUpdates": False},
+    **json.loads(WORKBOOK_SETTINGS_FILE.read_text()),
     "@jupyterlab/notebook-extension:tracker": {"windowingMode": "none", "kernelShutdown": True},
 }
 #: The line that lets a cell import the workbook from the site's files, in a kernel where

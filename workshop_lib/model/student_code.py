@@ -108,17 +108,46 @@ class CallTimeout(BaseException):
 
 
 @contextlib.contextmanager
+def traced_time_limit(seconds: float) -> Iterator[None]:
+    """Raise :class:`CallTimeout` in the Python code running after ``seconds`` of wall-clock
+    time, from a trace function (``sys.settrace``) of this thread.
+
+    For a Python without interval timers (Pyodide in the JupyterLite site, which also cannot
+    be interrupted from the page; Windows): the time is read at every line and call of Python
+    code, so an endless Python loop stops, while one NumPy operation that runs long in C
+    finishes first. It slows Python code a few times over, NumPy's work not at all.
+    """
+    deadline = time.monotonic() + seconds
+    previous = sys.gettrace()
+
+    def tracer(_frame: Any, _event: str, _arg: Any) -> Any:
+        if time.monotonic() > deadline:
+            raise CallTimeout(seconds)
+        return tracer
+
+    sys.settrace(tracer)
+    try:
+        yield
+    finally:
+        sys.settrace(previous)
+
+
+@contextlib.contextmanager
 def time_limit(seconds: float) -> Iterator[None]:
     """Raise :class:`CallTimeout` after ``seconds`` of wall-clock time, where that is possible.
 
-    Only in the main thread, on systems with SIGALRM and interval timers (Pyodide, in the
-    browser, has neither ``setitimer`` nor a way to interrupt), and when nobody else uses the
-    alarm (a grader's own machinery keeps its handler); elsewhere it does nothing.
+    With an interval timer (SIGALRM) in the main thread, when nobody else uses the alarm (a
+    grader's own machinery keeps its handler); where the platform has no interval timer at
+    all (Pyodide in the browser, Windows), from a trace function (:func:`traced_time_limit`);
+    elsewhere (another thread of a Linux process: the grader's) it does nothing.
     """
-    usable = (hasattr(signal, "SIGALRM") and hasattr(signal, "setitimer")
-              and threading.current_thread() is
-              threading.main_thread() and signal.getsignal(signal.SIGALRM) in
-              (signal.SIG_DFL, None) and signal.getitimer(signal.ITIMER_REAL)[0] == 0)
+    if not (hasattr(signal, "SIGALRM") and hasattr(signal, "setitimer")):
+        with traced_time_limit(seconds):
+            yield
+        return
+    usable = (threading.current_thread() is threading.main_thread()
+              and signal.getsignal(signal.SIGALRM) in (signal.SIG_DFL, None)
+              and signal.getitimer(signal.ITIMER_REAL)[0] == 0)
     if not usable:
         yield
         return
