@@ -50,6 +50,7 @@ COPIED_FILES = ("pyproject.toml", ".gitignore", "Input_data/README.md",
                 "jupyterlab_settings/pyproject.toml",
                 "jupyterlab_settings/wrist-torque-workbook.json",
                 "jupyterlab_settings/ipython_kernel_config.json",
+                "jupyterlab_settings/jupyter_server_config.json",
                 # the optional OpenSim install the notebooks' one-line messages name
                 "requirements-msk.txt")
 #: The packages a non-editable install of the release holds (``pip install DIR``).
