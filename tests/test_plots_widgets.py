@@ -286,3 +286,30 @@ def test_an_explorer_follows_the_saved_file_and_says_why_it_cannot_draw(dataset,
     explorer.sliders["tau_act"].value = 0.03
     assert "has a syntax error on line" in explorer.status.value
     assert explorer.image.value == moved
+
+
+def test_the_explorers_legends_cover_no_curve(dataset, solution_functions):
+    """Issue 35, item 8: each legend sits where no curve is drawn (the flexor peak was under
+    the activation panel's legend), at the handout's values and after a slider move."""
+    def covered(explorer):
+        explorer.figure.canvas.draw()
+        found = []
+        for axis in explorer.figure.axes:
+            legend = axis.get_legend()
+            if legend is None:
+                continue
+            box = legend.get_window_extent()
+            for line in axis.get_lines():
+                points = line.get_transform().transform(line.get_xydata())
+                inside = ((points[:, 0] > box.x0) & (points[:, 0] < box.x1)
+                          & (points[:, 1] > box.y0) & (points[:, 1] < box.y1))
+                if inside.any() and line.get_label() != "_nolegend_":
+                    found.append(f"{axis.get_title()[:30]}: {line.get_label()}")
+        return found
+
+    for explorer in (explorers.ActivationExplorer(dataset, solution_functions),
+                     explorers.ForceLengthExplorer(dataset, solution_functions)):
+        assert not covered(explorer), covered(explorer)
+        first = next(iter(explorer.sliders.values()))
+        first.value = first.max
+        assert not covered(explorer), covered(explorer)

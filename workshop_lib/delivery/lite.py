@@ -75,8 +75,9 @@ LAB_SETTINGS = {
     "@jupyterlab/notebook-extension:tracker": {"windowingMode": "none", "kernelShutdown": True},
 }
 #: The line that lets a cell import the workbook from the site's files, in a kernel where
-#: nothing ran yet (after Kernel > Restart): the browser's Python has no installed copy.
-PATH_LINE = f"import sys; {DRIVE!r} in sys.path or sys.path.append({DRIVE!r})"
+#: nothing ran yet (after Kernel > Restart): the browser's Python has no installed copy. A
+#: statement, not an expression: the last line of a cell would show its value ("True").
+PATH_LINE = f"import sys\nif {DRIVE!r} not in sys.path:\n    sys.path.append({DRIVE!r})"
 #: The first code cell of every notebook of the site. The font-cache warning is silenced:
 #: every new kernel builds matplotlib's cache (its files live in the page's memory only),
 #: and the warning came as a pink stderr block at the first figure of every notebook.

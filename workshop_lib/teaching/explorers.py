@@ -69,6 +69,8 @@ RENDER_DPI = 80
 PNG_COMPRESS_LEVEL = 1
 #: Head-room added around the torque when its axis has to grow (fraction of the span).
 TORQUE_MARGIN = 0.1
+#: Room added above the activation panel's curves for its legend (fraction of the span).
+LEGEND_HEADROOM = 0.45
 #: Every how many samples a muscle's l̄ is drawn on the force-length curve.
 SCATTER_STEP = 80
 
@@ -224,7 +226,7 @@ class _Explorer:
         axis.plot(time, reference_torque, color="0.6", ls="--", lw=1, label=reference_label)
         self.torque_line, = axis.plot(time, reference_torque, color="k", lw=1.2,
                                       label="slider values")
-        axis.legend(fontsize=7, loc="upper right")
+        _legend_above_the_data(axis)
         axis.set_title(title, **title_kw)
 
     def _show_torque(self, torque):
@@ -277,11 +279,20 @@ class _Explorer:
         self.image.value = buffer.getvalue()
 
 
-def _slider(description, value, low, high, step, readout_format):
+def _legend_above_the_data(axis, **legend_kw):
+    """The axis's legend in its upper right corner, with head-room added above the highest
+    curve (:data:`LEGEND_HEADROOM`) so that it covers no peak."""
+    low, high = axis.get_ylim()
+    axis.set_ylim(low, high + LEGEND_HEADROOM * (high - low))
+    axis.legend(fontsize=7, loc="upper right", **legend_kw)
+
+
+def _slider(description, value, low, high, step, readout_format, tooltip=None):
+    """A slider whose description fits its 120 px (longer words go in ``tooltip``)."""
     return ipywidgets.FloatSlider(value=value, min=low, max=high, step=step,
                                   description=description, readout_format=readout_format,
                                   continuous_update=True, style={"description_width": "120px"},
-                                  layout={"width": "380px"})
+                                  layout={"width": "380px"}, tooltip=tooltip or description)
 
 
 def scaled_time_step_increment(increment, tau_act, tau_deact, shape_gain):
@@ -328,7 +339,8 @@ class ActivationExplorer(_Explorer):
         return {
             "tau_act": _slider("τ_act (s)", TAU_ACTIVATION_S, 0.002, 0.05, 0.001, ".3f"),
             "tau_deact": _slider("τ_deact (s)", TAU_DEACTIVATION_S, 0.01, 0.2, 0.002, ".3f"),
-            "shape_gain": _slider("shape c in 0.5+c·a", TAU_SHAPE_GAIN, 0.0, 3.0, 0.1, ".1f"),
+            "shape_gain": _slider("c in 0.5 + c·a", TAU_SHAPE_GAIN, 0.0, 3.0, 0.1, ".1f",
+                                  "c, the slope of the time constants' shape 0.5 + c·a"),
         }
 
     def _build_figure(self, reference, reference_torque):
@@ -345,7 +357,7 @@ class ActivationExplorer(_Explorer):
             self.activation_lines.append(line)
         top.set_ylabel("e (fraction of MVC), a (–)")
         top.set_title("Activation: a smaller τ follows the EMG more closely")
-        top.legend(fontsize=7, ncol=2, loc="upper right")
+        _legend_above_the_data(top, ncol=2)
         self._torque_panel(bottom, reference_torque, "handout values",
                            "Flexion torque: the activation's lag and decay shape its rise "
                            "and fall")
@@ -441,16 +453,17 @@ class ForceLengthExplorer(_Explorer):
         # One marker line per group: Agg draws markers of a Line2D much faster than a
         # scatter's collection, which matters on every slider move.
         self.points = [
-            left.plot(self.scatter_l_norm[mask], np.zeros(mask.sum()), ".", ms=2.5, alpha=0.5,
-                      color=GROUP_COLOURS[group])[0]
+            left.plot(self.scatter_l_norm[mask], np.zeros(mask.sum()), "o", ms=4.5, alpha=0.8,
+                      color=GROUP_COLOURS[group], markeredgecolor="white",
+                      markeredgewidth=0.4)[0]
             for group, mask in (("flexor", self.scatter_is_flexor),
                                 ("extensor", ~self.scatter_is_flexor))]
         self.optimum_line = left.axvline(1.0, color="k", ls=":", lw=0.8)
         left.set_xlim(l_bar[0], l_bar[-1])
         left.set_ylim(-0.03, 1.05)
-        left.set_xlabel("normalised fibre length l̄")
+        left.set_xlabel(r"normalised fibre length $\bar l$")
         left.set_ylabel("force-length factor F_FL")
-        left.set_title("F_FL at the slider's a; dots: the muscles' l̄ in the task "
+        left.set_title(r"F_FL at the slider's a; dots: the muscles' $\bar l$ in the task "
                        "(blue flexors, red extensors)", fontsize=9)
         left.legend(fontsize=7, loc="upper left")
         self._torque_panel(right, reference_torque, "handout (0.45, 0.15)",

@@ -85,7 +85,7 @@ PIPELINE_STAGES = (
 #: Side inputs feeding the chain: (label, index of the stage they feed).
 PIPELINE_INPUTS = (
     ("joint angles → OpenSim\nlMT, L (moment arms)", "data"),
-    ("fibre length l̄\n§2 normalized_fibre_length", "exercise"),
+    ("fibre length $\\bar l$\n§2 normalized_fibre_length", "exercise"),
 )
 # Four kinds told apart at a glance (and in the legends): blue, yellow, green, orange.
 _BOX_COLOURS = {"data": "#cfe0f5", "exercise": "#fff1cc", "pipeline": "#e6f4e6",
@@ -285,9 +285,9 @@ def force_length_curves(force_length_factor, activations=(0.0, 0.5, 1.0), result
     for a, shade in zip(activations, np.linspace(0.75, 0.0, len(activations))):
         axis.plot(l_bar, np.asarray(force_length_factor(l_bar, np.full_like(l_bar, a))),
                   color=str(shade), label=f"a = {a:g}")
-    axis.set_xlabel("normalised fibre length l̄")
+    axis.set_xlabel(r"normalised fibre length $\bar l$")
     axis.set_ylabel("force-length factor F_FL")
-    axis.set_title("The optimum moves to longer l̄ at low activation")
+    axis.set_title(r"The optimum moves to longer $\bar l$ at low activation")
     axis.legend(fontsize=8)
     if results is not None:
         column = results.muscle(muscle)
@@ -368,10 +368,11 @@ def stiffness(results, axis_name="flexion"):
     short_range = getattr(results, f"stiffness_{axis_name}_short_range")
     top, middle, bottom = axes[:, 0]
     top.plot(results.time[1:], fd, color="0.4", lw=0.5)
-    top.set_ylabel("N·m² per unit l̄")
+    top.set_ylabel(r"N·m² per unit $\bar l$")
     limit = np.nanpercentile(np.abs(fd), 99)
     top.set_ylim(-1.1 * limit, 1.1 * limit)
-    top.set_title("(a) original finite difference ΔF/Δl̄: spikes where l̄ barely moves "
+    top.set_title(r"(a) original finite difference $\Delta F/\Delta\bar l$: spikes where "
+                  r"$\bar l$ barely moves "
                   "(clipped at the 99th percentile), wrong units")
     middle.plot(results.time, analytic, color="tab:purple")
     middle.axhline(0, color="k", lw=0.5)
@@ -395,7 +396,7 @@ def chain(results, muscle=FORCE_MUSCLE):
     rows = (
         (results.emg[:, group_column], f"e ({group} EMG)", "EMG envelope (fraction of MVC)"),
         (results.muscle_activation[:, column], "a", "activation a (–)"),
-        (results.l_norm[:, column], "l̄", "normalised fibre length"),
+        (results.l_norm[:, column], r"$\bar l$", "normalised fibre length"),
         (results.force_length[:, column], "F_FL", "force-length factor"),
         (results.muscle_force[:, column], "$F^M$ (N)", r"muscle force $F_0^M\,a\,F_{FL}$"),
         (results.torque_flexion_muscles[:, column], "T (N·m)", r"torque about flexion $L\,F^M$"),
