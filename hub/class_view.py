@@ -3,9 +3,11 @@
 Every ``check()`` in a student's kernel on the hub posts its outcome here (exercise, status,
 points, the diagnosis's short text; never the student's code), authenticated by the student's
 own server token (``$JUPYTERHUB_API_TOKEN``). The page, for instructors only, shows per
-exercise how many have passed and how many are trying, the most common diagnoses of the last
-minutes, who has tried without passing for longer than ``STUCK_MINUTES``, and a row per
-student; it polls ``api/summary`` every ``POLL_SECONDS``.
+exercise how many pass now, how many passed and fail again (regressed) and how many are
+trying, the most common diagnoses of the last minutes, who has been failing for longer than
+``STUCK_MINUTES`` while still checking, who on the class list has not started, and a row per
+student; it polls ``api/summary`` every ``POLL_SECONDS``. A "new session" button starts the
+page afresh (the records before it are kept on disk, not shown).
 
 What it trusts (its trust boundary):
 
@@ -21,9 +23,10 @@ What it trusts (its trust boundary):
   from student text).
 
 Records are kept in memory and appended to ``records.jsonl`` (mode 0600) in
-``$CLASS_VIEW_STATE_DIR``, read back at a restart. Run by the hub
-(``c.JupyterHub.services``, see ``hub/class_view_config.py``); needs only JupyterHub's own
-packages (tornado).
+``$CLASS_VIEW_STATE_DIR``, read back at a restart, with the session's start
+(``session.json``); the class list is ``$CLASS_VIEW_ROSTER`` (the hub's students file).
+Run by the hub (``c.JupyterHub.services``, see ``hub/class_view_config.py``); needs only
+JupyterHub's own packages (tornado).
 """
 
 from __future__ import annotations
@@ -56,8 +59,10 @@ MAX_TEXT = 160
 STATUSES = ("passed", "failed", "not_implemented", "skipped", "unavailable")
 #: Exercise names: the workbook's function names.
 EXERCISE_PATTERN = re.compile(r"[a-z][a-z0-9_]{0,47}")
-#: Who counts as stuck: tried for longer than this without passing (minutes).
+#: Who counts as stuck: failing for longer than this (minutes) ...
 STUCK_MINUTES = 10.0
+#: ... and still at it: a check in the last ACTIVE_MINUTES (minutes).
+ACTIVE_MINUTES = 10.0
 #: The diagnoses counted as "recent": the last RECENT_MINUTES.
 RECENT_MINUTES = 10.0
 #: How often the page asks for a new summary (s).
@@ -125,18 +130,47 @@ def parse_records(body: bytes, student: str, now: float) -> list[Record]:
     return records
 
 
-class ClassState:
-    """Every record of the class, and the summary the page shows."""
+def read_roster(path: Path | None) -> list[str]:
+    """The class list: one user name a line (``#`` comments), as hub/add_students.sh writes
+    it; [] without one or when it cannot be read (the page then lists who checked)."""
+    if path is None:
+        return []
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except OSError:
+        return []
+    return sorted({line.strip() for line in lines if line.strip() and not line.startswith("#")})
 
-    def __init__(self, state_dir: Path | None = None):
+
+def _ago_minutes(seconds: float) -> int:
+    return int(max(seconds, 0) // 60)
+
+
+class ClassState:
+    """Every record of the class, the session the page shows, and its summary.
+
+    A session starts when an instructor says so (``POST api/session``): the records before
+    it are kept (``records.jsonl``) and no longer shown, so next week's class starts empty.
+    """
+
+    def __init__(self, state_dir: Path | None = None, roster: Path | None = None):
         self.records: list[Record] = []
+        self.roster = roster
         self.path = None if state_dir is None else Path(state_dir) / "records.jsonl"
+        self.session_path = None if state_dir is None else Path(state_dir) / "session.json"
+        self.session_start = 0.0
         if self.path is not None and self.path.is_file():
             for line in self.path.read_text(encoding="utf-8").splitlines():
                 try:
                     self.records.append(Record(**json.loads(line)))
                 except (TypeError, ValueError):
                     continue                 # a torn last line after a crash
+        if self.session_path is not None and self.session_path.is_file():
+            try:
+                self.session_start = float(json.loads(
+                    self.session_path.read_text(encoding="utf-8"))["start"])
+            except (KeyError, TypeError, ValueError):
+                self.session_start = 0.0
 
     def add(self, records: list[Record]) -> None:
         self.records.extend(records)
@@ -146,46 +180,73 @@ class ClassState:
                 for record in records:
                     handle.write(json.dumps(asdict(record)) + "\n")
 
+    def new_session(self, now: float) -> None:
+        """Show only what is checked from ``now`` on (earlier records stay on disk)."""
+        self.session_start = now
+        if self.session_path is not None:
+            partial = self.session_path.with_suffix(".partial")
+            descriptor = os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+            with os.fdopen(descriptor, "w", encoding="utf-8") as handle:
+                json.dump({"start": now}, handle)
+            os.replace(partial, self.session_path)
+
     def summary(self, now: float) -> dict:
-        """What the page shows, as plain JSON."""
-        first_try: dict[tuple[str, str], float] = {}
-        passed: dict[tuple[str, str], float] = {}
-        last: dict[str, float] = {}
+        """What the page shows, as plain JSON: this session's records only."""
+        records = [record for record in self.records if record.time >= self.session_start]
         latest: dict[tuple[str, str], Record] = {}
+        passed_once: set[tuple[str, str]] = set()
+        # Since when each (student, exercise) has been failing: its first try, or the first
+        # failure after its latest pass.
+        failing_since: dict[tuple[str, str], float] = {}
+        last: dict[str, float] = {}
         recent: dict[tuple[str, str], set[str]] = {}
-        for record in self.records:
+        for record in records:
             key = (record.student, record.exercise)
-            first_try.setdefault(key, record.time)
-            last[record.student] = max(last.get(record.student, 0.0), record.time)
             latest[key] = record
+            last[record.student] = max(last.get(record.student, 0.0), record.time)
             if record.status == "passed":
-                passed.setdefault(key, record.time)
-            elif record.diagnosis and now - record.time <= RECENT_MINUTES * 60:
-                recent.setdefault((record.exercise, record.diagnosis), set()).add(
-                    record.student)
-        exercises = sorted({exercise for _, exercise in first_try})
+                passed_once.add(key)
+                failing_since.pop(key, None)
+            else:
+                failing_since.setdefault(key, record.time)
+                if record.diagnosis and now - record.time <= RECENT_MINUTES * 60:
+                    recent.setdefault((record.exercise, record.diagnosis), set()).add(
+                        record.student)
+
+        def state(key: tuple[str, str]) -> str:
+            if latest[key].status == "passed":
+                return "passed"
+            return "regressed" if key in passed_once else latest[key].status
+
         per_exercise = []
-        for exercise in exercises:
-            students = [s for s, e in first_try if e == exercise]
-            done = [s for s in students if (s, exercise) in passed]
-            per_exercise.append({"exercise": exercise, "passed": len(done),
-                                 "trying": len(students) - len(done)})
+        for exercise in sorted({exercise for _, exercise in latest}):
+            states = [state(key) for key in latest if key[1] == exercise]
+            per_exercise.append({"exercise": exercise, "passed": states.count("passed"),
+                                 "regressed": states.count("regressed"),
+                                 "trying": len(states) - states.count("passed")
+                                 - states.count("regressed")})
         counts = Counter({key: len(who) for key, who in recent.items()})
         diagnoses = [{"exercise": exercise, "diagnosis": diagnosis, "students": count}
                      for (exercise, diagnosis), count in counts.most_common(10)]
+        # Stuck: failing for longer than STUCK_MINUTES and still at it (a check in the last
+        # ACTIVE_MINUTES): a student who left is not stuck.
         stuck = sorted(
-            ({"student": s, "exercise": e, "minutes": round((now - t) / 60, 1),
+            ({"student": s, "exercise": e, "minutes": _ago_minutes(now - since),
               "diagnosis": latest[(s, e)].diagnosis}
-             for (s, e), t in first_try.items()
-             if (s, e) not in passed and now - t > STUCK_MINUTES * 60),
+             for (s, e), since in failing_since.items()
+             if now - since > STUCK_MINUTES * 60 and now - last[s] <= ACTIVE_MINUTES * 60),
             key=lambda row: -row["minutes"])
-        students = [{"student": s, "last_check_s_ago": round(now - last[s]),
-                     "exercises": {e: ("passed" if (s, e) in passed else latest[(s, e)].status)
-                                   for (who, e) in first_try if who == s}}
-                    for s in sorted(last)]
+        roster = read_roster(self.roster)
+        students = [{"student": s,
+                     "last_check_minutes_ago": _ago_minutes(now - last[s]) if s in last
+                     else None,
+                     "exercises": {e: state((who, e)) for (who, e) in latest if who == s}}
+                    for s in sorted(set(roster) | set(last))]
         return {"exercises": per_exercise, "diagnoses": diagnoses, "stuck": stuck,
-                "students": students, "records": len(self.records),
-                "stuck_minutes": STUCK_MINUTES, "recent_minutes": RECENT_MINUTES}
+                "students": students, "not_started": [s for s in roster if s not in last],
+                "records": len(records), "session_start": self.session_start,
+                "stuck_minutes": STUCK_MINUTES, "recent_minutes": RECENT_MINUTES,
+                "active_minutes": ACTIVE_MINUTES}
 
 
 class RecordsHandler(HubAuthenticated, web.RequestHandler):
@@ -217,6 +278,17 @@ class SummaryHandler(HubOAuthenticated, web.RequestHandler):
         self.write(self.settings["state"].summary(time.time()))
 
 
+class SessionHandler(HubOAuthenticated, web.RequestHandler):
+    """POST api/session: a new session starts now (instructors only; the page's button)."""
+
+    hub_scopes = [READ_SCOPE]
+
+    @web.authenticated
+    def post(self):
+        self.settings["state"].new_session(time.time())
+        self.set_status(204)
+
+
 class PageHandler(HubOAuthenticated, web.RequestHandler):
     """GET /: the page (instructors only)."""
 
@@ -243,6 +315,7 @@ def make_app(prefix: str, state: ClassState) -> web.Application:
         [(prefix, PageHandler),
          (url_path_join(prefix, "api/summary"), SummaryHandler),
          (url_path_join(prefix, "api/records"), RecordsHandler),
+         (url_path_join(prefix, "api/session"), SessionHandler),
          (url_path_join(prefix, "oauth_callback"), HubOAuthCallbackHandler)],
         cookie_secret=os.urandom(32), xsrf_cookies=True, state=state)
 
@@ -252,7 +325,9 @@ def main() -> None:
     state_dir = os.environ.get("CLASS_VIEW_STATE_DIR")
     if state_dir:
         Path(state_dir).mkdir(mode=0o700, parents=True, exist_ok=True)
-    app = make_app(prefix, ClassState(Path(state_dir) if state_dir else None))
+    roster = os.environ.get("CLASS_VIEW_ROSTER")
+    app = make_app(prefix, ClassState(Path(state_dir) if state_dir else None,
+                                      Path(roster) if roster else None))
     url = urlparse(os.environ["JUPYTERHUB_SERVICE_URL"])
     HTTPServer(app, xheaders=True).listen(url.port, url.hostname)
     IOLoop.current().start()

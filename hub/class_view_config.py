@@ -22,8 +22,10 @@ DEFAULT_PORT = 10_181
 ACCESS_SCOPE = f"access:services!service={SERVICE_NAME}"
 
 
-def configure_class_view(c, admins, state_dir: Path, port: int | None = None) -> str:
-    """Add the live class view to the config ``c``; returns the service's URL."""
+def configure_class_view(c, admins, state_dir: Path, roster: Path | None = None,
+                         port: int | None = None) -> str:
+    """Add the live class view to the config ``c``; returns the service's URL. ``roster``:
+    the class list (one user name a line), so the page shows who has not started."""
     port = port or int(os.environ.get("WORKBOOK_CLASS_VIEW_PORT", DEFAULT_PORT))
     url = f"http://127.0.0.1:{port}"
     # append and update, never assignment: the warm-up service and role of hub_settings.py
@@ -32,7 +34,8 @@ def configure_class_view(c, admins, state_dir: Path, port: int | None = None) ->
         "name": SERVICE_NAME,
         "url": url,
         "command": [sys.executable, str(Path(__file__).with_name("class_view.py"))],
-        "environment": {"CLASS_VIEW_STATE_DIR": str(state_dir)},
+        "environment": {"CLASS_VIEW_STATE_DIR": str(state_dir),
+                        **({"CLASS_VIEW_ROSTER": str(roster)} if roster else {})},
         "oauth_client_allowed_scopes": [READ_SCOPE],
         "oauth_no_confirm": True,
         "display": True,

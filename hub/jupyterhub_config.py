@@ -189,4 +189,5 @@ c.Spawner.pre_spawn_hook = pre_spawn_hook
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from class_view_config import configure_class_view  # noqa: E402 (beside this file)
 
-configure_class_view(c, c.Authenticator.admin_users, STATE_DIR / "class_view")
+configure_class_view(c, c.Authenticator.admin_users, STATE_DIR / "class_view",
+                     roster=STUDENTS_FILE)

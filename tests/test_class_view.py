@@ -74,21 +74,59 @@ def test_the_summary_counts_passes_tries_common_mistakes_and_who_is_stuck(tmp_pa
     now = 10_000.0
     state = class_view.ClassState(tmp_path)
     state.add([_record("s1", "activation_increment", "failed", "tau in ms", now - 900),
+               _record("s1", "activation_increment", "failed", "tau in ms", now - 120),
                _record("s2", "activation_increment", "failed", "tau in ms", now - 60),
                _record("s2", "activation_increment", "failed", "tau in ms", now - 30),
                _record("s3", "activation_increment", "failed", "other", now - 30),
                _record("s3", "activation_increment", "passed", "", now - 10)])
     summary = state.summary(now)
     assert summary["exercises"] == [{"exercise": "activation_increment", "passed": 1,
-                                     "trying": 2}]
-    # s1's "tau in ms" is older than the recent window: one student each, recently.
+                                     "regressed": 0, "trying": 2}]
+    # s1's first "tau in ms" is older than the recent window, its second is not.
     recent = {row["diagnosis"]: row["students"] for row in summary["diagnoses"]}
-    assert recent["tau in ms"] == 1 and recent["other"] == 1
+    assert recent["tau in ms"] == 2 and recent["other"] == 1
     assert [row["student"] for row in summary["stuck"]] == ["s1"]
+    assert summary["stuck"][0]["minutes"] == 15
     assert summary["students"][2]["exercises"] == {"activation_increment": "passed"}
+    assert [row["last_check_minutes_ago"] for row in summary["students"]] == [2, 0, 0]
     # Kept on disk, mode 0600, and read back after a restart.
     assert (tmp_path / "records.jsonl").stat().st_mode & 0o777 == 0o600
     assert class_view.ClassState(tmp_path).summary(now) == summary
+
+
+def test_a_real_session_who_left_who_never_started_and_who_broke_a_pass(tmp_path):
+    """Issue 36, item 6: stuck counts only students still checking; the class list shows who
+    has not started; a pass that fails again shows as regressed; a new session starts the
+    page afresh and keeps the records."""
+    roster = tmp_path / "students.txt"
+    roster.write_text("# the class\nada\nbea\ncy\n")
+    now = 100_000.0
+    state = class_view.ClassState(tmp_path, roster)
+    state.add([_record("ada", "muscle_torques", "failed", "wrong sign", now - 30 * 60),
+               _record("ada", "muscle_torques", "failed", "wrong sign", now - 22 * 60),
+               _record("bea", "muscle_torques", "passed", "", now - 20 * 60),
+               _record("bea", "muscle_torques", "failed", "summed", now - 15 * 60),
+               _record("bea", "muscle_torques", "failed", "summed", now - 60)])
+    summary = state.summary(now)
+    # ada has not checked for 22 minutes: not stuck; bea broke her pass 15 minutes ago.
+    assert [(row["student"], row["minutes"]) for row in summary["stuck"]] == [("bea", 15)]
+    assert summary["exercises"] == [{"exercise": "muscle_torques", "passed": 0,
+                                     "regressed": 1, "trying": 1}]
+    assert {row["student"]: row["exercises"] for row in summary["students"]} == {
+        "ada": {"muscle_torques": "failed"}, "bea": {"muscle_torques": "regressed"},
+        "cy": {}}
+    assert summary["not_started"] == ["cy"]
+    assert [row["last_check_minutes_ago"] for row in summary["students"]] == [22, 1, None]
+    # A new session: nothing shown, everything kept, the start read back after a restart.
+    state.new_session(now)
+    fresh = state.summary(now + 60)
+    assert fresh["records"] == 0 and fresh["exercises"] == [] and fresh["stuck"] == []
+    assert fresh["not_started"] == ["ada", "bea", "cy"]
+    assert len((tmp_path / "records.jsonl").read_text().splitlines()) == 5
+    assert (tmp_path / "session.json").stat().st_mode & 0o777 == 0o600
+    restarted = class_view.ClassState(tmp_path, roster)
+    restarted.add([_record("cy", "muscle_torques", "passed", "", now + 90)])
+    assert restarted.summary(now + 120)["not_started"] == ["ada", "bea"]
 
 
 # --- the kernel's side: check() reports, in the background ------------------------------------
