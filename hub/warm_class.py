@@ -268,7 +268,9 @@ def warm(args) -> dict:
 
 def parser():
     cpus = os.cpu_count() or 2
-    parser = argparse.ArgumentParser(prog="hub/warm.sh", description=__doc__.splitlines()[0])
+    # The docstring's first paragraph (its first sentence spans two lines).
+    parser = argparse.ArgumentParser(prog="hub/warm.sh",
+                                     description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--students", default=os.environ.get(
         "WORKBOOK_STUDENTS_FILE", str(CLASS_DIR / "students.txt")), metavar="FILE",
         help="one user name a line (default: the hub's students.txt)")
