@@ -37,6 +37,11 @@ def open_project():
         shutil.copytree(ROOT / "workshop_lib", folder / "workshop_lib", ignore=ignore)
         shutil.copytree(ROOT / "solutions", folder / "solutions", ignore=ignore)
         shutil.copytree(ROOT / "tests" / "hidden", folder / "tests" / "hidden", ignore=ignore)
+        # Its history holds the answers too (git show HEAD:solutions/exercises.py).
+        subprocess.run(["git", "init", "-q", str(folder)], check=True)
+        subprocess.run(["git", "-C", str(folder), "add", "solutions"], check=True)
+        subprocess.run(["git", "-C", str(folder), "-c", "user.name=t", "-c", "user.email=t@t",
+                        "commit", "-qm", "answers"], check=True)
         for path in [folder, *folder.rglob("*")]:
             os.chmod(path, 0o755 if path.is_dir() else 0o644)
         yield folder
@@ -54,7 +59,9 @@ def run(project, *args, cwd=None):
 def test_release_grade_and_collect_refuse_an_open_checkout_with_the_chmod(open_project,
                                                                          tmp_path):
     solutions, hidden = open_project / "solutions", open_project / "tests" / "hidden"
+    history = open_project / ".git"
     assert readable_by_others(solutions) and readable_by_others(hidden)
+    assert readable_by_others(history)
     (tmp_path / "homes" / "ada").mkdir(parents=True)
     (tmp_path / "class" / "ada").mkdir(parents=True)
     commands = {"release": ["release", "--out", str(tmp_path / "release")],
@@ -66,13 +73,14 @@ def test_release_grade_and_collect_refuse_an_open_checkout_with_the_chmod(open_p
         result = run(open_project, *args)
         assert result.returncode == 2, (command, result.stderr)
         assert result.stderr.strip().splitlines() == [
-            f"error: {solutions} and {hidden} can be read by other users of this machine (on "
-            f"a shared server, by students): {command} refuses to run until you run  "
-            f"chmod -R go-rwx {solutions} {hidden}"], command
+            f"error: {solutions}, {hidden} and {history} can be read by other users of this "
+            f"machine (on a shared server, by students): {command} refuses to run until you "
+            f"run  chmod -R go-rwx {solutions} {hidden} {history}"], command
         assert not any((tmp_path / name).exists() for name in ("release", "graded",
                                                                 "collected"))
     # The chmod it names is enough.
-    subprocess.run(["chmod", "-R", "go-rwx", str(solutions), str(hidden)], check=True)
+    subprocess.run(["chmod", "-R", "go-rwx", str(solutions), str(hidden), str(history)],
+                   check=True)
     result = run(open_project, *commands["collect"])
     assert result.returncode == 0, result.stderr
     assert stat.S_IMODE((tmp_path / "collected").stat().st_mode) == 0o700
@@ -92,3 +100,33 @@ def test_grade_refuses_an_output_folder_others_can_read(tmp_path):
         refuse_if_private_files_are_readable(project, [graded], command="grade")
     finally:
         shutil.rmtree(graded)
+
+
+def test_a_worktrees_history_is_checked_where_its_git_file_points():
+    """A checkout whose .git is a file (git worktree add): the folders it names hold the
+    history, and they are what must be private."""
+    tmp_path = Path(tempfile.mkdtemp(prefix="wtb-worktree-", dir="/tmp"))
+    try:
+        _worktree_history_checked(tmp_path)
+    finally:
+        shutil.rmtree(tmp_path)
+
+
+def _worktree_history_checked(tmp_path):
+    main = tmp_path / "main"
+    subprocess.run(["git", "init", "-q", str(main)], check=True)
+    subprocess.run(["git", "-C", str(main), "-c", "user.name=t", "-c", "user.email=t@t",
+                    "commit", "-q", "--allow-empty", "-m", "start"], check=True)
+    worktree = tmp_path / "worktree"
+    subprocess.run(["git", "-C", str(main), "worktree", "add", "-q", str(worktree)],
+                   check=True)
+    for name in ("solutions", "tests/hidden"):
+        make_private_folder(worktree / name)
+    for path in [tmp_path, main, *(main / ".git").rglob("*"), main / ".git"]:
+        if path.is_dir():
+            os.chmod(path, 0o755)
+    with pytest.raises(GradingError) as refused:
+        refuse_if_private_files_are_readable(worktree, command="grade")
+    assert str(main / ".git") in str(refused.value)
+    os.chmod(main / ".git", 0o700)
+    refuse_if_private_files_are_readable(worktree, command="grade")

@@ -67,13 +67,22 @@ KERNEL_PACKAGES = ("numpy", "scipy", "matplotlib")
 #: The workbook's JupyterLab settings, the ones `requirements.txt` installs for JupyterLab
 #: (autosave every 5 s, so that a check reads the student's edit as in JupyterLab; no news).
 WORKBOOK_SETTINGS_FILE = PROJECT_ROOT / "jupyterlab_settings" / "wrist-torque-workbook.json"
-#: JupyterLab settings of the site: the workbook's, and every cell rendered (a figure or a
+#: JupyterLab settings of the site beside the workbook's: every cell rendered (a figure or a
 #: slider below the fold is drawn when its cell runs, not when it is scrolled to); closing a
 #: notebook's tab shuts its kernel (each is a whole Python in the page, hundreds of MB).
-LAB_SETTINGS = {
-    **json.loads(WORKBOOK_SETTINGS_FILE.read_text()),
+SITE_LAB_SETTINGS = {
     "@jupyterlab/notebook-extension:tracker": {"windowingMode": "none", "kernelShutdown": True},
 }
+
+
+def lab_settings() -> dict:
+    """The site's JupyterLab settings: the workbook's file, then the site's own."""
+    try:
+        workbook = json.loads(WORKBOOK_SETTINGS_FILE.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as error:
+        raise LiteError(f"{WORKBOOK_SETTINGS_FILE}: the workbook's JupyterLab settings could "
+                        f"not be read ({error})") from None
+    return {**workbook, **SITE_LAB_SETTINGS}
 #: The line that lets a cell import the workbook from the site's files, in a kernel where
 #: nothing ran yet (after Kernel > Restart): the browser's Python has no installed copy. A
 #: statement, not an expression: the last line of a cell would show its value ("True").
@@ -218,7 +227,7 @@ def _write_lite_config(lite_dir, wheels_dir, pyodide_packages):
         },
     }
     (lite_dir / "jupyter-lite.json").write_text(json.dumps(settings, indent=2))
-    (lite_dir / "overrides.json").write_text(json.dumps(LAB_SETTINGS, indent=2))
+    (lite_dir / "overrides.json").write_text(json.dumps(lab_settings(), indent=2))
 
 
 def _check_out(out):

@@ -1,5 +1,6 @@
-"""The instructor's private files (the answers, the hidden checks, the graded and collected
-work) and the one rule about them: no other user of this machine may read them.
+"""The instructor's private files (the answers, the hidden checks, the repository's history
+that holds both, the graded and collected work) and the one rule about them: no other user
+of this machine may read them.
 
 On a class hub the students are users of the instructor's machine, so a world-readable
 checkout hands them ``solutions/``, and a world-readable ``graded/`` their classmates' marks.
@@ -17,8 +18,10 @@ from pathlib import Path
 
 from .hidden import GradingError
 
-#: The instructor's secrets, relative to the project: the answers and the hidden checks.
-PRIVATE_FOLDERS = ("solutions", "tests/hidden")
+#: The instructor's secrets, relative to the project: the answers, the hidden checks, and
+#: the repository's history, which holds both (``git show HEAD:solutions/exercises.py``
+#: reads the answers from a world-readable .git as well as from the folder).
+PRIVATE_FOLDERS = ("solutions", "tests/hidden", ".git")
 #: The mode of every output folder of grade and collect.
 PRIVATE_FOLDER_MODE = 0o700
 
@@ -36,10 +39,35 @@ def readable_by_others(path: Path) -> bool:
         return False
 
 
+def _git_folders(dot_git: Path) -> list[Path]:
+    """The folders that hold a checkout's history: ``.git`` itself, or, where ``.git`` is a
+    file (a worktree: ``gitdir: ...``), the folder it names and that folder's common one."""
+    if not dot_git.is_file():
+        return [dot_git]
+    try:
+        named = dot_git.read_text(encoding="utf-8").strip()
+    except (OSError, UnicodeDecodeError):
+        return []
+    if not named.startswith("gitdir:"):
+        return []
+    gitdir = (dot_git.parent / named[len("gitdir:"):].strip()).resolve()
+    folders = [gitdir]
+    try:
+        common = (gitdir / (gitdir / "commondir").read_text(encoding="utf-8").strip()).resolve()
+        folders.append(common)
+    except (OSError, UnicodeDecodeError):
+        pass
+    return folders
+
+
 def open_private_folders(project: Path, outputs=()) -> list[str]:
-    """The project's private folders and the given existing ``outputs`` that other users of
-    this machine can read."""
-    candidates = [Path(project) / name for name in PRIVATE_FOLDERS] + [Path(o) for o in outputs]
+    """The project's private folders (its history's too) and the given existing ``outputs``
+    that other users of this machine can read."""
+    candidates: list[Path] = []
+    for name in PRIVATE_FOLDERS:
+        path = Path(project) / name
+        candidates.extend(_git_folders(path) if name == ".git" else [path])
+    candidates += [Path(o) for o in outputs]
     return [str(path) for path in candidates if path.is_dir() and readable_by_others(path)]
 
 
@@ -49,7 +77,8 @@ def refuse_if_private_files_are_readable(project: Path, outputs=(), command="thi
     found = open_private_folders(project, outputs)
     if found:
         folders = " ".join(shlex.quote(folder) for folder in found)
-        raise GradingError(f"{' and '.join(found)} can be read by other users of this machine "
+        named = found[0] if len(found) == 1 else f"{', '.join(found[:-1])} and {found[-1]}"
+        raise GradingError(f"{named} can be read by other users of this machine "
                            f"(on a shared server, by students): {command} refuses to run until "
                            f"you run  chmod -R go-rwx {folders}")
 
