@@ -174,3 +174,47 @@ def test_only_the_students_of_students_txt_are_collected(tmp_path, run_cli):
     assert result.returncode == 2
     assert result.stderr.strip() == (f"error: {listed}: --students-file lists no students "
                                      f"(one user name a line)")
+
+
+def test_a_deadline_marks_work_changed_after_it_even_with_its_time_stamp_set_back(
+        tmp_path, run_cli):
+    """Issue 36, item 2: each file's saved time and home are recorded (COLLECTED.txt for the
+    instructor, COLLECTED.json for grade); with --deadline, work changed after it is late,
+    judged by the inode's change time: a `touch -d` that sets the modification time back
+    before the deadline does not make late work look on time."""
+    import json
+    import time
+    from datetime import datetime, timedelta, timezone
+
+    homes = tmp_path / "homes"
+    make_home(homes, "ada", "# on time\n")
+    zone = timezone(timedelta(hours=1))
+    time.sleep(0.05)
+    deadline = datetime.now(zone)
+    time.sleep(0.05)
+    bob = make_home(homes, "bob", "# after the deadline\n")
+    late_file = bob / "workbook" / "workshop_lib" / "exercises.py"
+    os.utime(late_file, (deadline.timestamp() - 3600, deadline.timestamp() - 3600))
+    out = tmp_path / "class"
+    result = run_cli("--homes", str(homes), "--out", str(out),
+                     "--deadline", deadline.isoformat())
+    assert result.returncode == 0, result.stderr
+    assert f"late: 1 of 2 (changed after {deadline.isoformat()}): bob" in result.stdout
+    report = (out / REPORT_NAME).read_text().splitlines()
+    assert report[0].startswith(f"ada: 10 bytes from {homes / 'ada'}, saved ")
+    assert "LATE" not in report[0]
+    assert "; LATE: changed 0 s after the deadline" in report[1]
+    manifest = json.loads((out / collect_module.MANIFEST_NAME).read_text())
+    assert manifest["deadline"] == deadline.isoformat()
+    assert manifest["students"]["ada"]["late_s"] is None
+    assert manifest["students"]["bob"]["late_s"] > 0
+    assert manifest["students"]["bob"]["home"] == str(homes / "bob")
+    assert manifest["students"]["bob"]["saved"].endswith("+01:00")     # the deadline's offset
+    assert stat.S_IMODE((out / collect_module.MANIFEST_NAME).stat().st_mode) == 0o600
+    # A deadline without its offset is one line.
+    refused = run_cli("--homes", str(homes), "--out", str(tmp_path / "other"),
+                      "--deadline", "2026-12-24T17:00")
+    assert refused.returncode == 2
+    assert refused.stderr.strip() == ("error: --deadline 2026-12-24T17:00: expected an ISO "
+                                      "8601 time with its offset, e.g. "
+                                      "2026-12-24T17:00+01:00 (or ...Z for UTC)")
