@@ -159,7 +159,7 @@ def snapshot(folder: Path) -> None:
 
     from workshop_lib.checks import check, check_all, run_checks, visible_checks
     from workshop_lib.data.reading import load_dataset
-    from workshop_lib.grading.hidden import prepare_hidden_checks
+    from workshop_lib.grading.hidden import HiddenChecks
     from workshop_lib.model.functions import functions_from_file, solution_functions
 
     folder.mkdir(parents=True, exist_ok=True)
@@ -191,7 +191,8 @@ def snapshot(folder: Path) -> None:
     out["hidden"] = [{"check_id": c.check_id, "function": c.function, "points": c.points,
                       "kind": c.kind, "cases": _digest(v for case in c.cases for v in case),
                       "expected": _digest(c.expected)}
-                     for c in prepare_hidden_checks(dataset, solution)]
+                     # A fixed seed and entry name: the same draws in both snapshots.
+                     for c in HiddenChecks(dataset, solution, 0).draw(b"equivalence")]
     out["exceptions"] = _exception_messages()
     (folder / "checks.json").write_text(json.dumps(out, indent=1, ensure_ascii=False),
                                         encoding="utf-8")

@@ -46,7 +46,6 @@ def test_every_spec_is_complete(spec: ExerciseSpec):
     assert f"section {spec.section.split()[0]}" in ast.get_docstring(stub) or spec.optional
     assert callable(getattr(diagnoses, spec.diagnosis, None)
                     or getattr(optional_diagnoses, spec.diagnosis, None)), spec.diagnosis
-    assert spec.hidden_checks in _functions_of(HIDDEN), spec.hidden_checks
     ids = [case.case_id for case in spec.hand_cases]
     assert len(set(ids)) == len(ids)
     for case in spec.hand_cases:
@@ -73,15 +72,21 @@ def _assert_figure_is_drawable(spec: ExerciseSpec):
 
 
 def test_every_function_the_checks_offer_is_named_by_a_spec():
-    """No diagnosis, full-dataset check or hidden-check builder that no spec uses."""
+    """No diagnosis, full-dataset check or hidden-check builder that no spec uses; every
+    exercise has exactly one hidden-check builder, registered under its name."""
     named = {spec.diagnosis for spec in SPECS}
     assert {n for module in (diagnoses, optional_diagnoses)
             for n, _ in inspect.getmembers(module, inspect.isfunction)
             if n.startswith("_diagnose")} == named
     assert {n for n in vars(full_dataset) if n.endswith("_on_dataset") and n[0] != "_"} == {
         spec.full_dataset_check for spec in SPECS if spec.full_dataset_check}
-    assert {n for n in _functions_of(HIDDEN) if n.endswith("_checks")
-            and not n.startswith("build")} == {spec.hidden_checks for spec in SPECS}
+    from workshop_lib.grading.hidden import load_hidden_module
+
+    hidden = load_hidden_module(HIDDEN)
+    assert set(hidden.BUILDERS) == {spec.name for spec in SPECS}
+    builders = {n for n, node in _functions_of(HIDDEN).items()
+                if any(ast.unparse(d).startswith("builds(") for d in node.decorator_list)}
+    assert builders == {b.__name__ for b in hidden.BUILDERS.values()}
 
 
 def test_the_tables_are_views_of_the_specs():

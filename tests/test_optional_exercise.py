@@ -45,7 +45,7 @@ def test_the_hidden_check_passes_the_solution_and_fails_a_mistake():
     from solutions.exercises import excitation_from_emg
     from workshop_lib.checks.compare import close_mask
 
-    (hidden,) = build_optional_hidden_checks()
+    (hidden,) = build_optional_hidden_checks(np.random.default_rng())   # any draw
     assert hidden["points"] == 0
     for args in hidden["cases"]:
         expected = excitation_from_emg(*args)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..data.caches import turn_caches_off
 from .grader import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT_S
-from .hidden import GradingError
+from .hidden import GradingError, parse_seed, seed_text
 from .limits import BUDGET_MULTIPLE
 from .lms_export import EXPORT_FILES
 from .private_files import make_private_folder, refuse_if_private_files_are_readable
@@ -39,7 +39,8 @@ def register(subparsers):
         epilog="outputs in --out: gradebook.csv (student, one column per check, total, "
                "percent, status), checks.csv (the columns' points), feedback/<student>.md "
                "(for the students), logs/<student>.log (what each printed; instructor "
-               "only)\nstatus words: " + ", ".join(STATUSES)
+               "only), hidden_seed.txt (the run's secret seed of the hidden inputs; "
+               "instructor only)\nstatus words: " + ", ".join(STATUSES)
                + " (README, 'For instructors', says what each means)")
     grade.add_argument("submissions", metavar="SUBMISSIONS",
                        help="folder with one folder or .zip per student")
@@ -61,6 +62,9 @@ def register(subparsers):
     grade.add_argument("--data", metavar="DIR",
                        help="dataset folder for the full-dataset checks (default: "
                             "$WORKSHOP_DATA, else ./Input_data)")
+    grade.add_argument("--seed", metavar="HEX",
+                       help="the seed of the hidden inputs, to reproduce a past run's grades "
+                            "(its hidden_seed.txt has it); default: a fresh secret seed")
     grade.add_argument("--no-progress", action="store_true", help="no progress bar")
     grade.add_argument("--no-sandbox", action="store_true",
                        help="where bubblewrap cannot run: grade with only a Python-level guard "
@@ -97,6 +101,7 @@ def command_grade(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise GradingError(f"{out}: --out must be a folder")
     refuse_if_private_files_are_readable(project, [out], command="grade")
+    seed = parse_seed(args.seed) if args.seed is not None else None
     roster = _roster_for_export(args)           # a bad roster is refused before any grading
     if not args.no_sandbox:
         from .seccomp_filter import SeccompUnavailable, build_filter
@@ -119,7 +124,7 @@ def command_grade(args: argparse.Namespace) -> int:
     dataset = load_fresh_dataset(args.data)
     grader = ClassGrader(dataset, solution, args.timeout, args.memory,
                          forbidden_roots=[project, submissions_dir, out],
-                         sandboxed=not args.no_sandbox, budget_s=args.budget)
+                         sandboxed=not args.no_sandbox, budget_s=args.budget, seed=seed)
     try:
         with tqdm(total=len(submissions), desc="grading", unit="submission", file=sys.stderr,
                   disable=args.no_progress, dynamic_ncols=True) as bar:
@@ -129,7 +134,7 @@ def command_grade(args: argparse.Namespace) -> int:
             grades = grader.grade_all(submissions, jobs=args.jobs, progress=progress)
         # 0700: the gradebook, every student's feedback and log are the instructor's only.
         path = write_outputs(make_private_folder(out), grader.columns, grades, grader.max_total,
-                             grader.sandbox_description)
+                             grader.sandbox_description, seed_text(grader.seed))
     finally:
         grader.close()
     counts: dict[str, int] = {}

@@ -14,6 +14,9 @@ number formats, no times or dates), so the same submissions give the same bytes.
   hidden checks only pass/fail and points.
 - ``logs/<student>.log``: for the instructor only: the first 64 kB the submission printed
   (it may hold hidden inputs the submission printed, so never hand it out).
+- ``hidden_seed.txt``: for the instructor only: the run's secret seed of the hidden inputs
+  and the command that reproduces the run's grades with it. The one file that differs
+  between two runs of the same submissions; every other byte depends on them alone.
 
 Every string a student controls reaches these files only through :mod:`.escaping`: a
 Markdown line is one line without control characters or backticks, where student text
@@ -41,6 +44,7 @@ from .escaping import csv_cell, log_text, markdown_text, neutralise
 from .statuses import STATUS_TEXT
 
 GRADEBOOK_NAME = "gradebook.csv"
+SEED_NAME = "hidden_seed.txt"
 CHECKS_NAME = "checks.csv"
 FEEDBACK_DIR = "feedback"
 LOGS_DIR = "logs"
@@ -171,10 +175,19 @@ def _replace_folder(staged, target):
         shutil.rmtree(old, ignore_errors=True)
 
 
-def write_outputs(out_dir, columns, grades, max_total, sandbox="not sandboxed"):
+def seed_file_text(seed):
+    """hidden_seed.txt: the seed (as ``--seed`` takes it) and how to reproduce the run."""
+    return (f"seed: {seed}\n"
+            f"# the secret seed of this run's hidden inputs: keep it (instructors only) to "
+            f"reproduce these grades with\n"
+            f"#   python -m workshop_lib grade SUBMISSIONS --seed {seed}\n")
+
+
+def write_outputs(out_dir, columns, grades, max_total, sandbox="not sandboxed", seed=None):
     """Write every output into ``out_dir`` (created if needed); the gradebook last.
 
-    ``sandbox`` is the text of every row's ``sandbox`` column.
+    ``sandbox`` is the text of every row's ``sandbox`` column; ``seed`` (text, as ``--seed``
+    takes it) is written to hidden_seed.txt.
 
     Returns the gradebook's path.
     """
@@ -192,6 +205,9 @@ def write_outputs(out_dir, columns, grades, max_total, sandbox="not sandboxed"):
         for grade in grades:
             _write_student_files(grade, columns, max_total, feedback, logs)
         _write_file(staging / CHECKS_NAME, checks_text(columns).encode("utf-8"))
+        if seed is not None:
+            _write_file(staging / SEED_NAME, seed_file_text(seed).encode("utf-8"))
+            os.replace(staging / SEED_NAME, out_dir / SEED_NAME)
         _write_file(staging / GRADEBOOK_NAME,
                     gradebook_text(columns, grades, max_total, sandbox).encode("utf-8"))
         _replace_folder(feedback, out_dir / FEEDBACK_DIR)

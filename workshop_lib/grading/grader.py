@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 
 from ..checks.outcome import CheckResult
 from ..model.functions import EXERCISE_NAMES
-from .hidden import GradingError, prepare_hidden_checks, run_hidden_check
+from .hidden import GradingError, HiddenChecks, new_seed, run_hidden_check
 from .limits import BUDGET_MULTIPLE, TimeBudget
 from .sandbox import SubmissionProcess, SubmissionStopped
 from .site import SandboxSite, SandboxUnavailable
@@ -110,6 +110,9 @@ class ClassGrader:
     budget_s : float, optional
         Total wall-clock time of one submission, all its processes and restarts together
         (s; default :data:`~.limits.BUDGET_MULTIPLE` x ``timeout_s``).
+    seed : int, optional
+        The seed of the hidden inputs (default: a fresh secret one, :attr:`seed`; give a
+        past run's to reproduce its grades).
 
     Raises
     ------
@@ -119,7 +122,7 @@ class ClassGrader:
 
     def __init__(self, dataset, solution, timeout_s=DEFAULT_TIMEOUT_S,
                  memory_mb=DEFAULT_MEMORY_MB, forbidden_roots=(), hidden_path=None,
-                 sandboxed=True, budget_s=None):
+                 sandboxed=True, budget_s=None, seed=None):
         from .. import checks
         from ..checks.reference import Reference
 
@@ -135,11 +138,12 @@ class ClassGrader:
         self.memory_mb = int(memory_mb)
         self.run_checks = checks.run_checks
         self.reference = Reference.from_solution(solution, datasets=[dataset])
-        self.hidden = prepare_hidden_checks(dataset, solution, hidden_path)
+        self.seed = new_seed() if seed is None else int(seed)
+        self.hidden = HiddenChecks(dataset, solution, self.seed, hidden_path)
         self.columns = [ColumnSpec(check_id, function, points, True, label)
                         for check_id, function, points, label in checks.visible_checks()]
         self.columns += [ColumnSpec(h.check_id, h.function, h.points, False)
-                         for h in self.hidden]
+                         for h in self.hidden.checks]
         order = {name: i for i, name in enumerate(EXERCISE_NAMES)}
         self.columns.sort(key=lambda c: (order[c.function], not c.visible))
         try:
@@ -192,22 +196,23 @@ class ClassGrader:
                                         self._zero(located.problem), [located.problem],
                                         located.where)
             else:
-                grade = self._grade_source(submission.student, located, uid)
+                grade = self._grade_source(submission, located, uid)
         grade.elapsed_s = time.monotonic() - started
         return grade
 
-    def _grade_source(self, student, located, uid):
+    def _grade_source(self, submission, located, uid):
         # One process for the visible and then the hidden checks, with one time budget for
         # it and its restarts (one interpreter per submission: its start is most of the
-        # cost of grading one).
+        # cost of grading one). Its hidden inputs are its own, drawn for this run.
+        hidden = self.hidden.draw(submission.identity)
         process = SubmissionProcess(self.site, located.source, self.memory_mb, uid=uid,
                                     budget=TimeBudget(self.budget_s))
         try:
-            return self._run_functions(student, located, process)
+            return self._run_functions(submission.student, located, process, hidden)
         finally:
             process.close()
 
-    def _run_functions(self, student, located, process):
+    def _run_functions(self, student, located, process, hidden):
         items = {}
         import_problem = self._start(process)
         if import_problem is not None:
@@ -230,7 +235,7 @@ class ClassGrader:
             if not process.alive and self._start(process) is not None:
                 break
             process.set_budget(self.timeout_s)
-            for check in self.hidden:
+            for check in hidden:
                 if check.function == name:
                     items[check.check_id] = run_hidden_check(check, process)
         zero = self._zero(import_problem or "not run: the submission's process had stopped")

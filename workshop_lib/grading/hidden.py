@@ -1,9 +1,14 @@
-"""Hidden checks: the engine that prepares them once and scores a submission against them.
+"""The hidden checks: drawn for each submission in each run, scored in the grader.
 
-The checks themselves (their inputs) live in ``tests/hidden/hidden_checks.py``, which the
-student release leaves out. :func:`prepare_hidden_checks` loads that file, builds the inputs
-and computes every expected output with the solution functions, once per grading run, in the
-grader. :func:`run_hidden_check` sends a check's inputs to the submission's sandboxed process,
+The checks themselves (their generators) live in ``tests/hidden/hidden_checks.py``, which the
+student release leaves out. :class:`HiddenChecks` loads that file and the solution's
+intermediates once per grading run; :meth:`HiddenChecks.draw` then builds one submission's
+inputs from a generator seeded by the run's secret seed and the submission's identity (its
+raw entry name), and computes every expected output on those draws with the solution
+functions, in the grader. So the inputs differ between students and between runs, and the
+only secret is the seed: drawn fresh for each run (:func:`new_seed`), written only into the
+instructor's output folder, and given back with ``grade --seed`` to reproduce a run.
+:func:`run_hidden_check` sends a check's inputs to the submission's sandboxed process,
 compares what comes back in the grader, and returns a
 :class:`~workshop_lib.checks.CheckResult` (``visible=False``) whose message says only
 passed/failed and how many cases: never the inputs or the expected values.
@@ -11,7 +16,9 @@ passed/failed and how many cases: never the inputs or the expected values.
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
+import secrets
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -66,36 +73,96 @@ def reference_intermediates(dataset, solution):
             "L_dev": results.L_dev}
 
 
-def prepare_hidden_checks(dataset, solution, path=None):
-    """Build the hidden checks and compute their expected outputs with ``solution``.
+#: Bits of a run's seed.
+SEED_BITS = 128
+
+
+def new_seed():
+    """A fresh secret seed for one grading run."""
+    return secrets.randbits(SEED_BITS)
+
+
+def seed_text(seed):
+    """The seed as ``grade --seed`` takes it (hexadecimal)."""
+    return f"{seed:#x}"
+
+
+def parse_seed(text):
+    """``--seed``'s value (hexadecimal, as :func:`seed_text` writes it) as an int."""
+    try:
+        seed = int(text, 16)
+    except ValueError:
+        raise GradingError(f"--seed: expected the hexadecimal seed of a run (as in its "
+                           f"hidden_seed.txt, e.g. 0x3f2a...), got {text!r}") from None
+    if not 0 <= seed < 2 ** SEED_BITS:
+        raise GradingError(f"--seed: expected a seed of at most {SEED_BITS} bits, got {text!r}")
+    return seed
+
+
+def submission_generator(seed, identity):
+    """The generator of one submission's hidden inputs: the run's ``seed`` and the
+    submission's ``identity`` (bytes: its raw entry name), through numpy's SeedSequence."""
+    digest = hashlib.sha256(identity).digest()
+    key = tuple(int.from_bytes(digest[i:i + 4], "little") for i in range(0, len(digest), 4))
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=key))
+
+
+class HiddenChecks:
+    """The hidden checks of one grading run: the generators, the solution's intermediates and
+    the run's seed, loaded once; each submission's inputs drawn by :meth:`draw`.
 
     Parameters
     ----------
     dataset : Dataset
     solution : ModelFunctions
         The reference functions (solutions/exercises.py).
+    seed : int
+        The run's secret seed (:func:`new_seed`, or ``grade --seed``).
     path : str or Path, optional
         The hidden checks' file (default :data:`HIDDEN_CHECKS_PATH`).
 
-    Returns
-    -------
-    list of HiddenCheck
+    Raises
+    ------
+    GradingError
+        The file is missing, or its checks' ids, functions, points or numbers of cases
+        depend on the draws (the gradebook's columns must not).
     """
-    module = load_hidden_module(path)
-    reference = reference_intermediates(dataset, solution)
-    checks = []
-    with np.errstate(all="ignore"):
-        for spec in module.build_hidden_checks(dataset, reference):
-            hidden = HiddenCheck(spec["check_id"], spec["function"], float(spec["points"]),
-                                 spec["kind"], [tuple(case) for case in spec["cases"]])
-            if hidden.kind == "trajectory":
-                hidden.expected = [reference["activation"] for _ in hidden.cases]
-            else:
-                function = solution.get(hidden.function)
-                hidden.expected = [np.asarray(function(*case), dtype=np.float64)
-                                   for case in hidden.cases]
-            checks.append(hidden)
-    return checks
+
+    def __init__(self, dataset, solution, seed, path=None):
+        self.module = load_hidden_module(path)
+        self.dataset = dataset
+        self.solution = solution
+        self.seed = int(seed)
+        self.reference = reference_intermediates(dataset, solution)
+        # The columns: the layout of any draw (an entry name is never empty).
+        self.checks = self.draw(b"")
+        self.draw(b"\0")                   # a second draw must have the same layout
+
+    @staticmethod
+    def _layout(checks):
+        return [(c.check_id, c.function, c.points, c.kind, len(c.cases)) for c in checks]
+
+    def draw(self, identity):
+        """The hidden checks of the submission ``identity`` (bytes) in this run, with the
+        solution's outputs on its inputs (a list of HiddenCheck)."""
+        rng = submission_generator(self.seed, identity)
+        checks = []
+        with np.errstate(all="ignore"):
+            for spec in self.module.build_hidden_checks(self.dataset, self.reference, rng):
+                hidden = HiddenCheck(spec["check_id"], spec["function"],
+                                     float(spec["points"]), spec["kind"],
+                                     [tuple(case) for case in spec["cases"]])
+                if hidden.kind == "trajectory":
+                    hidden.expected = [self.reference["activation"] for _ in hidden.cases]
+                else:
+                    function = self.solution.get(hidden.function)
+                    hidden.expected = [np.asarray(function(*case), dtype=np.float64)
+                                       for case in hidden.cases]
+                checks.append(hidden)
+        if hasattr(self, "checks") and self._layout(checks) != self._layout(self.checks):
+            raise GradingError(f"{self.module.__file__}: the hidden checks' ids, points or "
+                               f"numbers of cases depend on the draws (they must not)")
+        return checks
 
 
 def outputs_match(result, expected):

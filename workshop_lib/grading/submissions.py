@@ -16,6 +16,7 @@ the submission's bytes are read, and its source compiled, only by the limited ch
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -77,6 +78,11 @@ class Submission:
     path: Path
     not_graded: Status | None = None
     note: str = ""
+
+    @property
+    def identity(self) -> bytes:
+        """The submission's identity: its raw entry name (bytes, as the folder lists it)."""
+        return os.fsencode(self.path.name)
 
 
 #: What :func:`locate_source` returns (the source, where it is, or why nothing runs).

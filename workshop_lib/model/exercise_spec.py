@@ -7,15 +7,15 @@ Everything else that names an exercise is derived from a spec: the model's
 cases (:mod:`workshop_lib.checks.cases`); which full-dataset check and which diagnosis run
 (:mod:`workshop_lib.checks.exercise_checks`); the points and the gradebook's columns
 (:func:`workshop_lib.checks.outcome.visible_checks`); the hidden checks
-(``tests/hidden/hidden_checks.py``) and the release's stub and leak checks; the message each
-student stub raises (:mod:`workshop_lib.delivery.stubs` writes the stubs from the solutions'
-source); and the expected-output figure after each graded check
-(:mod:`workshop_lib.teaching.expected`).
+(``tests/hidden/hidden_checks.py`` registers one builder per spec's name) and the
+release's stub and leak checks; the message each student stub raises
+(:mod:`workshop_lib.delivery.stubs` writes the stubs from the solutions' source); and
+the expected-output figure after each graded check (:mod:`workshop_lib.teaching.expected`).
 
 The spec lives here, below the checks, because the model needs the names and sections; the
-checks' functions it names (full-dataset check, diagnosis) and the instructor-only hidden
-checks are named by their function's name in their module, and
-``tests/test_exercise_spec.py`` resolves every one of them.
+checks' functions it names (full-dataset check, diagnosis) are named by their function's
+name in their module, and ``tests/test_exercise_spec.py`` resolves every one of them; the
+instructor-only hidden checks register their builders under the exercise's name.
 
 The hand-made cases are visible: students may read them; unseen inputs live in the hidden
 checks (``tests/hidden/``, instructors only).
@@ -137,9 +137,6 @@ class ExerciseSpec:
     full_dataset_check : str or None
         Name of the function of :mod:`workshop_lib.checks.full_dataset` that checks it on
         every sample of the dataset; None for an optional exercise (hand-made cases only).
-    hidden_checks : str
-        Name of the function of ``tests/hidden/hidden_checks.py`` that builds its hidden
-        checks (instructors only); an optional exercise's are not graded.
     expected_figure : ExpectedFigure or None
         What the figure after its check shows (graded exercises); None for an optional one.
     points : dict
@@ -157,7 +154,6 @@ class ExerciseSpec:
     hand_cases: tuple[HandCase, ...]
     diagnosis: str
     full_dataset_check: str | None
-    hidden_checks: str
     expected_figure: ExpectedFigure | None
     points: dict[str, float] = field(default_factory=lambda: dict(VISIBLE_POINTS))
     optional: bool = False
@@ -219,7 +215,6 @@ ACTIVATION_INCREMENT = ExerciseSpec(
     ),
     diagnosis="_diagnose_activation",
     full_dataset_check="activation_on_dataset",
-    hidden_checks="activation_increment_checks",
     expected_figure=ExpectedFigure("activation a of the two EMG groups", "active state a (–)",
                                    ("activation",), "groups"),
 )
@@ -249,7 +244,6 @@ NORMALIZED_FIBRE_LENGTH = ExerciseSpec(
     ),
     diagnosis="_diagnose_fibre_length",
     full_dataset_check="fibre_length_on_dataset",
-    hidden_checks="normalized_fibre_length_checks",
     expected_figure=ExpectedFigure("normalised fibre length of {muscle}",
                                    r"$\bar l$ of {muscle} (–)", ("l_norm",), "muscle"),
 )
@@ -272,7 +266,6 @@ FORCE_LENGTH_FACTOR = ExerciseSpec(
     ),
     diagnosis="_diagnose_force_length",
     full_dataset_check="force_length_on_dataset",
-    hidden_checks="force_length_factor_checks",
     expected_figure=ExpectedFigure("force-length factor of {muscle} over the task",
                                    r"$F_{FL}$ of {muscle} (–)", ("force_length",), "muscle"),
 )
@@ -298,7 +291,6 @@ MUSCLE_TORQUES = ExerciseSpec(
     ),
     diagnosis="_diagnose_torques",
     full_dataset_check="torques_on_dataset",
-    hidden_checks="muscle_torques_checks",
     expected_figure=ExpectedFigure("net wrist torques (sum over the 43 muscles)",
                                    "torque (N·m)", ("torque_flexion", "torque_deviation"),
                                    "sum", ("flexion (+)\n/ extension (−)",
@@ -333,7 +325,6 @@ EXCITATION_FROM_EMG = ExerciseSpec(
     ),
     diagnosis="_diagnose_excitation",
     full_dataset_check=None,
-    hidden_checks="excitation_from_emg_checks",
     expected_figure=None,
     points=dict(OPTIONAL_POINTS),
     optional=True,
