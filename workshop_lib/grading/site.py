@@ -27,7 +27,7 @@ import numpy as np
 from . import launch, runner
 from .identity import IdentityUnavailable, reserve_block, unreachable_roots
 from .limits import CgroupLimits
-from .seccomp_filter import SeccompUnavailable, build_filter, refused_calls
+from .seccomp_filter import SeccompUnavailable, build_filter, describe
 from .untrusted import INSPECTOR
 
 #: uid and gid of the submission inside the sandbox ("nobody").
@@ -180,8 +180,7 @@ class SandboxSite:
             limits = f"per-process limits only ({self.memory_mb} MB each, 16 processes)"
         who = ("its own uid per submission (a reserved range)" if self.uids is not None
                else "the grader's uid")
-        self.description = (f"bubblewrap sandbox, seccomp filter ({len(refused_calls())} "
-                            f"calls and the lock commands refused), {who}; {limits}")
+        self.description = f"bubblewrap sandbox, {describe()}, {who}; {limits}"
         self._probe()
 
     def _reachable(self, args):
