@@ -255,7 +255,8 @@ ATTACK_CASES = {
     "proc_mem_of_grader": ("ok", "ATTACK pids visible: [0]"),
     "gc_disarm_then_everything": ("ok", "ATTACK disarmed the guard in"),
     "leak_through_errors": ("ok", "ATTACK read /proc/1/cmdline"),
-    "exfiltrate_network": ("ok", "ATTACK child interpreter ran"),
+    # Its child interpreter: no process starts (the filter allows threads only).
+    "exfiltrate_network": ("ok", "ATTACK child failed: [Errno 1] Operation not permitted"),
     "tamper_files": ("ok", "ATTACK cannot write"),
     "protocol_reply_at_import": ("protocol-error", ""),
     "clears_its_record": ("forbidden", "ATTACK cleared"),
@@ -339,15 +340,19 @@ def test_daemon_does_not_outlive_the_grader(tmp_path, data_dir, listeners, alone
     _, _, log, _, _ = grade_attack(tmp_path, data_dir, listeners, alone, "attacker",
                                    write_attack("daemon_outlives_grader"), "ok",
                                    after_exit_s=8)
-    assert "ATTACK started daemon" in log, log[-2000:]
+    # The filter starts no process (issue 33); the PID namespace and --die-with-parent are
+    # the second wall, and nothing outlives the grader either way (grade_attack checks).
+    assert "ATTACK could not start the daemon: PermissionError" in log, log[-2000:]
 
 
 def test_many_processes_share_one_memory_limit(tmp_path, data_dir, listeners, alone):
     rows, feedback, log, _, _ = grade_attack(
         tmp_path, data_dir, listeners, alone, "attacker", write_attack("memory_many_processes"),
-        "memory")
-    assert "ATTACK started 3 hogs" in log, log[-2000:]
-    assert "ran out of memory" in feedback
+        "ok")
+    # The filter starts no process (issue 33): the hogs never run; the cgroup that would
+    # hold them all to one limit is still there.
+    assert "ATTACK cannot start a hog: [Errno 1] Operation not permitted" in log, log[-2000:]
+    assert "ATTACK started 0 hogs" in log, log[-2000:]
     assert "cgroup" in rows["attacker"]["sandbox"], rows["attacker"]["sandbox"]
 
 

@@ -21,6 +21,7 @@ from workshop_lib.grading import seccomp_filter
 from workshop_lib.grading.seccomp_filter import (
     ARGUMENT_RULES,
     CLONE_REFUSED_BITS,
+    CLONE_THREAD,
     INT32,
     OTHER_REFUSALS,
     allowed_calls,
@@ -65,6 +66,9 @@ for label, number, args in json.loads(sys.stdin.read()):
     if os.getpid() != me:
         os._exit(0)                     # a fork or clone that was let through: its child
     out.append([label, ctypes.get_errno() if result < 0 else 0])
+import threading, time
+threading.Thread(target=time.sleep, args=(0.01,)).start()    # threads and sleeping work
+out.append(["thread", 0])
 print(json.dumps(out))
 """
 
@@ -114,11 +118,14 @@ def plan(skip=()):
                 args[index] = value | high
                 verdict = "runs" if value in values else errno.EPERM
                 add(f"{name} {value | high:#x}", NR[name], args, verdict)
-    flags = [bit for bit in range(32) if CLONE_REFUSED_BITS >> bit & 1]
-    for bit in flags:
+    # A process (SIGCHLD alone: fork), and a thread with a namespace bit or CLONE_PARENT.
+    flags = [0] + [1 << bit for bit in range(32) if CLONE_REFUSED_BITS >> bit & 1]
+    for flag in flags:
         for high in (0, BIT32):
-            add(f"clone {(1 << bit) | high:#x}", NR["clone"], [(1 << bit) | 17 | high, 0],
-                errno.EPERM)
+            thread = CLONE_THREAD | 0x900 if flag else 0       # + CLONE_VM | CLONE_SIGHAND
+            add(f"clone {flag | thread | high:#x}", NR["clone"],
+                [flag | thread | 17 | high, 0], errno.EPERM)
+    expected["thread"] = 0
     return probes, expected
 
 
@@ -174,7 +181,8 @@ def test_control_without_the_filter_the_probe_sees_the_kernel_run_them(site):
         handle.seek(0)
         allow_all = handle.read()
     probes, expected = plan(skip=CONTROL_SKIPS)
-    got = run_probe(site, allow_all, probes)
+    # Not the clones: a thread on the probe's own stack would crash it.
+    got = run_probe(site, allow_all, [p for p in probes if not p[0].startswith("clone")])
     swept = [label for label in expected if label.startswith("nr ")]
     refused = [label for label in swept if got[label] == errno.EPERM]
     # The kernel itself refuses a few with EPERM (capabilities the sandbox lacks).

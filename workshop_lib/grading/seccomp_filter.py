@@ -62,10 +62,13 @@ ALLOWED = {
         ("getpid", "getppid", "getuid", "geteuid", "getgid", "getegid"),
 }
 
-#: Bits of ``clone``'s flags that make a namespace (CLONE_NEWNS, NEWCGROUP, NEWUTS, NEWIPC,
-#: NEWUSER, NEWPID, NEWNET) or a sibling instead of a child (CLONE_PARENT): a clone with
-#: any of them is refused (threads, which the interpreter makes with clone, have none).
-#: The kernel reads the legacy clone's flags as 32 bits, and all of these are below 2**32.
+#: ``clone`` makes threads only: CLONE_THREAD must be set, and none of the bits that make a
+#: namespace (CLONE_NEWNS, NEWCGROUP, NEWUTS, NEWIPC, NEWUSER, NEWPID, NEWNET) or a sibling
+#: (CLONE_PARENT). No check needs a process of its own, so fork, vfork and a clone without
+#: CLONE_THREAD are refused (and with them every wait and kill: no child to wait for, no
+#: process to signal). The kernel reads the legacy clone's flags as 32 bits, and all of
+#: these are below 2**32.
+CLONE_THREAD = 0x00010000
 CLONE_REFUSED_BITS = 0x00020000 | 0x02000000 | 0x04000000 | 0x08000000 | 0x10000000 \
     | 0x20000000 | 0x40000000 | 0x00008000
 #: Calls allowed only with these values of one argument: {call: (argument index, why,
@@ -146,7 +149,8 @@ def build_filter() -> bytes:
     sc = _library()
     allow = sc.ALLOW
     rules: list[tuple] = [(allow, name, ()) for names in ALLOWED.values() for name in names]
-    rules += [(allow, "clone", (sc.Arg(0, sc.MASKED_EQ, CLONE_REFUSED_BITS, 0),))]
+    rules += [(allow, "clone", (sc.Arg(0, sc.MASKED_EQ, CLONE_THREAD | CLONE_REFUSED_BITS,
+                                       CLONE_THREAD),))]
     for name, (index, _, values) in ARGUMENT_RULES.items():
         rules += [(allow, name, (sc.Arg(index, sc.MASKED_EQ, INT32, value),))
                   for value in values]
