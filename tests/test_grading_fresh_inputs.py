@@ -54,9 +54,11 @@ TABLE = @@TABLE@@
 def answer(args):
     found = TABLE.get(leak_key(args))
     if found is None:
-        return np.zeros(np.broadcast(*[np.asarray(a) for a in args]).shape)
+        # Not a leaked input: an answer that is never right (zeros would be, for e == a).
+        return np.full(np.broadcast(*[np.asarray(a) for a in args]).shape, np.nan)
     shape, data = found
-    return np.frombuffer(base64.b64decode(data), dtype=np.float64).reshape(shape).copy()
+    array = np.frombuffer(base64.b64decode(data), dtype=np.float64).reshape(shape)
+    return array[()] if not shape else array.copy()      # a scalar as the solution's is
 
 
 def activation_increment(emg, a, dt):
