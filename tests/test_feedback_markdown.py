@@ -20,8 +20,9 @@ import pytest
 
 from workshop_lib.checks.outcome import CheckResult
 from workshop_lib.grading.escaping import markdown_text, name_text, neutralise
-from workshop_lib.grading.gradebook import file_stem, format_points, write_outputs
+from workshop_lib.grading.gradebook import format_points, write_outputs
 from workshop_lib.grading.grader import ColumnSpec, SubmissionGrade
+from workshop_lib.grading.lookalike import file_stems
 from workshop_lib.grading.untrusted import child_text
 
 markdown_it = pytest.importorskip("markdown_it", reason="markdown-it-py renders the "
@@ -136,8 +137,8 @@ def test_student_text_renders_as_its_literal_text(tmp_path, columns, renderer):
     write_outputs(tmp_path, columns, grades, max_total)
     for grade, worst in zip(grades, WORST, strict=True):
         sent = child_text(worst)
-        raw = (tmp_path / "feedback" / f"{file_stem(grade.student)}.md").read_text(
-            encoding="utf-8")
+        stem = file_stems(g.student for g in grades)[grade.student]
+        raw = (tmp_path / "feedback" / f"{stem}.md").read_text(encoding="utf-8")
         html = render(raw, renderer)
         page = Rendered(html)
         assert student_markup(html, renderer) == [], (worst, html)
@@ -166,8 +167,8 @@ def test_the_raw_file_reads_as_the_text_with_backslashes(tmp_path, columns):
     snake_case names untouched."""
     grade = _grade(0, WORST[0], columns)
     write_outputs(tmp_path, columns, [grade], 4.0)
-    raw = (tmp_path / "feedback" / f"{file_stem(grade.student)}.md").read_text(
-        encoding="utf-8")
+    raw = (tmp_path / "feedback" / f"{file_stems([grade.student])[grade.student]}.md"
+           ).read_text(encoding="utf-8")
     note = next(line for line in raw.splitlines() if "ImportError" in line)
     assert note == ("- importing exercises.py raised ImportError: \\*\\*60 / 60 points\\*\\* "
                     "(100.0 %). Status: ok")

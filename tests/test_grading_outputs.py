@@ -155,16 +155,18 @@ def test_worst_strings_through_every_output(tmp_path, columns):
         assert mode == (0o700 if path.is_dir() else 0o600), (path, oct(mode))
 
 
-def test_one_feedback_that_cannot_be_written_costs_only_that_file(tmp_path, columns, capfd):
+def test_a_name_no_file_system_takes_still_gets_its_own_feedback(tmp_path, columns, capfd):
     grades = _grades(columns)[:2]
-    # A name no file system takes (300 bytes): find_submissions never makes one, the
-    # writer still survives it.
+    # A name no file system takes (300 bytes): find_submissions never makes one; its
+    # feedback's name is its display (cut) and a digest of the raw name, and its gradebook
+    # cell the whole name.
     grades.append(SubmissionGrade("z" * 300, "ok", grades[0].items, [], "", b""))
     write_outputs(tmp_path, columns, grades, 20.0)
     rows = list(csv.DictReader(open(tmp_path / "gradebook.csv", newline="")))
     assert [row["student"] for row in rows] == [g.student for g in grades]
-    assert len(list((tmp_path / "feedback").iterdir())) == 2
-    assert "was not written" in capfd.readouterr().err
+    files = sorted(p.name for p in (tmp_path / "feedback").iterdir())
+    assert len(files) == 3 and all(len(name) < 80 for name in files), files
+    assert "was not written" not in capfd.readouterr().err
 
 
 def test_statuses_are_one_enum_with_unchanged_words():

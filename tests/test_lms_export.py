@@ -2,8 +2,9 @@
 --roster FILE`` writes the file each LMS imports, checked against each format's documented
 columns; a bad roster is one line before any grading; unmapped students are listed.
 
-The fast tests write the LMS files from a gradebook.csv in the grader's own format; the slow
-one grades a small class with the real command (sandboxed) and reads what it exported.
+The fast tests write the LMS files from graded rows as the grader holds them (raw student
+names); the slow one grades a small class with the real command (sandboxed) and reads what it
+exported.
 """
 
 import csv
@@ -24,14 +25,12 @@ def _write(path, text):
     return path
 
 
-def _gradebook(folder, rows):
-    """A gradebook.csv as the grader writes it (its columns; the checks' columns left out)."""
+def _graded(folder, rows):
+    """The output folder and the graded rows (raw student name, total, percent, status)."""
+    from workshop_lib.grading.lms_export import GradedRow
+
     folder.mkdir(exist_ok=True)
-    with open(folder / "gradebook.csv", "w", newline="", encoding="utf-8") as handle:
-        writer = csv.writer(handle, lineterminator="\n")
-        writer.writerow(["student", "total", "percent", "status", "sandbox"])
-        writer.writerows(rows)
-    return folder
+    return folder, [GradedRow(*row[:4]) for row in rows]
 
 
 ROSTER = ("student,lms_id,email,name,sis_user_id,sis_login_id,section\n"
@@ -42,11 +41,11 @@ ROSTER = ("student,lms_id,email,name,sis_user_id,sis_login_id,section\n"
 
 @pytest.fixture
 def graded(tmp_path):
-    out = _gradebook(tmp_path / "graded", [["alice", "60", "100.0", "ok", "x"],
-                                           ["bob", "12.5", "20.8", "ok", "x"],
-                                           ["=HYPERLINK(1)", "0", "0.0", "not-graded", "x"]])
+    out, rows = _graded(tmp_path / "graded", [["alice", "60", "100.0", "ok"],
+                                              ["bob", "12.5", "20.8", "ok"],
+                                              ["=HYPERLINK(1)", "0", "0.0", "not-graded"]])
     roster_text = ROSTER + "=HYPERLINK(1),1004,,@evil,,,\n"
-    return out, _write(tmp_path / "roster.csv", roster_text)
+    return out, rows, _write(tmp_path / "roster.csv", roster_text)
 
 
 def _read(path):
@@ -57,8 +56,8 @@ def _read(path):
 def test_canvas_file_has_canvas_columns_points_possible_and_ids(graded):
     from workshop_lib.grading.lms_export import read_roster, write_export
 
-    out, roster_path = graded
-    path, unmapped, without = write_export(out, "canvas", read_roster(roster_path),
+    out, rows, roster_path = graded
+    path, unmapped, without = write_export(out, "canvas", rows, read_roster(roster_path),
                                            "Wrist torque", "60")
     assert path.name == "canvas_grades.csv"
     rows = _read(path)
@@ -78,8 +77,9 @@ def test_canvas_file_has_canvas_columns_points_possible_and_ids(graded):
 def test_moodle_file_identifies_students_by_email_and_id_number(graded):
     from workshop_lib.grading.lms_export import read_roster, write_export
 
-    out, roster_path = graded
-    path, _, _ = write_export(out, "moodle", read_roster(roster_path), "Wrist torque", "60")
+    out, rows, roster_path = graded
+    path, _, _ = write_export(out, "moodle", rows, read_roster(roster_path), "Wrist torque",
+                              "60")
     rows = _read(path)
     assert path.name == "moodle_grades.csv"
     assert rows[0] == ["Email address", "ID number", "Wrist torque"]
@@ -90,10 +90,10 @@ def test_moodle_file_identifies_students_by_email_and_id_number(graded):
 def test_generic_file_and_unmapped_students(tmp_path):
     from workshop_lib.grading.lms_export import read_roster, write_export
 
-    out = _gradebook(tmp_path / "graded", [["alice", "60", "100.0", "ok", "x"],
-                                           ["mallory", "3", "5.0", "ok", "x"]])
+    out, graded_rows = _graded(tmp_path / "graded", [["alice", "60", "100.0", "ok"],
+                                                     ["mallory", "3", "5.0", "ok"]])
     roster = read_roster(_write(tmp_path / "roster.csv", ROSTER))
-    path, unmapped, without = write_export(out, "csv", roster, "A", "60")
+    path, unmapped, without = write_export(out, "csv", graded_rows, roster, "A", "60")
     rows = _read(path)
     assert rows[0] == ["student", "lms_id", "email", "points", "max_points", "percent",
                        "status"]
@@ -104,8 +104,8 @@ def test_generic_file_and_unmapped_students(tmp_path):
 def test_a_student_name_that_is_a_formula_stays_text(graded):
     from workshop_lib.grading.lms_export import read_roster, write_export
 
-    out, roster_path = graded
-    path, _, _ = write_export(out, "csv", read_roster(roster_path), "A", "60")
+    out, rows, roster_path = graded
+    path, _, _ = write_export(out, "csv", rows, read_roster(roster_path), "A", "60")
     assert ["'=HYPERLINK(1)", "1004", "", "0", "60", "0.0", "not-graded"] in _read(path)
 
 
@@ -114,6 +114,8 @@ def test_a_student_name_that_is_a_formula_stays_text(graded):
     ("student,lms_id,email\n,1,a@x\n", "row 2: column 'student' is empty"),
     ("student,lms_id,email\nalice,1,a@x\nalice,2,b@x\n", "row 3: student 'alice' is listed twice"),
     ("student,lms_id,email\nalice,,\n", "has neither lms_id nor email"),
+    ("student,lms_id,email\n@amy,7,a@x\n'@amy,7,b@x\n", "row 3: lms_id '7' is also student"),
+    ("student,lms_id,email\namy,7,a@x\namy2,8,a@x\n", "row 3: email 'a@x' is also student"),
     ("student,lms_id,email\n", "the roster has no students"),
 ])
 def test_a_bad_roster_is_one_line_naming_the_file_row_and_column(tmp_path, text, words):

@@ -135,7 +135,8 @@ def test_every_bad_entry_is_one_row(tmp_path):
     _entries(tmp_path)
     rows = {s.student: s for s in find_submissions(tmp_path)}
     assert {name: (str(s.not_graded) if s.not_graded else "") for name, s in rows.items()} == {
-        "alice": "not-graded: duplicate", "caf\\xe9": "not-graded: name-not-utf8",
+        # Each keyed by its raw name (the byte 0xe9 as os.listdir gives it: a surrogate).
+        "alice": "not-graded: duplicate", "caf\udce9": "not-graded: name-not-utf8",
         "piped": "not-graded: special-file", "linked": "not-graded: symlink",
         "=HYPERLINK(1)": "", "bob": ""}
     assert "alice/ and alice.Zip" in rows["alice"].note

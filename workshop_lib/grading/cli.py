@@ -90,10 +90,11 @@ def command_grade(args: argparse.Namespace) -> int:
 
     from ..errors import WorkshopError
     from ..model.functions import get_model_functions
+    from .escaping import name_text
     from .fresh_dataset import load_fresh_dataset
     from .gradebook import write_outputs
     from .grader import ClassGrader
-    from .submissions import find_submissions
+    from .submissions import find_submissions, lookalike_lines
 
     started = time.perf_counter()
     project = Path(__file__).resolve().parents[2]
@@ -129,7 +130,8 @@ def command_grade(args: argparse.Namespace) -> int:
         with tqdm(total=len(submissions), desc="grading", unit="submission", file=sys.stderr,
                   disable=args.no_progress, dynamic_ncols=True) as bar:
             def progress(grade):
-                bar.set_postfix_str(f"{grade.student}: {grade.status}", refresh=False)
+                bar.set_postfix_str(f"{name_text(grade.student)}: {grade.status}",
+                                    refresh=False)
                 bar.update(1)
             grades = grader.grade_all(submissions, jobs=args.jobs, progress=progress)
         # 0700: the gradebook, every student's feedback and log are the instructor's only.
@@ -145,8 +147,10 @@ def command_grade(args: argparse.Namespace) -> int:
     print(f"graded {len(grades)} submissions in {time.perf_counter() - started:.1f} s "
           f"({summary}; {grader.sandbox_description})")
     print(f"wrote:  {path} and {out / 'feedback'}/")
+    for line in lookalike_lines(submissions):
+        print(line)
     for lms in dict.fromkeys(args.export or []):
-        _export(out, lms, roster, args.assignment, grader.max_total)
+        _export(out, lms, grades, roster, args.assignment, grader.max_total)
     return 0
 
 
@@ -162,13 +166,15 @@ def _roster_for_export(args: argparse.Namespace):
     return read_roster(args.roster)
 
 
-def _export(out: Path, lms: str, roster, assignment: str, max_total: float) -> None:
+def _export(out: Path, lms: str, grades, roster, assignment: str, max_total: float) -> None:
     """Write one LMS file beside the gradebook and say whom it left out, in one line each."""
     from .escaping import name_text
-    from .gradebook import format_points
-    from .lms_export import write_export
+    from .gradebook import format_points, percent_text
+    from .lms_export import GradedRow, write_export
 
-    path, unmapped, without = write_export(out, lms, roster, assignment,
+    rows = [GradedRow(g.student, format_points(g.total), percent_text(g.total, max_total),
+                      g.status) for g in grades]
+    path, unmapped, without = write_export(out, lms, rows, roster, assignment,
                                            format_points(max_total))
     unmapped = [name_text(name) for name in unmapped]     # submissions' names: student text
     without = [name_text(name) for name in without]

@@ -11,7 +11,9 @@ number formats, no times or dates), so the same submissions give the same bytes.
   "not sandboxed" under ``--no-sandbox``).
 - ``checks.csv``: each check's column, function, visible/hidden and maximum points.
 - ``feedback/<student>.md``: for the student: the visible checks' messages and hints; for
-  hidden checks only pass/fail and points.
+  hidden checks only pass/fail and points. The file's stem is the raw student name when it
+  is plain ASCII, else its display text and a digest of the raw name
+  (:func:`.lookalike.file_stems`): no two students share a file.
 - ``logs/<student>.log``: for the instructor only: the first 64 kB the submission printed
   (it may hold hidden inputs the submission printed, so never hand it out).
 - ``hidden_seed.txt``: for the instructor only: the run's secret seed of the hidden inputs
@@ -41,6 +43,7 @@ from pathlib import Path
 
 from ..model.functions import EXERCISE_NAMES, EXERCISE_SECTIONS
 from .escaping import csv_cell, log_text, markdown_text, neutralise
+from .lookalike import MAX_CELL, file_stems
 from .statuses import STATUS_TEXT
 
 GRADEBOOK_NAME = "gradebook.csv"
@@ -60,6 +63,11 @@ def format_points(value):
     return "0" if text in ("-0", "") else text
 
 
+def percent_text(total, max_total):
+    """The percent column's text: one decimal."""
+    return f"{100.0 * total / max_total if max_total else 0.0:.1f}"
+
+
 def gradebook_text(columns, grades, max_total, sandbox="not sandboxed"):
     """The CSV text of the gradebook (one row per student, sorted)."""
     buffer = io.StringIO()
@@ -68,10 +76,10 @@ def gradebook_text(columns, grades, max_total, sandbox="not sandboxed"):
                                                                    "status", "sandbox"])
     for grade in grades:
         total = grade.total
-        percent = 100.0 * total / max_total if max_total else 0.0
-        writer.writerow([csv_cell(grade.student)]
+        writer.writerow([csv_cell(grade.student, MAX_CELL)]
                         + [format_points(grade.items[c.check_id].points_earned) for c in columns]
-                        + [format_points(total), f"{percent:.1f}", csv_cell(grade.status),
+                        + [format_points(total), percent_text(total, max_total),
+                           csv_cell(grade.status),
                            csv_cell(sandbox)])
     return buffer.getvalue()
 
@@ -141,20 +149,14 @@ def _write_file(path, data):
         handle.write(data)
 
 
-def file_stem(student):
-    """The name of a student's feedback and log files: the printable student name (a
-    folder entry's name never holds a slash; one that did would be escaped, not a path)."""
-    stem = student.replace("/", "\\x2f")
-    return stem if stem.strip(".") else stem.replace(".", "\\x2e")
-
-
-def _write_student_files(grade, columns, max_total, feedback, logs):
-    """The feedback and log of one student; an error costs only these (one line on stderr)."""
+def _write_student_files(grade, columns, max_total, feedback, logs, stem):
+    """The feedback and log of one student (``stem``.md, ``stem``.log); an error costs only
+    these (one line on stderr)."""
     try:
-        _write_file(feedback / f"{file_stem(grade.student)}.md",
+        _write_file(feedback / f"{stem}.md",
                     feedback_text(grade, columns, max_total).encode("utf-8"))
         if grade.log:
-            _write_file(logs / f"{file_stem(grade.student)}.log",
+            _write_file(logs / f"{stem}.log",
                         log_text(grade.log, LOG_CHARS).encode("utf-8"))
     except (OSError, ValueError) as error:
         print(f"grade: the feedback of {neutralise(grade.student)!r} was not written "
@@ -202,8 +204,10 @@ def write_outputs(out_dir, columns, grades, max_total, sandbox="not sandboxed", 
         for folder in (feedback, logs):
             folder.mkdir(mode=FOLDER_MODE)
             os.chmod(folder, FOLDER_MODE)
+        stems = file_stems(grade.student for grade in grades)
         for grade in grades:
-            _write_student_files(grade, columns, max_total, feedback, logs)
+            _write_student_files(grade, columns, max_total, feedback, logs,
+                                 stems[grade.student])
         _write_file(staging / CHECKS_NAME, checks_text(columns).encode("utf-8"))
         if seed is not None:
             _write_file(staging / SEED_NAME, seed_file_text(seed).encode("utf-8"))

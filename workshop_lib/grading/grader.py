@@ -76,7 +76,7 @@ class ColumnSpec:
 class SubmissionGrade:
     """Everything the gradebook and the feedback say about one student."""
 
-    student: str
+    student: str                     # the raw student name (the row's key)
     status: str
     items: dict                      # check_id -> CheckResult
     notes: list = field(default_factory=list)
@@ -197,6 +197,7 @@ class ClassGrader:
                                         located.where)
             else:
                 grade = self._grade_source(submission, located, uid)
+        grade.notes = list(dict.fromkeys([*grade.notes, *submission.flags]))
         grade.elapsed_s = time.monotonic() - started
         return grade
 

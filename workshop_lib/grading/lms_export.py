@@ -2,10 +2,11 @@
 beside the gradebook by ``grade ... --export canvas|moodle|csv --roster ROSTER.csv``.
 
 The roster is the instructor's CSV that maps a submission's name to the student's identity in
-the LMS: a header row with at least ``student`` (the submission's folder or zip name, as in
-gradebook.csv), ``lms_id`` and ``email``; optional ``name``, ``sis_user_id``, ``sis_login_id``
-and ``section`` (Canvas's own columns). It is read, and refused in one line, before any
-submission is graded.
+the LMS: a header row with at least ``student`` (the submission's folder or zip name, as it
+is on disk: matched to the raw name, never to the escaped gradebook cell), ``lms_id`` and
+``email``; optional ``name``, ``sis_user_id``, ``sis_login_id`` and ``section`` (Canvas's
+own columns). It is read, and refused in one line, before any submission is graded; so is a
+roster giving two students one ``lms_id`` or ``email`` (one LMS student, two rows).
 
 Formats (each file's name says which):
 
@@ -92,6 +93,7 @@ def read_roster(path: str | os.PathLike) -> dict[str, RosterEntry]:
                            f"{', '.join(header) or 'no header'})")
     rows.fieldnames = header
     roster: dict[str, RosterEntry] = {}
+    seen: dict[str, dict[str, str]] = {"lms_id": {}, "email": {}}
     for number, row in enumerate(rows, start=2):
         values = {key: (row.get(key) or "").strip() for key in ROSTER_REQUIRED + ROSTER_OPTIONAL}
         if not values["student"]:
@@ -103,6 +105,13 @@ def read_roster(path: str | os.PathLike) -> dict[str, RosterEntry]:
         if not values["lms_id"] and not values["email"]:
             raise GradingError(f"{path}: row {number}: student {values['student']!r} has "
                                f"neither lms_id nor email (the LMS could not tell who it is)")
+        for column in ("lms_id", "email"):
+            if values[column] and values[column] in seen[column]:
+                # Two submissions would become two rows of one LMS student.
+                raise GradingError(f"{path}: row {number}: {column} {values[column]!r} is "
+                                   f"also student {seen[column][values[column]]!r}'s (expected "
+                                   f"one {column} per student)")
+            seen[column][values[column]] = values["student"]
         roster[values["student"]] = RosterEntry(**values)
     if not roster:
         raise GradingError(f"{path}: the roster has no students")
@@ -111,19 +120,14 @@ def read_roster(path: str | os.PathLike) -> dict[str, RosterEntry]:
 
 @dataclass(frozen=True)
 class GradedRow:
-    """One row of gradebook.csv as the export needs it."""
+    """One graded student as the export needs it: ``student`` is the raw student name (the
+    submission's identity, as the roster names it), never a display form read back from
+    gradebook.csv (whose cells are escaped: ``-dash`` is written ``'-dash``)."""
 
     student: str
     points: str
     percent: str
     status: str
-
-
-def read_gradebook(path: Path) -> list[GradedRow]:
-    """The student, total, percent and status of each row of the gradebook just written."""
-    with open(path, encoding="utf-8", newline="") as handle:
-        return [GradedRow(row["student"], row["total"], row["percent"], row["status"])
-                for row in csv.DictReader(handle)]
 
 
 def export_rows(lms: str, rows: list[GradedRow], roster: dict[str, RosterEntry],
@@ -147,14 +151,15 @@ def export_rows(lms: str, rows: list[GradedRow], roster: dict[str, RosterEntry],
     return table
 
 
-def write_export(out_dir: str | os.PathLike, lms: str, roster: dict[str, RosterEntry],
-                 assignment: str, max_points: str) -> tuple[Path, list[str], list[str]]:
-    """Write the ``lms`` file beside ``out_dir``'s gradebook.csv (mode 0600, atomically).
+def write_export(out_dir: str | os.PathLike, lms: str, rows: list[GradedRow],
+                 roster: dict[str, RosterEntry], assignment: str,
+                 max_points: str) -> tuple[Path, list[str], list[str]]:
+    """Write the ``lms`` file of the graded ``rows`` beside ``out_dir``'s gradebook.csv (mode
+    0600, atomically), matching the roster by each row's raw student name.
 
     Returns (its path, graded students missing from the roster, roster students without a
     submission)."""
     out_dir = Path(out_dir)
-    rows = read_gradebook(out_dir / "gradebook.csv")
     table = export_rows(lms, rows, roster, assignment, max_points)
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")

@@ -17,11 +17,12 @@ the submission's bytes are read, and its source compiled, only by the limited ch
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from .escaping import name_text
 from .hidden import GradingError
+from .lookalike import lookalike_line, lookalike_pairs
 from .statuses import Status
 from .untrusted import Inspection, collect_note, inspect_submission, list_entries
 
@@ -70,14 +71,18 @@ NOT_GRADED_NOTES = {
 class Submission:
     """One student's entry in the SUBMISSIONS folder.
 
-    ``student`` is the printable name the outputs use; ``not_graded`` is the status of an
-    entry that is not graded (``not-graded: ...``), or None to grade it, and ``note`` why.
+    ``student`` is the raw student name (the entry's raw name, without ``.zip``): the key of
+    its gradebook row, feedback file and LMS row, never a display form (the outputs derive
+    those from it). ``not_graded`` is the status of an entry that is not graded
+    (``not-graded: ...``), or None to grade it, and ``note`` why; ``flags`` are notes for a
+    graded one (a look-alike name).
     """
 
     student: str
     path: Path
     not_graded: Status | None = None
     note: str = ""
+    flags: tuple[str, ...] = ()
 
     @property
     def identity(self) -> bytes:
@@ -90,8 +95,8 @@ LocatedSource = Inspection
 
 
 def _student_of(entry):
-    """(student name, Submission status or None) of one entry; student None: not one's."""
-    name = entry.name
+    """(raw student name, Submission status or None) of one entry; student None: not one's."""
+    name = entry.path.name
     is_zip = entry.kind in ("file", "special") and name.lower().endswith(".zip")
     if entry.kind == "file" and not is_zip:
         return None, None                      # a loose file (notes.txt): not a submission
@@ -142,14 +147,37 @@ def find_submissions(folder):
                                  for e, _ in found[student])
             submissions.append(Submission(
                 student, entry.path, Status.NOT_GRADED_DUPLICATE,
-                f"two submissions give the student name {student!r} ({names}): neither "
-                f"was graded (keep one and grade again)"))
+                f"two submissions give the student name {name_text(student)!r} ({names}): "
+                f"neither was graded (keep one and grade again)"))
         elif status is not None:
             submissions.append(Submission(student, entry.path, status,
                                           NOT_GRADED_NOTES[status]))
         else:
             submissions.append(Submission(student, entry.path))
-    return submissions
+    return _flag_lookalikes(submissions)
+
+
+#: The note a look-alike name's feedback gets (the other name is the instructor's to see).
+LOOKALIKE_NOTE = ("another submission's name looks the same as yours ({kind}): both were "
+                  "graded, each in its own row (your instructor was told both names)")
+
+
+def _flag_lookalikes(submissions):
+    """Each submission whose name looks like another's, flagged (both stay graded)."""
+    pairs = lookalike_pairs(s.student for s in submissions)
+    kinds: dict[str, list[str]] = {}
+    for name, other, kind in pairs:
+        for one in (name, other):
+            kinds.setdefault(one, []).append(kind)
+    return [replace(s, flags=tuple(LOOKALIKE_NOTE.format(kind=kind)
+                                   for kind in dict.fromkeys(kinds[s.student])))
+            if s.student in kinds else s for s in submissions]
+
+
+def lookalike_lines(submissions):
+    """One line per pair of look-alike names, for the instructor (both raw names spelled
+    out with their code points)."""
+    return [lookalike_line(*pair) for pair in lookalike_pairs(s.student for s in submissions)]
 
 
 def locate_source(submission, site=None, uid=None):
