@@ -14,7 +14,9 @@ grader may read (``collect``'s 0600) are read without this child's uid reaching 
 Before it reads a byte it limits itself (address space, CPU time, no file written, few
 descriptors, no core); the parent adds a wall-clock deadline. It finds the exercises.py to
 grade in a submission folder or zip (the zip's End of Central Directory record is checked
-before :mod:`zipfile` builds its list), sends it to the parent, and only then compiles it
+before :mod:`zipfile` builds its list; a zip in which two entries would be written to one
+file by ``unzip``, by name or by case, is refused, so what is graded is what ``unzip`` gives
+and what a reviewer reads), sends it to the parent, and only then compiles it
 (the syntax check), so a source that costs the compiler every limit still reaches the
 parent as "does not parse".
 
@@ -31,6 +33,7 @@ import resource
 import stat
 import struct
 import sys
+import unicodedata
 
 _EOCD = struct.Struct("<4s4H2LH")
 _ZIP64_LOCATOR = struct.Struct("<4sLQL")
@@ -214,6 +217,26 @@ def check_end_record(handle, config):
     return None, None
 
 
+def unzip_name(name):
+    """The path ``unzip`` writes an entry of this name to: backslashes read as slashes, and
+    leading slashes, ``.`` and ``..`` parts dropped (Info-ZIP's own rule), no trailing slash."""
+    parts = [part for part in name.replace("\\", "/").split("/") if part not in ("", ".", "..")]
+    return "/".join(parts)
+
+
+def colliding_names(listed):
+    """'' or the first two entries that would be written to one path by ``unzip`` (the same
+    name twice: unzip keeps the last, a reader may take the first) or to one file on a
+    case-insensitive disk (``A/exercises.py`` beside ``a/Exercises.py``)."""
+    seen: dict[str, str] = {}
+    for info in listed:
+        key = unicodedata.normalize("NFC", unzip_name(info.filename)).casefold()
+        if key in seen:
+            return f"{seen[key]!r} and {info.filename!r}"
+        seen[key] = info.filename
+    return ""
+
+
 def from_zip(fd, config, chooser):
     # Imported only here: its import alone costs a folder's whole check.
     import zipfile
@@ -235,9 +258,12 @@ def from_zip(fd, config, chooser):
         listed = archive.infolist()
         if len(listed) > config["max_zip_entries"]:
             return "zip-entries", str(len(listed))
+        clash = colliding_names(listed)
+        if clash:
+            return "zip-names", clash
         skipped = set(config["skipped"])
         for info in listed:
-            parts = info.filename.split("/")
+            parts = unzip_name(info.filename).split("/")
             if (info.is_dir() or parts[-1] != config["source_name"]
                     or info.file_size > config["max_source"]
                     or len(parts) > config["max_depth"] or skipped & set(parts)
@@ -251,8 +277,8 @@ def from_zip(fd, config, chooser):
                         return entry.read(config["max_source"] + 1)
                 except Exception:  # noqa: BLE001  (bad CRC, zlib.error, encrypted: unread)
                     return None
-            raw_name = info.orig_filename.encode("utf-8" if info.flag_bits & 0x800
-                                                 else "cp437", "surrogateescape")
+            raw_name = unzip_name(info.orig_filename).encode(
+                "utf-8" if info.flag_bits & 0x800 else "cp437", "surrogateescape")
             if not chooser.offer(raw_name, read):
                 break
     return None, None

@@ -332,6 +332,9 @@ _PROBLEMS = {
     "zip-entries": "{name} lists {detail} entries (at most {max_zip_entries}): not read",
     "zip-directory": "{name}'s central directory is {detail} bytes (at most "
                      "{max_directory_bytes}): not read",
+    "zip-names": "{name} holds two entries that unzip would write to one file ({detail}): "
+                 "not read (which one would be graded is a matter of the reader: hand in a zip "
+                 "whose names differ, also in case)",
     "unreadable": "{name} could not be read ({detail})",
 }
 
