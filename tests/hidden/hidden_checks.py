@@ -46,10 +46,12 @@ def builds(exercise):
     return register
 
 
-def check(check_id, function, points, kind, cases):
-    """One hidden check: ``kind`` is 'values', 'no-mutation' or 'trajectory'."""
+def check(check_id, function, points, kind, cases, fixed=False):
+    """One hidden check: ``kind`` is 'values', 'no-mutation' or 'trajectory'; ``fixed``: its
+    cases are the same in every draw (the public dataset), so the grader computes their
+    expected values once per run."""
     return {"check_id": check_id, "function": function, "points": points, "kind": kind,
-            "cases": cases}
+            "cases": cases, "fixed": fixed}
 
 
 class Draw:
@@ -113,9 +115,10 @@ def activation_increment_checks(draw, dataset, reference):
     checks = []
     dt = np.diff(dataset.time)
     checks.append(check(f"hidden.{name}.full_dataset", name, 2, "values",
-                        [(reference["emg"][:-1], reference["activation"][:-1], dt[:, None])]))
+                        [(reference["emg"][:-1], reference["activation"][:-1], dt[:, None])],
+                        fixed=True))
     checks.append(check(f"hidden.{name}.trajectory", name, 2, "trajectory",
-                        [(reference["emg"], dt)]))
+                        [(reference["emg"], dt)], fixed=True))
     n, m, k = draw.rows(40, 90), draw.rows(300, 700), draw.rows(20, 45)
     checks.append(check(f"hidden.{name}.random", name, 2, "values", [
         (u(0, 1, (n, 2)), u(0, 1, (n, 2)), u(0.0005, 0.002)),
@@ -169,7 +172,7 @@ def normalized_fibre_length_checks(draw, dataset, reference):
         return lsT + l0M * u(low, high), lsT, l0M
 
     checks.append(check(f"hidden.{name}.full_dataset", name, 4, "values",
-                        [(dataset.lMT, dataset.lsT, dataset.l0M)]))
+                        [(dataset.lMT, dataset.lsT, dataset.l0M)], fixed=True))
     checks.append(check(f"hidden.{name}.random", name, 2, "values",
                         [muscle_geometry(draw.rows(60, 140)), muscle_geometry(draw.rows(3, 10))]))
     rows = draw.rows(15, 35)
@@ -193,7 +196,7 @@ def force_length_factor_checks(draw, dataset, reference):
     u = draw.uniform
     checks = []
     checks.append(check(f"hidden.{name}.full_dataset", name, 4, "values",
-                        [(reference["l_norm"], reference["muscle_activation"])]))
+                        [(reference["l_norm"], reference["muscle_activation"])], fixed=True))
     n, m = draw.rows(60, 140), draw.rows(10, 20)
     checks.append(check(f"hidden.{name}.random", name, 2, "values", [
         (u(0.5, 1.6, (n, N_MUSCLES)), u(0, 1, (n, N_MUSCLES))),
@@ -231,7 +234,7 @@ def muscle_torques_checks(draw, dataset, reference):
     checks.append(check(f"hidden.{name}.full_dataset", name, 4, "values", [
         (reference["L_flex"], reference["muscle_force"]),
         (reference["L_dev"], reference["muscle_force"]),
-    ]))
+    ], fixed=True))
     n, m = draw.rows(60, 140), draw.rows(10, 20)
     checks.append(check(f"hidden.{name}.random", name, 2, "values", [
         (u(-0.03, 0.03, (n, N_MUSCLES)), u(0, 1500, (n, N_MUSCLES))),

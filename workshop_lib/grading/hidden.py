@@ -134,6 +134,7 @@ class HiddenChecks:
         self.solution = solution
         self.seed = int(seed)
         self.reference = reference_intermediates(dataset, solution)
+        self._fixed: dict[str, HiddenCheck] = {}
         # The columns: the layout of any draw (an entry name is never empty).
         self.checks = self.draw(b"")
         self.draw(b"\0")                   # a second draw must have the same layout
@@ -149,6 +150,10 @@ class HiddenChecks:
         checks = []
         with np.errstate(all="ignore"):
             for spec in self.module.build_hidden_checks(self.dataset, self.reference, rng):
+                if spec.get("fixed") and spec["check_id"] in self._fixed:
+                    # The public dataset's cases: the same in every draw, computed once.
+                    checks.append(self._fixed[spec["check_id"]])
+                    continue
                 hidden = HiddenCheck(spec["check_id"], spec["function"],
                                      float(spec["points"]), spec["kind"],
                                      [tuple(case) for case in spec["cases"]])
@@ -158,6 +163,8 @@ class HiddenChecks:
                     function = self.solution.get(hidden.function)
                     hidden.expected = [np.asarray(function(*case), dtype=np.float64)
                                        for case in hidden.cases]
+                if spec.get("fixed"):
+                    self._fixed[hidden.check_id] = hidden
                 checks.append(hidden)
         if hasattr(self, "checks") and self._layout(checks) != self._layout(self.checks):
             raise GradingError(f"{self.module.__file__}: the hidden checks' ids, points or "
