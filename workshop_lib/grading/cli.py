@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..data.caches import turn_caches_off
 from .grader import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT_S
-from .hidden import GradingError
+from .hidden import GradingError, parse_seed, seed_text
 from .limits import BUDGET_MULTIPLE
 from .lms_export import EXPORT_FILES
 from .private_files import make_private_folder, refuse_if_private_files_are_readable
@@ -39,7 +39,8 @@ def register(subparsers):
         epilog="outputs in --out: gradebook.csv (student, one column per check, total, "
                "percent, status), checks.csv (the columns' points), feedback/<student>.md "
                "(for the students), logs/<student>.log (what each printed; instructor "
-               "only)\nstatus words: " + ", ".join(STATUSES)
+               "only), hidden_seed.txt (the run's secret seed of the hidden inputs; "
+               "instructor only)\nstatus words: " + ", ".join(STATUSES)
                + " (README, 'For instructors', says what each means)")
     grade.add_argument("submissions", metavar="SUBMISSIONS",
                        help="folder with one folder or .zip per student")
@@ -61,6 +62,9 @@ def register(subparsers):
     grade.add_argument("--data", metavar="DIR",
                        help="dataset folder for the full-dataset checks (default: "
                             "$WORKSHOP_DATA, else ./Input_data)")
+    grade.add_argument("--seed", metavar="HEX",
+                       help="the seed of the hidden inputs, to reproduce a past run's grades "
+                            "(its hidden_seed.txt has it); default: a fresh secret seed")
     grade.add_argument("--no-progress", action="store_true", help="no progress bar")
     grade.add_argument("--no-sandbox", action="store_true",
                        help="where bubblewrap cannot run: grade with only a Python-level guard "
@@ -86,10 +90,11 @@ def command_grade(args: argparse.Namespace) -> int:
 
     from ..errors import WorkshopError
     from ..model.functions import get_model_functions
+    from .escaping import name_text
     from .fresh_dataset import load_fresh_dataset
     from .gradebook import write_outputs
     from .grader import ClassGrader
-    from .submissions import find_submissions
+    from .submissions import find_submissions, lookalike_lines
 
     started = time.perf_counter()
     project = Path(__file__).resolve().parents[2]
@@ -97,6 +102,7 @@ def command_grade(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise GradingError(f"{out}: --out must be a folder")
     refuse_if_private_files_are_readable(project, [out], command="grade")
+    seed = parse_seed(args.seed) if args.seed is not None else None
     roster = _roster_for_export(args)           # a bad roster is refused before any grading
     if not args.no_sandbox:
         from .seccomp_filter import SeccompUnavailable, build_filter
@@ -119,17 +125,18 @@ def command_grade(args: argparse.Namespace) -> int:
     dataset = load_fresh_dataset(args.data)
     grader = ClassGrader(dataset, solution, args.timeout, args.memory,
                          forbidden_roots=[project, submissions_dir, out],
-                         sandboxed=not args.no_sandbox, budget_s=args.budget)
+                         sandboxed=not args.no_sandbox, budget_s=args.budget, seed=seed)
     try:
         with tqdm(total=len(submissions), desc="grading", unit="submission", file=sys.stderr,
                   disable=args.no_progress, dynamic_ncols=True) as bar:
             def progress(grade):
-                bar.set_postfix_str(f"{grade.student}: {grade.status}", refresh=False)
+                bar.set_postfix_str(f"{name_text(grade.student)}: {grade.status}",
+                                    refresh=False)
                 bar.update(1)
             grades = grader.grade_all(submissions, jobs=args.jobs, progress=progress)
         # 0700: the gradebook, every student's feedback and log are the instructor's only.
         path = write_outputs(make_private_folder(out), grader.columns, grades, grader.max_total,
-                             grader.sandbox_description)
+                             grader.sandbox_description, seed_text(grader.seed))
     finally:
         grader.close()
     counts: dict[str, int] = {}
@@ -140,8 +147,10 @@ def command_grade(args: argparse.Namespace) -> int:
     print(f"graded {len(grades)} submissions in {time.perf_counter() - started:.1f} s "
           f"({summary}; {grader.sandbox_description})")
     print(f"wrote:  {path} and {out / 'feedback'}/")
+    for line in lookalike_lines(submissions):
+        print(line)
     for lms in dict.fromkeys(args.export or []):
-        _export(out, lms, roster, args.assignment, grader.max_total)
+        _export(out, lms, grades, roster, args.assignment, grader.max_total)
     return 0
 
 
@@ -157,13 +166,15 @@ def _roster_for_export(args: argparse.Namespace):
     return read_roster(args.roster)
 
 
-def _export(out: Path, lms: str, roster, assignment: str, max_total: float) -> None:
+def _export(out: Path, lms: str, grades, roster, assignment: str, max_total: float) -> None:
     """Write one LMS file beside the gradebook and say whom it left out, in one line each."""
     from .escaping import name_text
-    from .gradebook import format_points
-    from .lms_export import write_export
+    from .gradebook import format_points, percent_text
+    from .lms_export import GradedRow, write_export
 
-    path, unmapped, without = write_export(out, lms, roster, assignment,
+    rows = [GradedRow(g.student, format_points(g.total), percent_text(g.total, max_total),
+                      g.status) for g in grades]
+    path, unmapped, without = write_export(out, lms, rows, roster, assignment,
                                            format_points(max_total))
     unmapped = [name_text(name) for name in unmapped]     # submissions' names: student text
     without = [name_text(name) for name in without]
