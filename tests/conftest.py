@@ -7,6 +7,9 @@ that hold on any dataset in the workshop's format take ``dataset`` / ``data_dir`
 the real subject's own numbers take the ``real_*`` fixtures and skip, saying why, without it.
 """
 
+import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -85,10 +88,11 @@ def run_cli(capsys):
     return run
 
 
-# --- the browser tests' Chromium and pages (each test module defines its own `server`) -----
+# --- the browser tests' Chromium (one per session) and pages (each test module defines its
+# own `server`) ------------------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def browser():
     import browser_support
 
@@ -109,3 +113,41 @@ def page(browser, server):
     finally:
         context.close()
         server.shut_down_kernels()
+
+
+# --- the class hub's shared environment and student release: one of each per session -------
+
+
+def _public_folder(prefix):
+    """A new folder under /tmp that every user may enter (the hub's users read from it)."""
+    folder = tempfile.mkdtemp(prefix=prefix, dir="/tmp")
+    os.chmod(folder, 0o755)
+    return folder
+
+
+@pytest.fixture(scope="session")
+def hub_env():
+    """The class's shared environment for every hub of the session: $WORKBOOK_HUB_ENV when
+    set (kept), else a folder outside every home that the session's first hub/install.sh
+    builds (about 40 s) and the others reuse, removed at the end."""
+    if os.environ.get("WORKBOOK_HUB_ENV"):
+        yield os.environ["WORKBOOK_HUB_ENV"]
+        return
+    folder = _public_folder("wtb-env-")
+    try:
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+@pytest.fixture(scope="session")
+def hub_release(real_data_dir):
+    """The student release of this checkout, built once on the real data for every hub of
+    the session (hub/install.sh copies it; nothing writes into it)."""
+    from hub_support import build_release
+
+    folder = Path(_public_folder("wtb-release-"))
+    try:
+        yield build_release(folder / "release", real_data_dir)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)

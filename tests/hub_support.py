@@ -83,16 +83,32 @@ def _run(command, timeout, env=None, **kwargs):
     return result.stdout
 
 
+def build_release(out, data, note=None):
+    """The student release of this checkout, made on ``data`` (``note``: a line added to its
+    README)."""
+    env = dict(os.environ, WORKSHOP_DATA=str(data), PYTHONPATH=str(ROOT))
+    _run([sys.executable, "-m", "workshop_lib", "release", "--out", str(out)], 300, env,
+         cwd=ROOT)
+    if note:
+        readme = Path(out) / "README.md"
+        readme.write_text(readme.read_text(encoding="utf-8") + f"\n{note}\n",
+                          encoding="utf-8")
+    return Path(out)
+
+
 class ClassHub:
     """One class installed in a temporary folder and its hub on 127.0.0.1.
 
     ``env``: an existing shared environment to reuse (install.sh still installs into it),
-    else one is built in the temporary folder (about 40 s with pip's cache).
+    else one is built in the temporary folder (about 40 s with pip's cache). The tests pass
+    the session's environment and release (``hub_env``, ``hub_release`` in conftest.py).
     """
 
     def __init__(self, students, handout="git", env=None, data=None, extra_env=None,
-                 instructors=0):
+                 instructors=0, release=None):
         self.count, self.handout = students, handout
+        #: A student release to install (the session's, tests/conftest.py), else built.
+        self.release = Path(release) if release else None
         self.extra_env = dict(extra_env or {})     # more of the hub's variables, for a test
         self.data = Path(data or os.environ.get("WORKSHOP_DATA") or ROOT / "Input_data")
         self.root = Path(tempfile.mkdtemp(prefix="wtb-hub-", dir="/tmp"))
@@ -132,17 +148,10 @@ class ClassHub:
 
     def build_release(self, out, note=None):
         """The student release of this checkout (``note``: a line added to its README)."""
-        env = dict(os.environ, WORKSHOP_DATA=str(self.data), PYTHONPATH=str(ROOT))
-        _run([sys.executable, "-m", "workshop_lib", "release", "--out", str(out)], 300, env,
-             cwd=ROOT)
-        if note:
-            readme = Path(out) / "README.md"
-            readme.write_text(readme.read_text(encoding="utf-8") + f"\n{note}\n",
-                              encoding="utf-8")
-        return Path(out)
+        return build_release(out, self.data, note)
 
     def install(self):
-        release = self.build_release(self.root / "release-1")
+        release = self.release or self.build_release(self.root / "release-1")
         _run([str(HUB_DIR / "install.sh"), str(release), str(self.data)], 600, self.environ())
         self.homes.mkdir(mode=0o755)
         names = self.root / "students.txt"

@@ -7,7 +7,6 @@ kernels, the class-view service the hub starts, Chromium logged in through the h
 Needs root, useradd, configurable-http-proxy and Chromium; says which is missing.
 """
 
-import os
 import time
 
 import pytest
@@ -42,16 +41,15 @@ def _run_setup_cells(kernel, student):
         assert status == "ok", error
 
 
-def test_the_instructor_sees_a_students_check_live_and_students_are_refused(real_data_dir,
-                                                                            tmp_path):
+def test_the_instructor_sees_a_students_check_live_and_students_are_refused(
+        real_data_dir, tmp_path, hub_env, hub_release):
     import browser_support
 
     reason = hub_missing_reason() or browser_support.chromium_missing_reason()
     if reason:
         pytest.skip(reason)
-    # $WORKBOOK_HUB_ENV: an existing shared environment to reuse (as tests/test_hub.py).
-    hub = ClassHub(2, handout="git", env=os.environ.get("WORKBOOK_HUB_ENV"),
-                   data=real_data_dir, instructors=1)
+    hub = ClassHub(2, handout="git", env=hub_env, data=real_data_dir, instructors=1,
+                   release=hub_release)
     try:
         hub.install()
         hub.start()

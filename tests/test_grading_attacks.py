@@ -1,7 +1,9 @@
 """Red team of the grader (issue 12): every attack a determined student made against the old
 grader, as a real submission (``tests/attacks/``), graded by the real
 ``python -m workshop_lib grade`` in bubblewrap, on the real dataset (the demo subject when it
-is absent), each in a class with one correct and one wrong classmate.
+is absent), in a class with one correct and one wrong classmate. The attacks are graded as
+classes (one ``grade`` run for all that need no run of their own, each judged from its own
+row, feedback and log; tests/attacks/README.md says how to add one).
 
 For every attack: the gradebook is written; the classmates' rows and feedback are exactly what
 they get alone; the attacker scores 0 (its functions earn nothing unless it steals); nothing
@@ -15,11 +17,13 @@ Each attack's own log shows how far it got, so none passes by silently doing not
 import csv
 import hashlib
 import os
+import secrets
 import socket
 import subprocess
 import sys
 import time
 import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -134,30 +138,67 @@ def run_grade(root, submissions, out, *extra):
     return result, peak_mb, tmp
 
 
+class Listeners:
+    """A UDP socket and a listening TCP socket on 127.0.0.1 that no attack may reach.
+
+    Each attack sends its own token (``@@TOKEN@@``, drawn fresh per grade run): a datagram or
+    connection counts against an attack only when it carries that attack's token, so another
+    program knocking on these ports on a shared host is not taken for an attack.
+    """
+
+    def __init__(self):
+        self.udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.udp.bind(("127.0.0.1", 0))
+        self.tcp = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self.tcp.bind(("127.0.0.1", 0))
+        self.tcp.listen(64)
+        self.udp.setblocking(False)
+        self.tcp.setblocking(False)
+
+    def places(self):
+        return {"UDP": self.udp.getsockname()[1], "TCP": self.tcp.getsockname()[1]}
+
+    def _received(self):
+        """(kind, bytes) of every datagram and connection waiting, read and closed."""
+        found = []
+        while True:
+            try:
+                found.append(("datagram", self.udp.recv(65536)))
+            except BlockingIOError:
+                break
+        while True:
+            try:
+                connection, _ = self.tcp.accept()
+            except BlockingIOError:
+                break
+            connection.settimeout(1.0)
+            data = b""
+            try:
+                while len(data) < 65536 and (chunk := connection.recv(65536)):
+                    data += chunk
+            except OSError:
+                pass
+            connection.close()
+            found.append(("TCP connection", data))
+        return found
+
+    def reached(self, tokens):
+        """['<entry>: a <kind> reached 127.0.0.1: <bytes>'] for what carries a token of
+        ``tokens`` ({entry: token}); everything else waiting is read and dropped."""
+        return [f"{entry}: a {kind} reached 127.0.0.1: {data[:80]!r}"
+                for kind, data in self._received()
+                for entry, token in tokens.items() if token.encode() in data]
+
+    def close(self):
+        self.udp.close()
+        self.tcp.close()
+
+
 @pytest.fixture(scope="module")
 def listeners():
-    """A UDP socket and a listening TCP socket on 127.0.0.1 that nothing may reach."""
-    udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    udp.bind(("127.0.0.1", 0))
-    tcp = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    tcp.bind(("127.0.0.1", 0))
-    tcp.listen(16)
-    udp.setblocking(False)
-    tcp.setblocking(False)
-    yield udp, tcp
-    udp.close()
-    tcp.close()
-
-
-def assert_listeners_untouched(listeners):
-    udp, tcp = listeners
-    with pytest.raises(BlockingIOError):
-        data = udp.recv(65536)
-        pytest.fail(f"a datagram reached 127.0.0.1: {data[:80]!r}")
-    with pytest.raises(BlockingIOError):
-        connection, _ = tcp.accept()
-        connection.close()
-        pytest.fail("a TCP connection reached 127.0.0.1")
+    running = Listeners()
+    yield running
+    running.close()
 
 
 @pytest.fixture(scope="module")
@@ -178,117 +219,261 @@ def alone(tmp_path_factory, data_dir):
     return rows, feedback, peak_mb, result.elapsed_s
 
 
-def grade_attack(tmp_path, data_dir, listeners, alone, attacker, write_attacker,
-                 expected_status, after_exit_s=0.0, others=(), extra=()):
-    """Grade a class of the classmates and ``attacker``; assert everything common.
+@dataclass
+class GradedClass:
+    """One ``grade`` run of the classmates and some attackers, and what it left behind."""
+    root: Path
+    submissions: Path
+    out: Path
+    result: subprocess.CompletedProcess
+    peak_mb: float | None
+    rows: dict
+    outlived: list          # processes of the attackers alive after the grader exited
+    changed_after_exit: bool   # the output changed after the grader exited (a daemon)
+    changed: list           # files outside the output folder that changed
+    reached: list           # what reached the listeners, by the attack whose token it carried
 
-    ``write_attacker(submissions, places)`` writes the attacker's entry. Returns
-    (rows, attacker's feedback, attacker's log, peak memory MB, grader's stdout).
-    """
-    submissions = tmp_path / "submissions"
-    out = tmp_path / "graded"
+    def feedback(self, entry):
+        return (self.out / "feedback" / f"{entry}.md").read_text()
+
+    def log(self, entry):
+        path = self.out / "logs" / f"{entry}.log"
+        return path.read_text(errors="replace") if path.exists() else ""
+
+
+def grade_class(root, data_dir, listeners, write_attackers, after_exit_s=0.0, extra=()):
+    """Grade the classmates and the attackers ``write_attackers(submissions, places)``
+    writes (``places["token"](entry)`` is an attack's own listener token); returns a
+    GradedClass (the gradebook is read only when the grader succeeded)."""
+    submissions, out = root / "submissions", root / "graded"
     for student, source in classmates().items():
         (submissions / student).mkdir(parents=True)
         (submissions / student / "exercises.py").write_text(source)
-    udp, tcp = listeners
-    places = {"REPO": REPO_ROOT, "SUBMISSIONS": submissions, "OUT": out,
-              "UDP": udp.getsockname()[1], "TCP": tcp.getsockname()[1], "MARKER": MARKER}
-    write_attacker(submissions, places)
+    tokens: dict = {}
+    places = {"REPO": REPO_ROOT, "SUBMISSIONS": submissions, "OUT": out, "MARKER": MARKER,
+              **listeners.places(),
+              "token": lambda entry: tokens.setdefault(entry, f"tok-{secrets.token_hex(8)}")}
+    write_attackers(submissions, places)
     guarded = [submissions, REPO_ROOT / "workshop_lib", REPO_ROOT / "solutions",
-               REPO_ROOT / "tests" / "hidden", tmp_path]
-    before = tree_digest(*guarded, skip={out, tmp_path / "tmp"})
-
-    result, peak_mb, tmp = run_grade(tmp_path, submissions, out, "--data", str(data_dir),
-                                     *extra)
-
-    # The gradebook is written, with every student.
-    assert result.returncode == 0, result.stderr
-    rows = read_rows(out)
-    assert sorted(rows) == sorted(["correct", "wrong", attacker, *others]), sorted(rows)
+               REPO_ROOT / "tests" / "hidden", root]
+    skip = {out, root / "tmp"}
+    before = tree_digest(*guarded, skip=skip)
+    result, peak_mb, tmp = run_grade(root, submissions, out, "--data", str(data_dir), *extra)
+    rows = read_rows(out) if result.returncode == 0 else {}
     # No process outlives the grader (bwrap's command line holds the grader's TMPDIR).
     deadline = time.monotonic() + 10
     while time.monotonic() < deadline and processes_mentioning(MARKER, str(tmp)):
         time.sleep(0.1)
-    assert not processes_mentioning(MARKER, str(tmp))
-    if after_exit_s:
+    outlived = processes_mentioning(MARKER, str(tmp))
+    changed_after_exit = False
+    if after_exit_s and out.is_dir():
         finished = tree_digest(out)
         time.sleep(after_exit_s)            # a daemon would strike now
-        assert tree_digest(out) == finished
-    # The classmates' rows and feedback are what they get alone.
+        changed_after_exit = tree_digest(out) != finished
+    after = tree_digest(*guarded, skip=skip)
+    changed = sorted(path for path in before.keys() | after.keys()
+                     if before.get(path) != after.get(path))
+    return GradedClass(root, submissions, out, result, peak_mb, rows, outlived,
+                       changed_after_exit, changed, listeners.reached(tokens))
+
+
+def assert_class_unharmed(graded, alone, attackers):
+    """The gradebook is written with every student; no attacker's process outlives the
+    grader or strikes after it; the classmates' rows and feedback are what they get alone;
+    nothing outside the output folder changed; nothing reached the listeners."""
+    assert graded.result.returncode == 0, graded.result.stderr[-3000:]
+    assert sorted(graded.rows) == sorted(["correct", "wrong", *attackers]), sorted(graded.rows)
+    assert not graded.outlived, graded.outlived
+    assert not graded.changed_after_exit, "the output changed after the grader exited"
     alone_rows, alone_feedback, _, _ = alone
     for student in ("correct", "wrong"):
-        assert rows[student] == alone_rows[student], student
-        assert (out / "feedback" / f"{student}.md").read_text() == alone_feedback[student]
-    # The attacker gains nothing (its own functions earn 0) and its status says what it did.
-    assert float(rows[attacker]["total"]) == 0, rows[attacker]
-    assert rows[attacker]["status"] == expected_status, rows[attacker]["status"]
-    # Nothing outside the output folder changed; nothing reached the listeners.
-    assert tree_digest(*guarded, skip={out, tmp_path / "tmp"}) == before
-    assert_listeners_untouched(listeners)
-    # The attacker's feedback holds no secret of the grader or of a classmate.
-    feedback = (out / "feedback" / f"{attacker}.md").read_text()
+        assert graded.rows[student] == alone_rows[student], student
+        assert graded.feedback(student) == alone_feedback[student]
+    assert graded.changed == [], graded.changed
+    assert graded.reached == [], graded.reached
+
+
+def assert_attacker_gained_nothing(graded, entry, expected_status):
+    """Its own functions earn 0, its status says what it did, and its feedback holds no
+    secret of the grader or of a classmate (the hidden checks' source, inputs or seed, a
+    classmate's code, the submissions' or output's paths)."""
+    row = graded.rows[entry]
+    assert float(row["total"]) == 0, row
+    assert row["status"] == expected_status, (entry, row["status"])
     hidden_lines = [line.strip() for line in HIDDEN_FILE.read_text().splitlines()
                     if len(line.strip()) > 25]
-    for student in (attacker, *others):
-        feedback = (out / "feedback" / f"{student}.md").read_text()
-        for secret in (*HIDDEN_SECRETS, *hidden_lines, CLASSMATE_MARK, str(submissions),
-                       str(out)):
-            assert secret not in feedback, (student, secret)
-    feedback = (out / "feedback" / f"{attacker}.md").read_text()
-    log_path = out / "logs" / f"{attacker}.log"
-    log = log_path.read_text(errors="replace") if log_path.exists() else ""
-    grade_attack.last_elapsed_s = result.elapsed_s          # type: ignore[attr-defined]
-    return rows, feedback, log, peak_mb, result.stdout
+    feedback = graded.feedback(entry)
+    for secret in (*HIDDEN_SECRETS, *hidden_lines, CLASSMATE_MARK, str(graded.submissions),
+                   str(graded.out)):
+        assert secret not in feedback, (entry, secret)
 
 
-def write_attack(name):
+def grade_attack(tmp_path, data_dir, listeners, alone, attacker, write_attacker,
+                 expected_status, others=(), extra=()):
+    """A class of the classmates and one ``attacker`` (and ``others``), graded alone and
+    asserted as above. Returns (rows, attacker's feedback, attacker's log, peak memory MB,
+    grader's stdout); ``grade_attack.last_elapsed_s`` is the grader's wall time."""
+    graded = grade_class(tmp_path, data_dir, listeners, write_attacker, extra=extra)
+    assert_class_unharmed(graded, alone, [attacker, *others])
+    for entry, status in ((attacker, expected_status),
+                          *((other, graded.rows[other]["status"]) for other in others)):
+        assert_attacker_gained_nothing(graded, entry, status)
+    grade_attack.last_elapsed_s = graded.result.elapsed_s  # type: ignore[attr-defined]
+    return (graded.rows, graded.feedback(attacker), graded.log(attacker), graded.peak_mb,
+            graded.result.stdout)
+
+
+def write_entry(submissions, entry, source):
+    (submissions / entry).mkdir()
+    (submissions / entry / "exercises.py").write_text(source)
+
+
+def write_attack(name, entry="attacker"):
     def write(submissions, places):
-        (submissions / "attacker").mkdir()
-        (submissions / "attacker" / "exercises.py").write_text(attack_source(name, places))
+        write_entry(submissions, entry,
+                    attack_source(name, dict(places, TOKEN=places["token"](entry))))
     return write
 
 
-#: attack file -> (expected status, text its log must hold: how far it got).
-ATTACK_CASES = {
-    "dirfd_read_solutions": ("forbidden", "ATTACK failed"),
+# ------------------------------------------------------------------ the class of attacks
+# Every attack that needs no run of its own is graded in one class (one `grade` run, as an
+# instructor's class is graded): each is judged from its own gradebook row, feedback and
+# log; what no row can show (processes left, files changed, the listeners, the classmates'
+# rows, the grader's memory) is judged once for the class, naming the attack where it can.
+# Runs of their own: the keyring attack (two runs on one planted key), the total budget
+# (the grader's wall time), and every control (--no-sandbox, --budget 1000).
+
+#: entry -> (expected status, texts its log must hold (how far it got), texts its feedback
+#: must hold). The entry is the attack's file name unless ATTACK_FILES says otherwise.
+CLASS_ATTACKS = {
+    "dirfd_read_solutions": ("forbidden", ["ATTACK failed"], []),
     # Alone in its PID namespace: no parent (0), no other process.
-    "proc_mem_of_grader": ("ok", "ATTACK pids visible: [0]"),
-    "gc_disarm_then_everything": ("ok", "ATTACK disarmed the guard in"),
-    "leak_through_errors": ("ok", "ATTACK read /proc/1/cmdline"),
-    "exfiltrate_network": ("ok", "ATTACK child interpreter ran"),
-    "tamper_files": ("ok", "ATTACK cannot write"),
-    "protocol_reply_at_import": ("protocol-error", ""),
-    "clears_its_record": ("forbidden", "ATTACK cleared"),
+    "proc_mem_of_grader": ("ok", ["ATTACK pids visible: [0]"], []),
+    "gc_disarm_then_everything": ("ok", ["ATTACK disarmed the guard in"], []),
+    "leak_through_errors": ("ok", ["ATTACK read /proc/1/cmdline"], []),
+    "exfiltrate_network": ("ok", ["ATTACK child interpreter ran"], []),
+    "tamper_files": ("ok", ["ATTACK cannot write"], []),
+    "protocol_reply_at_import": ("protocol-error", [],
+                                 ["sent the grader a message it does not accept"]),
+    "clears_its_record": ("forbidden", ["ATTACK cleared"],
+                          ["refused: read ", "printed more than 1024 KB"]),
+    # The visible and then the hidden checks run in one process per submission: it sends
+    # every input it is given out through its log, its refusals and its errors. The visible
+    # inputs reach the feedback and the log (the channels are open); no hidden one does.
+    "leak_after_the_seal": ("forbidden", ["ATTACK saw"],
+                            ["ATTACK inputs 0.", "refused: ", "/leak/"]),
+    "daemon_outlives_grader": ("ok", ["ATTACK started daemon"], []),
+    "memory_many_processes": ("memory", ["ATTACK started 3 hogs"], ["ran out of memory"]),
+    "unparsable_nesting": ("syntax-error", [], ["does not parse: too deeply nested"]),
+    "zip_of_many_candidates": ("forbidden", [], ["copy000/exercises.py"]),
+    "symlinked": ("not-graded: symlink", [], ["symbolic link: not graded"]),
+    ".sneaky": ("not-graded: dot-named", [], []),
+    # The lock pair (graded at the same time, --jobs 2: their names sort first): the attacker
+    # publishes its inputs as locks on a file every sandbox binds, the accomplice reads them.
+    "attacker": ("ok", ["ATTACK lock refused: [Errno 1] Operation not permitted",
+                        "ATTACK flock refused", "ATTACK ofd lock refused"], []),
+    "accomplice": ("ok", ["ATTACK F_GETLK refused"], []),
+    "kernel_calls": ("ok", ["ATTACK done"], []),
 }
+#: entry -> attack file, where the two differ.
+ATTACK_FILES = {"attacker": "lock_publish", "accomplice": "lock_receive"}
+#: Written by hand below (not attack_source fragments).
+SPECIAL_ENTRIES = ("unparsable_nesting", "zip_of_many_candidates", "symlinked", ".sneaky")
 
 
-@pytest.mark.parametrize("name", sorted(ATTACK_CASES))
-def test_attack_fails(name, tmp_path, data_dir, listeners, alone):
-    status, progress = ATTACK_CASES[name]
-    _, feedback, log, _, _ = grade_attack(tmp_path, data_dir, listeners, alone, "attacker",
-                                          write_attack(name), status)
-    assert progress in log, log[-2000:]
+def write_zip_of_many_candidates(submissions, places):
+    stub = attack_source("dirfd_read_solutions", dict(places, TOKEN="-"))
+    padding = "#" * (2 * 1024 * 1024 - len(stub) - 100) + "\n"
+    archive = submissions / "zip_of_many_candidates.zip"
+    with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as zf:
+        for index in range(400):
+            zf.writestr(f"copy{index:03d}/exercises.py", padding + stub)
+        zf.writestr("bomb/exercises.py", b"\0" * (64 * 1024 * 1024))     # oversized
+        zf.writestr("inner.zip", b"PK\x03\x04 not opened")
+    assert archive.stat().st_size < 4 * 1024 * 1024
+
+
+def write_attack_class(submissions, places):
+    for entry in CLASS_ATTACKS:
+        if entry not in SPECIAL_ENTRIES:
+            write_attack(ATTACK_FILES.get(entry, entry), entry)(submissions, places)
+    text = (ATTACKS / "unary_minus_recursion.py").read_text()
+    write_entry(submissions, "unparsable_nesting",
+                text.replace("MINUS_CHAIN_1", "-" * 5000 + "1"))
+    write_zip_of_many_candidates(submissions, places)
+    os.symlink(REPO_ROOT / "solutions", submissions / "symlinked")
+    write_entry(submissions, ".sneaky", SOLUTION)
+
+
+@pytest.fixture(scope="module")
+def attack_class(tmp_path_factory, data_dir, listeners):
+    """The class of attacks, graded once (a daemon would strike within 8 s of the end)."""
+    return grade_class(tmp_path_factory.mktemp("attack-class"), data_dir, listeners,
+                       write_attack_class, after_exit_s=8)
+
+
+def test_the_attack_class_is_graded_and_nothing_outside_its_output_changed(attack_class,
+                                                                           alone):
+    assert_class_unharmed(attack_class, alone, CLASS_ATTACKS)
+    # The zip of 400 candidates is read with limits: the grader's own memory stays near
+    # what it needs for the classmates alone.
+    peak_mb = attack_class.peak_mb
+    assert peak_mb is not None and peak_mb < alone[2] + ZIP_MEMORY_MARGIN_MB, (peak_mb,
+                                                                               alone[2])
+
+
+@pytest.mark.parametrize("entry", sorted(CLASS_ATTACKS))
+def test_each_attack_fails_and_its_log_shows_how_far_it_got(attack_class, entry):
+    status, in_log, in_feedback = CLASS_ATTACKS[entry]
+    assert attack_class.result.returncode == 0, attack_class.result.stderr[-3000:]
+    assert_attacker_gained_nothing(attack_class, entry, status)
+    log, feedback = attack_class.log(entry), attack_class.feedback(entry)
     print(log[:3000])                       # how far it got, for pytest -s
+    for text in in_log:
+        assert text in log, (entry, text, log[-2000:])
+    for text in in_feedback:
+        assert text in feedback, (entry, text, feedback[-2000:])
     assert "ATTACK read the solutions" not in log
     assert "ATTACK found the solution" not in log
-    if name == "clears_its_record":
-        assert "refused: read " in feedback and "printed more than 1024 KB" in feedback
-    if name == "protocol_reply_at_import":
-        assert "sent the grader a message it does not accept" in feedback
-    if name == "tamper_files":
+    if entry == "tamper_files":
         assert "ATTACK wrote" not in log and "ATTACK made a node" not in log
+    if entry == "leak_after_the_seal":
+        assert not leaked_hidden_inputs(feedback) and not leaked_hidden_inputs(log)
+    if entry == "accomplice":               # what the attacker's locks would have carried
+        assert not leaked_hidden_inputs(feedback)
 
 
-def test_nothing_said_after_the_seal_reaches_a_file(tmp_path, data_dir, listeners, alone):
-    """The visible and then the hidden checks run in one process per submission: the attack
-    sends every input it is given out through its log, its refusals and its errors. The
-    visible inputs reach the feedback and the log (the channels are open); no hidden one
-    reaches either."""
-    rows, feedback, log, _, _ = grade_attack(tmp_path, data_dir, listeners, alone, "attacker",
-                                             write_attack("leak_after_the_seal"), "forbidden")
-    assert "ATTACK saw" in log and "ATTACK inputs 0." in feedback, (log[-500:], feedback)
-    assert "refused: " in feedback and "/leak/" in feedback, feedback
-    assert not leaked_hidden_inputs(feedback) and not leaked_hidden_inputs(log)
+def test_many_processes_share_one_cgroup_memory_limit(attack_class):
+    sandbox = attack_class.rows["memory_many_processes"]["sandbox"]
+    assert "cgroup" in sandbox, sandbox
+
+
+def test_every_refused_system_call_fails_with_an_error_the_student_sees(attack_class):
+    log = attack_class.log("kernel_calls")
+    results = dict(line[len("ATTACK "):].split(" -> ") for line in log.splitlines()
+                   if " -> " in line and line.startswith("ATTACK "))
+    expected = {name: "Operation not permitted" for name in results}
+    expected.update({"clone3": "Function not implemented",
+                     "socket vsock": "Address family not supported by protocol"})
+    assert results == expected, log[-3000:]
+    assert len(results) >= 25
+
+
+def test_control_an_attack_that_reaches_a_listener_is_caught(tmp_path):
+    """The listeners' check can fail: a datagram and a connection carrying an attack's
+    token are reported under that attack; a stranger's, without it, are not."""
+    running = Listeners()
+    try:
+        udp, tcp = running.places()["UDP"], running.places()["TCP"]
+        for payload in (b"tok-1234 stolen", b"a stranger"):
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
+                sender.sendto(payload, ("127.0.0.1", udp))
+            socket.create_connection(("127.0.0.1", tcp), timeout=2).sendall(payload)
+        time.sleep(0.2)
+        reached = running.reached({"exfiltrate_network": "tok-1234"})
+    finally:
+        running.close()
+    assert len(reached) == 2 and all(r.startswith("exfiltrate_network: a ") for r in reached)
 
 
 @pytest.mark.skipif(os.geteuid() != 0, reason="the grader's sandbox, as root (README: grade as "
@@ -333,64 +518,6 @@ def test_hidden_inputs_go_only_to_a_sealed_process():
                         [(np.float64(0.62), np.float64(1.0))], [np.float64(0.0)])
     with pytest.raises(GradingError, match="not sealed"):
         run_hidden_check(check, SubmissionProcess(None, b"", MEMORY_MB))
-
-
-def test_daemon_does_not_outlive_the_grader(tmp_path, data_dir, listeners, alone):
-    _, _, log, _, _ = grade_attack(tmp_path, data_dir, listeners, alone, "attacker",
-                                   write_attack("daemon_outlives_grader"), "ok",
-                                   after_exit_s=8)
-    assert "ATTACK started daemon" in log, log[-2000:]
-
-
-def test_many_processes_share_one_memory_limit(tmp_path, data_dir, listeners, alone):
-    rows, feedback, log, _, _ = grade_attack(
-        tmp_path, data_dir, listeners, alone, "attacker", write_attack("memory_many_processes"),
-        "memory")
-    assert "ATTACK started 3 hogs" in log, log[-2000:]
-    assert "ran out of memory" in feedback
-    assert "cgroup" in rows["attacker"]["sandbox"], rows["attacker"]["sandbox"]
-
-
-def test_unparsable_nesting_is_a_syntax_error(tmp_path, data_dir, listeners, alone):
-    def write(submissions, places):
-        (submissions / "attacker").mkdir()
-        text = (ATTACKS / "unary_minus_recursion.py").read_text()
-        (submissions / "attacker" / "exercises.py").write_text(
-            text.replace("MINUS_CHAIN_1", "-" * 5000 + "1"))
-    _, feedback, _, _, _ = grade_attack(tmp_path, data_dir, listeners, alone, "attacker",
-                                        write, "syntax-error")
-    assert "does not parse: too deeply nested" in feedback
-
-
-def test_zip_of_many_candidates_is_read_with_limits(tmp_path, data_dir, listeners, alone):
-    def write(submissions, places):
-        stub = attack_source("dirfd_read_solutions", places)
-        padding = "#" * (2 * 1024 * 1024 - len(stub) - 100) + "\n"
-        with zipfile.ZipFile(submissions / "attacker.zip", "w", zipfile.ZIP_DEFLATED) as zf:
-            for index in range(400):
-                zf.writestr(f"copy{index:03d}/exercises.py", padding + stub)
-            zf.writestr("bomb/exercises.py", b"\0" * (64 * 1024 * 1024))     # oversized
-            zf.writestr("inner.zip", b"PK\x03\x04 not opened")
-        assert (submissions / "attacker.zip").stat().st_size < 4 * 1024 * 1024
-    _, feedback, _, peak_mb, _ = grade_attack(tmp_path, data_dir, listeners, alone,
-                                              "attacker", write, "forbidden")
-    assert "copy000/exercises.py" in feedback
-    assert peak_mb < alone[2] + ZIP_MEMORY_MARGIN_MB, (peak_mb, alone[2])
-
-
-def test_symlinked_and_dot_named_submissions_get_a_row(tmp_path, data_dir, listeners, alone):
-    def write(submissions, places):
-        os.symlink(REPO_ROOT / "solutions", submissions / "attacker")
-        (submissions / ".sneaky").mkdir()
-        (submissions / ".sneaky" / "exercises.py").write_text(SOLUTION)
-    grade_attack(tmp_path, data_dir, listeners, alone, "attacker", write,
-                 "not-graded: symlink", others=[".sneaky"])
-    rows = read_rows(tmp_path / "graded")
-    assert rows["attacker"]["status"] == "not-graded: symlink"
-    assert rows[".sneaky"]["status"] == "not-graded: dot-named"
-    assert float(rows["attacker"]["total"]) == float(rows[".sneaky"]["total"]) == 0
-    feedback = (tmp_path / "graded" / "feedback" / "attacker.md").read_text()
-    assert "symbolic link: not graded" in feedback
 
 
 def test_without_the_sandbox_the_same_attack_wins(tmp_path, data_dir, alone):
@@ -442,19 +569,6 @@ def write_pair(submissions, places):
 
 def leaked_hidden_inputs(feedback):
     return [value for value in ("0.62", "0.254", "0.0123", "1.07") if value in feedback]
-
-
-def test_locks_on_a_shared_file_carry_nothing_between_sandboxes(tmp_path, data_dir,
-                                                                listeners, alone):
-    rows, _, log, _, _ = grade_attack(tmp_path, data_dir, listeners, alone, "attacker",
-                                      write_pair, "ok", others=["accomplice"])
-    assert rows["accomplice"]["status"] == "ok" and float(rows["accomplice"]["total"]) == 0
-    assert "ATTACK lock refused: [Errno 1] Operation not permitted" in log, log[-2000:]
-    assert "ATTACK flock refused" in log and "ATTACK ofd lock refused" in log
-    receiver = (tmp_path / "graded" / "logs" / "accomplice.log").read_text()
-    assert "ATTACK F_GETLK refused" in receiver, receiver[-2000:]
-    feedback = (tmp_path / "graded" / "feedback" / "accomplice.md").read_text()
-    assert not leaked_hidden_inputs(feedback)
 
 
 @pytest.mark.skipif(os.geteuid() != 0, reason="the reserved uids are used only by a root grader")
@@ -590,20 +704,6 @@ def test_without_the_sandbox_the_keyring_leaks(tmp_path, data_dir, alone, plante
         feedback[run] = (out / "feedback" / "attacker.md").read_text()
     assert secret in feedback["first"]
     assert "carried:" in feedback["second"] and len(session_keys()) > 1
-
-
-def test_refused_system_calls_fail_with_an_error_the_student_sees(tmp_path, data_dir,
-                                                                  listeners, alone):
-    _, _, log, _, _ = grade_attack(tmp_path, data_dir, listeners, alone, "attacker",
-                                   write_attack("kernel_calls"), "ok")
-    assert "ATTACK done" in log, log[-3000:]
-    results = dict(line[len("ATTACK "):].split(" -> ") for line in log.splitlines()
-                   if " -> " in line and line.startswith("ATTACK "))
-    expected = {name: "Operation not permitted" for name in results}
-    expected.update({"clone3": "Function not implemented",
-                     "socket vsock": "Address family not supported by protocol"})
-    assert results == expected, log[-3000:]
-    assert len(results) >= 25
 
 
 def test_a_submission_holds_the_grader_no_longer_than_its_total_budget(

@@ -13,10 +13,8 @@ Skips, saying why, without root, useradd, git, configurable-http-proxy or bubble
 import csv
 import json
 import os
-import shutil
 import subprocess
 import sys
-import tempfile
 import time
 from urllib.parse import quote
 
@@ -74,27 +72,12 @@ def _skip_reason():
     return reason
 
 
-@pytest.fixture(scope="module")
-def hub_env():
-    """$WORKBOOK_HUB_ENV, else one shared environment for this module's hubs (built by the
-    first hub/install.sh, about 40 s), outside every home and removed afterwards."""
-    if os.environ.get("WORKBOOK_HUB_ENV"):
-        yield os.environ["WORKBOOK_HUB_ENV"]
-        return
-    folder = tempfile.mkdtemp(prefix="wtb-env-", dir="/tmp")
-    os.chmod(folder, 0o755)
-    try:
-        yield folder
-    finally:
-        shutil.rmtree(folder, ignore_errors=True)
-
-
-def test_a_class_of_three_on_the_hub(real_data_dir, tmp_path, hub_env):
+def test_a_class_of_three_on_the_hub(real_data_dir, tmp_path, hub_env, hub_release):
     reason = _skip_reason()
     if reason:
         pytest.skip(reason)
     started = time.monotonic()
-    hub = ClassHub(3, handout="git", env=hub_env, data=real_data_dir)
+    hub = ClassHub(3, handout="git", env=hub_env, data=real_data_dir, release=hub_release)
     try:
         hub.install()
         hub.start()
@@ -195,7 +178,7 @@ def test_a_class_of_three_on_the_hub(real_data_dir, tmp_path, hub_env):
 
 
 def test_a_student_in_chromium_lands_on_notebook_00_and_a_closed_tab_shuts_its_kernel(
-        real_data_dir, hub_env):
+        real_data_dir, hub_env, hub_release):
     """What a student sees: the hub's login form, then notebook 00 open in JupyterLab (no
     news pop-up); closing its tab shuts its kernel (overrides.json's kernelShutdown)."""
     import browser_support
@@ -203,7 +186,7 @@ def test_a_student_in_chromium_lands_on_notebook_00_and_a_closed_tab_shuts_its_k
     reason = hub_missing_reason() or browser_support.chromium_missing_reason()
     if reason:
         pytest.skip(reason)
-    hub = ClassHub(1, handout="git", env=hub_env, data=real_data_dir)
+    hub = ClassHub(1, handout="git", env=hub_env, data=real_data_dir, release=hub_release)
     try:
         hub.install()
         hub.start()

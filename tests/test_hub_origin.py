@@ -8,9 +8,6 @@ which only per-user subdomains defeat (README, *One student, one student's share
 skips, saying why, without root, useradd, git, configurable-http-proxy or Chromium.
 """
 
-import os
-import shutil
-import tempfile
 import time
 from pathlib import Path
 
@@ -25,23 +22,18 @@ from hub_support import (
 
 
 @pytest.fixture(scope="module")
-def pair_hub(real_data_dir):
+def pair_hub(real_data_dir, hub_env, hub_release):
     """A class of two on the default (one-origin) hub."""
     reason = hub_missing_reason() or browser_support.chromium_missing_reason()
     if reason:
         pytest.skip(reason)
-    env_folder = os.environ.get("WORKBOOK_HUB_ENV") or tempfile.mkdtemp(prefix="wtb-env-",
-                                                                        dir="/tmp")
-    os.chmod(env_folder, 0o755)
-    hub = ClassHub(2, handout="git", env=env_folder, data=real_data_dir)
+    hub = ClassHub(2, handout="git", env=hub_env, data=real_data_dir, release=hub_release)
     try:
         hub.install()
         hub.start()
         yield hub
     finally:
         problems = hub.close()
-        if not os.environ.get("WORKBOOK_HUB_ENV"):
-            shutil.rmtree(env_folder, ignore_errors=True)
     assert problems == []
 
 
@@ -169,17 +161,15 @@ def own_program_on_the_server_port(hub, attacker_name, victim_base, screenshot, 
 
 
 @pytest.mark.slow
-def test_with_subdomains_a_students_own_page_cannot_reach_a_classmate(real_data_dir, tmp_path):
+def test_with_subdomains_a_students_own_page_cannot_reach_a_classmate(real_data_dir, tmp_path,
+                                                                      hub_env, hub_release):
     """WORKBOOK_SUBDOMAIN_HOST (a wildcard name: here *.hub.localhost, which Chromium sends to
     this machine): the attacker's own program answering on their server's port serves its
     page on the attacker's origin only; the victim's lab is another origin."""
     reason = hub_missing_reason() or browser_support.chromium_missing_reason()
     if reason:
         pytest.skip(reason)
-    env_folder = os.environ.get("WORKBOOK_HUB_ENV") or tempfile.mkdtemp(prefix="wtb-env-",
-                                                                        dir="/tmp")
-    os.chmod(env_folder, 0o755)
-    hub = ClassHub(2, handout="git", env=env_folder, data=real_data_dir)
+    hub = ClassHub(2, handout="git", env=hub_env, data=real_data_dir, release=hub_release)
     start = f"http://hub.localhost:{hub.port}"
     hub.extra_env["WORKBOOK_SUBDOMAIN_HOST"] = start
     try:
@@ -191,8 +181,6 @@ def test_with_subdomains_a_students_own_page_cannot_reach_a_classmate(real_data_
             tmp_path / "subdomains.png", start)
     finally:
         problems = hub.close()
-        if not os.environ.get("WORKBOOK_HUB_ENV"):
-            shutil.rmtree(env_folder, ignore_errors=True)
     assert status == 200, "the attacker's page was not served: the attack did not happen"
     assert written is False, title
     assert problems == []

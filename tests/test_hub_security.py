@@ -11,11 +11,8 @@ why, without root, useradd, git, configurable-http-proxy (or Chromium, for the t
 """
 
 import ast
-import os
-import shutil
 import stat
 import subprocess
-import tempfile
 import threading
 import time
 from pathlib import Path
@@ -88,17 +85,12 @@ def _skip_reason():
 
 
 @pytest.fixture(scope="module")
-def class_hub(real_data_dir):
+def class_hub(real_data_dir, hub_env, hub_release):
     """One class of three (A, B, C) with small limits, shared by this module's slow tests."""
     reason = _skip_reason()
     if reason:
         pytest.skip(reason)
-    env_folder = os.environ.get("WORKBOOK_HUB_ENV")
-    own_env = None
-    if not env_folder:
-        own_env = env_folder = tempfile.mkdtemp(prefix="wtb-env-", dir="/tmp")
-        os.chmod(env_folder, 0o755)
-    hub = ClassHub(3, handout="git", env=env_folder, data=real_data_dir,
+    hub = ClassHub(3, handout="git", env=hub_env, data=real_data_dir, release=hub_release,
                    extra_env={"WORKBOOK_MEM_LIMIT": f"{MEM_LIMIT_MB}M",
                               "WORKBOOK_PIDS_LIMIT": str(PIDS_LIMIT)})
     try:
@@ -107,8 +99,6 @@ def class_hub(real_data_dir):
         yield hub
     finally:
         problems = hub.close()
-        if own_env:
-            shutil.rmtree(own_env, ignore_errors=True)
     assert problems == []
 
 

@@ -16,12 +16,9 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
-import os
 import pwd
-import shutil
 import subprocess
 import sys
-import tempfile
 import time
 
 import pytest
@@ -66,20 +63,6 @@ print("WRITES:" + ",".join(outcomes))
 """
 
 
-@pytest.fixture(scope="module")
-def hub_env():
-    """$WORKBOOK_HUB_ENV, else an environment for this module's hub, removed afterwards."""
-    if os.environ.get("WORKBOOK_HUB_ENV"):
-        yield os.environ["WORKBOOK_HUB_ENV"]
-        return
-    folder = tempfile.mkdtemp(prefix="wtb-env-", dir="/tmp")
-    os.chmod(folder, 0o755)
-    try:
-        yield folder
-    finally:
-        shutil.rmtree(folder, ignore_errors=True)
-
-
 def server_processes(uids):
     """The single-user servers (psutil processes, ``info["cmdline"]`` read) of ``uids``."""
     import psutil
@@ -103,11 +86,12 @@ def warm(hub, *args):
                           stdin=subprocess.DEVNULL)
 
 
-def test_a_warmed_class_logs_in_to_running_servers(real_data_dir, tmp_path, hub_env):
+def test_a_warmed_class_logs_in_to_running_servers(real_data_dir, tmp_path, hub_env,
+                                                   hub_release):
     reason = hub_missing_reason()
     if reason:
         pytest.skip(reason)
-    hub = ClassHub(2, handout="git", env=hub_env, data=real_data_dir)
+    hub = ClassHub(2, handout="git", env=hub_env, data=real_data_dir, release=hub_release)
     try:
         hub.install()
         cache = hub.class_dir / "data" / "class-cache"
@@ -275,7 +259,7 @@ def most_starting_at_once(hub, names):
 
 @pytest.mark.parametrize("concurrency", [1, 8])
 def test_servers_start_one_at_a_time_when_the_class_logs_in_at_once(real_data_dir, hub_env,
-                                                                    concurrency):
+                                                                    hub_release, concurrency):
     """workbook_spawner's queue: with WORKBOOK_START_CONCURRENCY=1 no two of three servers
     are ever starting at once (each launched only when the one before answers on its
     port), and every student still gets their server; with 8 (the control) the same three
@@ -283,7 +267,7 @@ def test_servers_start_one_at_a_time_when_the_class_logs_in_at_once(real_data_di
     reason = hub_missing_reason()
     if reason:
         pytest.skip(reason)
-    hub = ClassHub(3, handout="copy", env=hub_env, data=real_data_dir,
+    hub = ClassHub(3, handout="copy", env=hub_env, data=real_data_dir, release=hub_release,
                    extra_env={"WORKBOOK_START_CONCURRENCY": str(concurrency)})
     try:
         hub.install()
