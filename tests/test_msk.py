@@ -1,8 +1,8 @@
 """The msk step: a recording and the OpenSim wrist model -> an Input_data folder.
 
-Needs ``opensim`` (requirements-msk.txt) and ../shared/MSK_modelling; the checks against the
-workshop's files need ../shared/Input_data, the end-to-end run a Day-2 team recording. Each
-test says why it skips.
+Needs ``opensim`` (requirements-msk.txt) and the OpenSim wrist model where a user puts it
+(tests/optional_files.py); the checks against the workshop's files need its Input_data, the
+end-to-end run a Day-2 team recording. Each test says why it skips.
 
 Tolerances reached (measured with OpenSim 4.6 against the workshop's files, made with an
 earlier OpenSim from MATLAB): lMT within 3e-6 m, L_flex within 4e-5 m, L_dev within 3e-4 m
@@ -10,7 +10,6 @@ earlier OpenSim from MATLAB): lMT within 3e-6 m, L_flex within 4e-5 m, L_dev wit
 per-sample OpenSim 4.6 within 2e-9 m (twice its 1e-9 m tolerance).
 """
 
-import importlib.util
 import os
 import subprocess
 import sys
@@ -20,22 +19,30 @@ import h5py
 import numpy as np
 import pytest
 import scipy.io
-
-from workshop_lib.data import places
+from optional_files import MODEL as FOUND_MODEL
+from optional_files import (
+    MODEL_REASON,
+    RECORDINGS_REASON,
+    needs_model,
+    needs_opensim,
+    team_recording,
+)
+from optional_files import RECORDINGS as FOUND_RECORDINGS
 
 # Not imported from conftest: notebooks/conftest.py shares that module name in one session.
 REPO_ROOT = Path(__file__).resolve().parents[1]
-# Where a user puts them (workshop_lib.data.places): $WORKSHOP_OSIM_MODEL, $WORKSHOP_RECORDINGS;
-# the dataset as the root conftest found and exported it.
-_MODEL, MODEL_REASON = places.opensim_model_file()
-MODEL = _MODEL or Path("/nonexistent/Wrist_Model.osim")
-MSK_DIR = MODEL.parent
-MOTION = MSK_DIR / "wrist_motion.csv"
+# Where a user puts them (tests/optional_files.py, through workshop_lib.data.places:
+# $WORKSHOP_OSIM_MODEL, $WORKSHOP_RECORDINGS, else the project's own folders); the dataset as
+# the root conftest found and exported it. A test that needs a missing one skips, saying the
+# line places gives a user; the paths below are used only by tests that run.
+MODEL = FOUND_MODEL or Path("MSK_modelling/Wrist_Model.osim")
+MOTION = MODEL.parent / "wrist_motion.csv"
 INPUT_DATA = Path(os.environ.get("WORKSHOP_DATA") or REPO_ROOT / "Input_data")
-_RECORDINGS, RECORDINGS_REASON = places.recordings_dir()
-RECORDINGS = _RECORDINGS or Path("/nonexistent/Day2_recordings")
-TEAM_RECORDING = RECORDINGS / "t4" / "FlexExt_rec1.mat"
-DEVIATION_RECORDING = RECORDINGS / "t4" / "RadUl_rec1.mat"
+_TEAM, TEAM_REASON = team_recording("t4", "FlexExt_rec1.mat")
+_DEVIATION, DEVIATION_REASON = team_recording("t4", "RadUl_rec1.mat")
+TEAM_RECORDING = _TEAM or Path("Day2_recordings/t4/FlexExt_rec1.mat")
+DEVIATION_RECORDING = _DEVIATION or Path("Day2_recordings/t4/RadUl_rec1.mat")
+FLEXION_RECORDINGS = sorted(FOUND_RECORDINGS.glob("*/FlexExt_*.mat")) if FOUND_RECORDINGS else []
 
 #: Rebuilt vs the workshop's files (m): see the module docstring.
 LMT_TOLERANCE_M = 5e-6
@@ -44,16 +51,11 @@ L_DEV_TOLERANCE_M = 5e-4
 #: Checked grid vs per-sample OpenSim (m).
 GRID_TOLERANCE_M = 2e-9
 
-needs_opensim = pytest.mark.skipif(
-    importlib.util.find_spec("opensim") is None,
-    reason="opensim is not installed (pip install -r requirements-msk.txt)")
-needs_model = pytest.mark.skipif(
-    not MODEL.is_file(), reason=f"the OpenSim wrist model: {MODEL_REASON}")
 needs_workshop_data = pytest.mark.skipif(
     not (INPUT_DATA / "Raw_EMG.mat").is_file() or not MOTION.is_file(),
-    reason=f"the workshop's Input_data ({INPUT_DATA}) or wrist_motion.csv ({MOTION}) is absent")
-needs_team = pytest.mark.skipif(
-    not TEAM_RECORDING.is_file(), reason=f"no Day-2 team recording at {TEAM_RECORDING}")
+    reason=(f"the workshop's Input_data ({INPUT_DATA}) or wrist_motion.csv ({MOTION}) is absent"
+            if FOUND_MODEL else f"wrist_motion.csv sits beside the model: {MODEL_REASON}"))
+needs_team = pytest.mark.skipif(_TEAM is None, reason=TEAM_REASON)
 
 
 def cli(*args, cwd=None, env=None):
@@ -97,8 +99,7 @@ def test_angles_from_raw_emg_match_wrist_motion_csv():
     np.testing.assert_array_equal(default_flexion, -flexion)
 
 
-@pytest.mark.skipif(not DEVIATION_RECORDING.is_file(),
-                    reason=f"no Day-2 deviation recording at {DEVIATION_RECORDING}")
+@pytest.mark.skipif(_DEVIATION is None, reason=DEVIATION_REASON)
 def test_deviation_trial_angles_follow_column_1_scaled_to_0_17_rad():
     from workshop_lib.data import kinematics
     from workshop_lib.osim import msk
@@ -272,7 +273,7 @@ def test_without_opensim_the_library_imports_and_msk_says_what_to_install(tmp_pa
 # --- the recording's convention by default (issue 22) ------------------------------------------
 
 def _flexion_recordings():
-    recordings = sorted(RECORDINGS.glob("*/FlexExt_*.mat"))
+    recordings = list(FLEXION_RECORDINGS)
     if (INPUT_DATA / "Raw_EMG.mat").is_file():
         recordings.append(INPUT_DATA / "Raw_EMG.mat")        # the workshop subject's Day-2 one
     return recordings
@@ -281,8 +282,7 @@ def _flexion_recordings():
 @pytest.mark.slow
 @needs_opensim
 @needs_model
-@pytest.mark.skipif(not list(RECORDINGS.glob("*/FlexExt_*.mat")),
-                    reason=f"no FlexExt recording: {RECORDINGS_REASON}")
+@pytest.mark.skipif(not FLEXION_RECORDINGS, reason=f"no FlexExt recording: {RECORDINGS_REASON}")
 def test_every_flexext_recording_built_with_the_defaults_flexes_where_the_flexors_work(
         tmp_path, wrist_model):
     """msk with its defaults: the flexion angle rises where the flexor envelope exceeds the

@@ -2,12 +2,12 @@
 OpenSim's computeMomentArm, the worker processes against one process, and the grid cache
 (reused, invalidated by one byte of the model, switched off).
 
-Needs ``opensim`` (requirements-msk.txt) and ../shared/MSK_modelling; each test says why it
+Needs ``opensim`` (requirements-msk.txt) and the OpenSim wrist model where a user puts it
+(tests/optional_files.py); each test says why it
 skips. The trajectories are short sweeps (a few hundred samples over part of the range), so
 that the grid has refined intervals but takes seconds.
 """
 
-import importlib.util
 import shutil
 import subprocess
 import sys
@@ -15,17 +15,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from optional_files import MODEL as FOUND_MODEL
+from optional_files import needs_model, needs_opensim, team_recording
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-SHARED = REPO_ROOT.parent / "shared"
-MODEL = SHARED / "MSK_modelling" / "Wrist_Model.osim"
-TEAM = SHARED / "Day2_recordings" / "t4"
+# Where a user puts them (tests/optional_files.py, through workshop_lib.data.places).
+MODEL = FOUND_MODEL or Path("MSK_modelling/Wrist_Model.osim")     # used only when found
+_TEAM_FILE, TEAM_REASON = team_recording("t4", "FlexExt_rec1.mat")
+TEAM = _TEAM_FILE.parent if _TEAM_FILE else Path("Day2_recordings/t4")
 
 pytestmark = [
     pytest.mark.slow,       # each solves the OpenSim model, some in worker processes
-    pytest.mark.skipif(importlib.util.find_spec("opensim") is None,
-                       reason="opensim is not installed (pip install -r requirements-msk.txt)"),
-    pytest.mark.skipif(not MODEL.is_file(), reason=f"the OpenSim wrist model is not at {MODEL}"),
+    needs_opensim,
+    needs_model,
 ]
 
 
@@ -196,8 +198,7 @@ def test_workshop_cache_0_neither_reads_nor_writes_the_grid(cache_home, monkeypa
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not (TEAM / "FlexExt_rec1.mat").is_file(),
-                    reason=f"no Day-2 team recordings at {TEAM}")
+@pytest.mark.skipif(_TEAM_FILE is None, reason=TEAM_REASON)
 def test_msk_says_where_the_grid_came_from_and_no_cache_skips_it(tmp_path):
     env = {**__import__("os").environ, "XDG_CACHE_HOME": str(tmp_path / "cache"),
            "PYTHONPATH": str(REPO_ROOT)}

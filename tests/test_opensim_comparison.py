@@ -3,21 +3,17 @@ activations (issue 14). The simple column is run's torque, the Millard columns r
 activation (zero activation leaves the passive part alone), the rigid-tendon variant differs
 from the compliant one, and every error is one line with nothing written."""
 
-import importlib.util
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from optional_files import MODEL as FOUND_MODEL
+from optional_files import needs_model, needs_opensim
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-MODEL = REPO_ROOT.parent / "shared" / "MSK_modelling" / "Wrist_Model.osim"
-
-needs_opensim = pytest.mark.skipif(
-    importlib.util.find_spec("opensim") is None,
-    reason="opensim is not installed (pip install -r requirements-msk.txt)")
-needs_model = pytest.mark.skipif(
-    not MODEL.is_file(), reason=f"the OpenSim wrist model is not at {MODEL}")
+# Where a user puts it (tests/optional_files.py, through workshop_lib.data.places).
+MODEL = FOUND_MODEL or Path("MSK_modelling/Wrist_Model.osim")     # used only when found
 # slow: each builds and solves OpenSim models (Millard muscles over the trial).
 pytestmark = [pytest.mark.slow, needs_opensim, needs_model]
 

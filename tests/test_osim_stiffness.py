@@ -9,17 +9,18 @@ the wrist model and the workshop's data, and say which is missing.
 """
 
 import importlib.util
-import os
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from optional_files import MODEL as FOUND_MODEL
+from optional_files import needs_model
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-MODEL = Path(os.environ.get("WORKSHOP_OSIM_MODEL")
-             or REPO_ROOT.parent / "shared" / "MSK_modelling" / "Wrist_Model.osim")
+# Where a user puts it (tests/optional_files.py, through workshop_lib.data.places).
+MODEL = FOUND_MODEL or Path("MSK_modelling/Wrist_Model.osim")     # used only when found
 #: Every 40th sample (206 of the workshop's 8240) for the reference.
 EVERY = 40
 
@@ -27,9 +28,6 @@ needs_opensim = pytest.mark.skipif(
     importlib.util.find_spec("opensim") is None,
     reason="opensim is not installed (pip install -r requirements-msk.txt): the stiffness is "
            "compared with OpenSim's own -dT/dtheta")
-needs_model = pytest.mark.skipif(
-    not MODEL.is_file(), reason=f"the OpenSim wrist model is not at {MODEL} "
-                                f"(set WORKSHOP_OSIM_MODEL)")
 
 
 # --- the logic, on arrays made to have a jump (no OpenSim needed) ----------------------------
