@@ -1,21 +1,29 @@
 #!/usr/bin/env bash
-# Proof from scratch: the README's set-up commands work on a fresh clone with no data.
+# Proof from scratch: the workbook installs as the README says and runs with no data.
 #
 # Clones this repository's committed HEAD into a new temporary folder (whose parent has no
-# shared/, so the tests cannot find ../shared/Input_data), makes a new virtual environment,
-# runs, verbatim and without WORKSHOP_DATA, the students' install (the first ```bash block
-# under "## Set up and test"), checks it brought JupyterLab and the workbook but no test tool,
-# then the tests' commands (the ```bash block under "### Tests"), then runs
-#     python -m workshop_lib run --model solution --out x.npz
-# and checks it ran on the synthetic demo subject and said so.
-#
-# WORKBOOK_FRESH_CLONE=1 is set for everything inside, so the clone's own test suite skips
-# tests/test_fresh_clone.py instead of recursing. KEEP_FRESH_CLONE=1 keeps the folder.
+# shared/, so nothing can find ../shared/Input_data) and, without WORKSHOP_DATA:
+#   1. makes a new virtual environment and runs the students' install verbatim (the first
+#      ```bash block under "## Set up and test"); checks it brought JupyterLab and the
+#      workbook but no test tool;
+#   2. runs   python -m workshop_lib run --model solution --out x.npz   there and checks it
+#      ran on the synthetic demo subject and said so;
+#   3. adds the README's JupyterLite install (requirements-lite.txt, which includes the
+#      students' requirements.txt: so this environment holds exactly what that command alone
+#      brings) and builds the site without data;
+#   4. runs the README's test command (the fast set, ```bash block under "### Tests") in the
+#      clone with no data, with the test tools of $TEST_PYTHON (default python3: the caller's
+#      environment, which holds requirements-dev.txt).
+# What .ci/run already is (a fresh clone, the README's dev install, the whole suite with the
+# data) is not repeated here. WORKBOOK_FRESH_CLONE=1 is set for everything inside, so the
+# clone's tests skip tests/test_fresh_clone.py instead of recursing. KEEP_FRESH_CLONE=1 keeps
+# the folder.
 # Usage: tests/fresh_clone.sh        (exit 0 on success; the failing step is named otherwise)
 set -euo pipefail
 
 REPO="$(git -C "$(dirname "$0")/.." rev-parse --show-toplevel)"
 PYTHON="${PYTHON:-python3}"
+TEST_PYTHON="${TEST_PYTHON:-python3}"
 DEMO_LINE="using the synthetic demo subject: put the workshop's files in Input_data/ to use real data"
 
 WORK="$(mktemp -d "${TMPDIR:-/tmp}/fresh-clone.XXXXXX")"
@@ -60,7 +68,8 @@ step "new virtual environment with $("$PYTHON" --version 2>&1)"
 source "$WORK/venv/bin/activate"
 
 cd "$CLONE"
-unset WORKSHOP_DATA
+# No data: neither the dataset nor the subject posed from it.
+unset WORKSHOP_DATA WORKSHOP_POSED_DATA
 export WORKBOOK_FRESH_CLONE=1
 run_readme() {
     step "README command: $1"
@@ -75,9 +84,6 @@ for tool in pytest nbval playwright ruff; do
     fi
 done
 step "the students' install has JupyterLab and the workbook, and no test tool"
-for command in "${TEST_COMMANDS[@]}"; do
-    run_readme "$command"
-done
 
 RUN_COMMAND="python -m workshop_lib run --model solution --out x.npz"
 step "$RUN_COMMAND"
@@ -85,8 +91,8 @@ OUTPUT="$($RUN_COMMAND 2>&1)" || { echo "$OUTPUT"; fail "$RUN_COMMAND"; }
 echo "$OUTPUT"
 grep -qF "$DEMO_LINE" <<<"$OUTPUT" || fail "run did not say it used the demo subject"
 [ -s x.npz ] || fail "run wrote no x.npz"
-# The JupyterLite build as the README writes it, in a virtual environment of its own: its
-# install command alone must bring everything the build imports (it once lacked numpy).
+# The JupyterLite build as the README writes it: its install command alone must bring
+# everything the build imports (it once lacked numpy).
 mapfile -t LITE_COMMANDS < <(awk '
     /^## No install: the workbook in a browser/ { section = 1; next }
     section && /^## /     { exit }
@@ -95,11 +101,10 @@ mapfile -t LITE_COMMANDS < <(awk '
     inside && NF          { print }
 ' README.md)
 [ "${#LITE_COMMANDS[@]}" -eq 2 ] || fail "expected 2 commands in README.md's first bash block under '## No install', found ${#LITE_COMMANDS[@]}"
-deactivate
-step "new virtual environment for the JupyterLite build"
-"$PYTHON" -m venv "$WORK/lite-venv"
-# shellcheck disable=SC1091
-source "$WORK/lite-venv/bin/activate"
+# requirements-lite.txt includes requirements.txt: added to the students' environment, it
+# leaves exactly what it alone installs (checked: it still starts with -r requirements.txt).
+head -n 5 requirements-lite.txt | grep -qx -- "-r requirements.txt" \
+    || fail "requirements-lite.txt no longer includes requirements.txt: give the JupyterLite build a virtual environment of its own here"
 run_readme "${LITE_COMMANDS[0]}"
 # The clone has no data (the demo subject goes in) and no pyodide/ folder of its own.
 LITE_BUILD="${LITE_COMMANDS[1]/--data Input_data /}"
@@ -115,4 +120,14 @@ else
     grep -q "Pyodide folder not found" <<<"$OUTPUT" \
         || { echo "$OUTPUT"; fail "the JupyterLite build did not get as far as its Pyodide folder"; }
 fi
+deactivate
+# The README's test commands: its dev install is .ci/run's (run there verbatim), its test
+# command runs here, on the clone with no data.
+grep -qxF "${TEST_COMMANDS[0]}" .ci/run \
+    || fail "README.md's test install '${TEST_COMMANDS[0]}' is not a line of .ci/run (which proves it)"
+[ "${TEST_COMMANDS[1]}" = "python -m pytest" ] \
+    || fail "README.md's test command is not 'python -m pytest': ${TEST_COMMANDS[1]}"
+step "README command, with the test tools of $TEST_PYTHON: ${TEST_COMMANDS[1]}"
+PYTHONPATH="$CLONE" "$TEST_PYTHON" -m pytest -p no:cacheprovider \
+    || fail "README command failed on the clone with no data: ${TEST_COMMANDS[1]}"
 step "passed: the README's commands and run work on a clone with no data"
