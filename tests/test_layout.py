@@ -158,22 +158,16 @@ def test_contributing_says_how_to_add_a_command_and_an_exercise():
     assert "## Adding an exercise" in text and "ExerciseSpec(" in text
 
 
-@pytest.mark.slow
-def test_the_trusted_core_type_checks():
-    """mypy --check-untyped-defs on workshop_lib/checks and workshop_lib/model, as .ci/run
-    runs it ([tool.mypy] in pyproject.toml)."""
-    import shutil
-    import subprocess
-
-    if shutil.which("mypy") is None:
-        pytest.skip("mypy is not installed here (requirements.txt installs it)")
+def test_the_type_gate_covers_the_trusted_core_and_ci_runs_it():
+    """mypy --check-untyped-defs over at least workshop_lib/checks and workshop_lib/model
+    ([tool.mypy] in pyproject.toml), run by .ci/run (under set -e: an error fails CI). The
+    run itself is .ci/run's alone: no test runs mypy again after it."""
     tomllib = pytest.importorskip("tomllib", reason="tomllib is standard from Python 3.11")
     config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["mypy"]
     assert set(config["files"]) >= {"workshop_lib/checks", "workshop_lib/model"}
     assert config["check_untyped_defs"] is True
-    assert "\nmypy\n" in (ROOT / ".ci" / "run").read_text()
-    done = subprocess.run(["mypy"], cwd=ROOT, capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stdout[-3000:]
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert "\nset -euo pipefail\n" in ci and "\nmypy\n" in ci
 
 
 def test_pyproject_dependencies_match_requirements():
