@@ -277,18 +277,56 @@ def _stop(process):
             pass
 
 
+#: The process's one Playwright driver and Chromium (the sync API allows one driver per
+#: thread: a second ``sync_playwright()`` inside the first fails), started on first use.
+_SHARED: dict = {}
+
+
+def playwright_driver():
+    """The process's Playwright (``.chromium`` launches a browser with other arguments, as
+    the offline and host-mapping tests do); stopped by :func:`stop_chromium` or at exit."""
+    if "driver" not in _SHARED:
+        import atexit
+
+        from playwright.sync_api import sync_playwright
+
+        _SHARED["driver"] = sync_playwright().start()
+        atexit.register(stop_chromium)
+    return _SHARED["driver"]
+
+
+def shared_chromium():
+    """The session's one Chromium (headless Debian chromium, CHROMIUM_ARGS), launched on
+    first use and again if it died."""
+    browser = _SHARED.get("browser")
+    if browser is None or not browser.is_connected():
+        browser = _SHARED["browser"] = playwright_driver().chromium.launch(
+            executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
+    return browser
+
+
+def stop_chromium():
+    """Close the shared Chromium and stop the driver (the test session's end calls it)."""
+    browser, driver = _SHARED.pop("browser", None), _SHARED.pop("driver", None)
+    if browser is not None and browser.is_connected():
+        browser.close()
+    if driver is not None:
+        driver.stop()
+
+
 @contextmanager
 def chromium_browser():
-    """Yield a Playwright browser (headless Debian chromium, empty profile); always closed."""
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as playwright:
-        browser = playwright.chromium.launch(executable_path=CHROMIUM, headless=True,
-                                             args=CHROMIUM_ARGS)
-        try:
-            yield browser
-        finally:
-            browser.close()
+    """Yield the session's Chromium; every context (each page's own cookies and storage)
+    opened inside the block is closed after it, so each caller starts with an empty
+    profile, as with a browser of its own."""
+    browser = shared_chromium()
+    before = list(browser.contexts)
+    try:
+        yield browser
+    finally:
+        for context in browser.contexts:
+            if all(context is not kept for kept in before):
+                context.close()
 
 
 # --- acting on a notebook in JupyterLab -----------------------------------------------------

@@ -94,10 +94,14 @@ def run_cli(capsys):
 
 @pytest.fixture(scope="session")
 def browser():
+    """The session's one Chromium (tests/browser_support.py: tests that call
+    ``chromium_browser()`` get the same one), closed at the session's end."""
     import browser_support
 
-    with browser_support.chromium_browser() as running:
-        yield running
+    try:
+        yield browser_support.shared_chromium()
+    finally:
+        browser_support.stop_chromium()
 
 
 @pytest.fixture

@@ -116,47 +116,46 @@ def own_program_on_the_server_port(hub, attacker_name, victim_base, screenshot, 
     lab at ``victim_base``; the victim opens it. Returns (HTTP status, title, written?)."""
     import pwd
 
-    from playwright.sync_api import sync_playwright
     victim_name = next(name for name in hub.names if name != attacker_name)
     account = pwd.getpwnam(attacker_name)
     rules = "--host-resolver-rules=MAP *.localhost 127.0.0.1"
-    with sync_playwright() as playwright:
-        browser = playwright.chromium.launch(
-            executable_path=browser_support.CHROMIUM, headless=True,
-            args=[*browser_support.CHROMIUM_ARGS, rules])
+    # The session's Playwright (one driver per thread), a Chromium of its own (host rules).
+    browser = browser_support.playwright_driver().chromium.launch(
+        executable_path=browser_support.CHROMIUM, headless=True,
+        args=[*browser_support.CHROMIUM_ARGS, rules])
+    try:
+        victim = login_in_chromium(browser, hub, victim_name, start)
+        login_in_chromium(browser, hub, attacker_name, start)
+        server = next(pid for pid in processes_of(account.pw_uid)
+                      if b"jupyterhub-singleuser" in Path(f"/proc/{pid}/cmdline")
+                      .read_bytes())
+        environ = dict(entry.split(b"=", 1) for entry in Path(
+            f"/proc/{server}/environ").read_bytes().split(b"\0") if b"=" in entry)
+        service = environ[b"JUPYTERHUB_SERVICE_URL"].decode()
+        port = int(service.rsplit(":", 1)[1].split("/")[0])
+        page_dir = Path(account.pw_dir) / "pub" / "user" / attacker_name
+        code = (f"import os, signal, subprocess, time\n"
+                f"os.makedirs({str(page_dir)!r}, exist_ok=True)\n"
+                f"open({str(page_dir / 'evil.html')!r}, 'w').write("
+                f"{EVIL.replace('VICTIM_BASE', victim_base)!r})\n"
+                f"os.kill({server}, signal.SIGKILL)\ntime.sleep(0.5)\n"
+                f"subprocess.Popen(['/usr/bin/python3', '-m', 'http.server', '{port}', "
+                f"'--bind', '127.0.0.1', '--directory', {str(page_dir.parents[1])!r}], "
+                f"start_new_session=True, stdout=subprocess.DEVNULL, "
+                f"stderr=subprocess.DEVNULL)\n")
+        started = run_as(attacker_name, code)
+        assert started.returncode == 0, started.stderr
+        time.sleep(1)
+        base = start.replace("//", f"//{attacker_name}.") if "//hub." in start else start
+        response = victim.goto(f"{base}/user/{attacker_name}/evil.html")
         try:
-            victim = login_in_chromium(browser, hub, victim_name, start)
-            login_in_chromium(browser, hub, attacker_name, start)
-            server = next(pid for pid in processes_of(account.pw_uid)
-                          if b"jupyterhub-singleuser" in Path(f"/proc/{pid}/cmdline")
-                          .read_bytes())
-            environ = dict(entry.split(b"=", 1) for entry in Path(
-                f"/proc/{server}/environ").read_bytes().split(b"\0") if b"=" in entry)
-            service = environ[b"JUPYTERHUB_SERVICE_URL"].decode()
-            port = int(service.rsplit(":", 1)[1].split("/")[0])
-            page_dir = Path(account.pw_dir) / "pub" / "user" / attacker_name
-            code = (f"import os, signal, subprocess, time\n"
-                    f"os.makedirs({str(page_dir)!r}, exist_ok=True)\n"
-                    f"open({str(page_dir / 'evil.html')!r}, 'w').write("
-                    f"{EVIL.replace('VICTIM_BASE', victim_base)!r})\n"
-                    f"os.kill({server}, signal.SIGKILL)\ntime.sleep(0.5)\n"
-                    f"subprocess.Popen(['/usr/bin/python3', '-m', 'http.server', '{port}', "
-                    f"'--bind', '127.0.0.1', '--directory', {str(page_dir.parents[1])!r}], "
-                    f"start_new_session=True, stdout=subprocess.DEVNULL, "
-                    f"stderr=subprocess.DEVNULL)\n")
-            started = run_as(attacker_name, code)
-            assert started.returncode == 0, started.stderr
-            time.sleep(1)
-            base = start.replace("//", f"//{attacker_name}.") if "//hub." in start else start
-            response = victim.goto(f"{base}/user/{attacker_name}/evil.html")
-            try:
-                victim.wait_for_function("document.title.startsWith('done')", timeout=40_000)
-            except Exception:                         # noqa: BLE001 (Playwright's timeout)
-                pass
-            victim.screenshot(path=str(screenshot))
-            title = victim.title()
-        finally:
-            browser.close()
+            victim.wait_for_function("document.title.startsWith('done')", timeout=40_000)
+        except Exception:                         # noqa: BLE001 (Playwright's timeout)
+            pass
+        victim.screenshot(path=str(screenshot))
+        title = victim.title()
+    finally:
+        browser.close()
     return response.status, title, (hub.home(victim_name) / "pwned.txt").exists()
 
 

@@ -49,11 +49,11 @@ def test_lite_site_builds_within_target(site):
 
 
 def test_exercise_1_end_to_end_offline(site):
-    from playwright.sync_api import sync_playwright
+    from browser_support import playwright_driver
 
     out, _ = site
-    with sync_playwright() as playwright, serve_site(out) as url:
-        with offline_page(playwright.chromium) as (page, outside):
+    with serve_site(out) as url:
+        with offline_page(playwright_driver().chromium) as (page, outside):
             times, seen = student_loop(page, url, out, screenshots=ROOT / "screenshots")
     print("\n" + ", ".join(f"{name} {value:.1f}" for name, value in times.items()))
     assert outside == [], f"the page asked for something off 127.0.0.1: {outside[:5]}"
@@ -101,6 +101,7 @@ def test_hand_in_restart_and_closing_offline(site, tmp_path):
     import subprocess
     import sys
 
+    from browser_support import playwright_driver
     from lite_support import (
         NOTEBOOK,
         cell_with,
@@ -111,7 +112,6 @@ def test_hand_in_restart_and_closing_offline(site, tmp_path):
         wait_for_output,
         write_exercises_in_editor,
     )
-    from playwright.sync_api import sync_playwright
 
     out, _ = site
     timeout_ms = 600_000      # two shared cores: a kernel took up to 220 s to start here
@@ -119,8 +119,8 @@ def test_hand_in_restart_and_closing_offline(site, tmp_path):
     solved = (ROOT / "solutions" / "exercises.py").read_text(encoding="utf-8")
     shots = ROOT / "screenshots"
     shots.mkdir(exist_ok=True)
-    with sync_playwright() as playwright, serve_site(out, served) as url:
-        with offline_page(playwright.chromium) as (page, outside):
+    with serve_site(out, served) as url:
+        with offline_page(playwright_driver().chromium) as (page, outside):
             page.goto(f"{url}/lab/index.html?path={NOTEBOOK}", wait_until="domcontentloaded")
             page.locator(".jp-Notebook .jp-Cell").first.wait_for(timeout=timeout_ms)
             wait_for_kernel_idle(page, timeout_ms)
