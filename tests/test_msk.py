@@ -133,7 +133,7 @@ def test_rebuilt_geometry_matches_the_workshops_files(workshop_geometry, wrist_m
         error = np.abs(got - expected).max()
         assert error < tolerance, f"{attribute}: max error {error:.2e} m > {tolerance:g} m"
     properties = scipy.io.loadmat(INPUT_DATA / "Muscle_properties.mat")["Muscle_properties"]
-    np.testing.assert_allclose(np.vstack(wrist_model.properties()), properties, rtol=1e-12)
+    np.testing.assert_allclose(np.vstack(wrist_model.properties), properties, rtol=1e-12)
 
 
 def _opensim_per_sample(model, flexion, deviation):
@@ -359,4 +359,4 @@ def test_the_readme_command_builds_the_posed_subject_and_setup_uses_it(tmp_path)
                          env={**env, "WORKSHOP_POSED_DATA": str(other)}, timeout=300)
     assert ran.returncode == 0, ran.stderr
     assert "built from another recording" in ran.stdout.splitlines()[0]
-    assert f"source {INPUT_DATA} workshop" in ran.stdout
+    assert f"source {INPUT_DATA} recording" in ran.stdout      # posed by the shipped geometry

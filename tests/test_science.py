@@ -299,7 +299,8 @@ def test_setup_takes_the_posed_subject_only_when_it_was_built_from_this_recordin
         real_data_dir, tmp_path, monkeypatch):
     """The choice, on real folders: a recording_pose/ inside the workshop's folder whose
     provenance names the recording's convention and this Raw_EMG.mat's digest is taken; one
-    of another recording or convention is not, and the line says why."""
+    of another recording or convention is not (the shipped geometry poses it instead), and
+    a named one that does not fit is said why."""
     import json
 
     from workshop_lib.data.posing import load_posed_dataset, recording_sha256
@@ -307,8 +308,8 @@ def test_setup_takes_the_posed_subject_only_when_it_was_built_from_this_recordin
     monkeypatch.delenv("WORKSHOP_POSED_DATA", raising=False)
     workshop = _workshop_copy(real_data_dir, tmp_path / "Input_data")
     dataset, line = load_posed_dataset(workshop)
-    assert dataset.source == str(workshop) and "workshop's flip" in line
-    assert "not built" in line
+    assert dataset.source == str(workshop) and dataset.angle_convention == "recording"
+    assert "shipped with the workbook" in line
     posed = _workshop_copy(real_data_dir, workshop / "recording_pose")
     record = {"angle_convention": "recording",
               "recording_sha256": recording_sha256(workshop / "Raw_EMG.mat")}
@@ -319,7 +320,8 @@ def test_setup_takes_the_posed_subject_only_when_it_was_built_from_this_recordin
     for wrong in ({**record, "recording_sha256": "0" * 64},
                   {**record, "angle_convention": "workshop"}):
         (posed / "msk_provenance.json").write_text(json.dumps(wrong))
-        assert load_posed_dataset(workshop)[0].source == str(workshop)
+        dataset, line = load_posed_dataset(workshop)
+        assert dataset.source == str(workshop) and "shipped with the workbook" in line
     monkeypatch.setenv("WORKSHOP_POSED_DATA", str(tmp_path / "elsewhere"))
     assert "(" + str(tmp_path / "elsewhere") in load_posed_dataset(workshop)[1]
 

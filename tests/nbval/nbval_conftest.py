@@ -9,11 +9,10 @@ its expected outputs merged in (``teaching/notebook_files.with_expected_outputs`
   same session keep their own defaults.
 * Data: the real workshop dataset, as the repository's root conftest.py found it
   (``./Input_data``, ``$WORKSHOP_DATA``, ``../shared/Input_data``) and exported it, which
-  ``setup()`` replaces by the same subject posed by the recording's convention when ``msk``
-  built it ($WORKSHOP_POSED_DATA or ``Input_data/recording_pose/``; ``.ci/run`` builds it).
-  The stored outputs of the ``# NBVAL_CHECK_OUTPUT`` cells were computed on that posed
-  subject, so there they are compared strictly (only memory addresses are sanitized,
-  ``nbval_sanitize.cfg``); on the workshop's own files their numbers are masked.
+  ``setup()`` poses by the recording's convention (with the wrist model's geometry shipped
+  with the workbook, as on a fresh clone; msk's OpenSim copy where one was built). The stored
+  outputs of the ``# NBVAL_CHECK_OUTPUT`` cells were computed on that posed subject, so there
+  they are compared strictly (only memory addresses are sanitized, ``nbval_sanitize.cfg``).
   The copy's kernel reads the data folder from ``WORKSHOP_DATA``, which the session's root
   conftest.py exported.
 * Without the real data the loader falls back on the synthetic demo subject: every cell must
@@ -31,7 +30,6 @@ import pytest
 HERE = Path(__file__).resolve().parent
 SANITIZE_FILE = HERE / "nbval_sanitize.cfg"
 DEMO_SANITIZE_FILE = HERE / "nbval_sanitize_demo_data.cfg"
-WORKSHOP_POSE_SANITIZE_FILE = HERE / "nbval_sanitize_workshop_pose.cfg"
 #: Environment of every notebook kernel that nbval starts.
 KERNEL_ENVIRONMENT = {
     "WORKSHOP_MODEL": "solution",
@@ -43,32 +41,14 @@ DEMO_MESSAGE = ("notebooks: the workshop's dataset is absent, so they run on the
 
 
 
-POSED_MISSING_MESSAGE = ("notebooks: the workshop subject posed by the recording's convention is "
-                         "not built (README, 'The workshop's subject, posed right'), so they run "
-                         "on the workshop's own files; every cell must run, but the numbers of "
-                         "the checked cells are masked (their stored outputs hold the posed "
-                         "subject's values)")
-
-
 def real_data_for_kernels():
-    """True when the kernels' setup() will read the dataset the stored outputs were made on:
-    the workshop subject posed by the recording's convention, found beside the real files
-    (workshop_lib.data.reading.posed_dataset_dir)."""
-    from workshop_lib.data import PROJECT_DATA_DIR, REQUIRED_FILES
-    from workshop_lib.data.posing import posed_dataset_dir
-
-    folder = Path(os.environ.get("WORKSHOP_DATA") or PROJECT_DATA_DIR)
-    if not all((folder / name).is_file() for name in REQUIRED_FILES):
-        return False
-    return posed_dataset_dir(folder)[0] is not None
-
-
-def _masking_message():
+    """True when the kernels' setup() reads the real workshop files: it poses them by the
+    recording's convention (msk's OpenSim copy where one was built, else the geometry shipped
+    with the workbook), the subject the stored outputs were made on."""
     from workshop_lib.data import PROJECT_DATA_DIR, REQUIRED_FILES
 
     folder = Path(os.environ.get("WORKSHOP_DATA") or PROJECT_DATA_DIR)
-    real = all((folder / name).is_file() for name in REQUIRED_FILES)
-    return POSED_MISSING_MESSAGE if real else DEMO_MESSAGE
+    return all((folder / name).is_file() for name in REQUIRED_FILES)
 
 
 def pytest_configure(config):
@@ -80,11 +60,9 @@ def pytest_configure(config):
     if real:
         config.option.nbval_sanitize_with = str(SANITIZE_FILE)
         return
-    # nbval reads a single sanitizer file: join them into a temporary one (on the workshop's
-    # own files, also the EMG check's verdict, the other one for the workshop's flip).
+    # nbval reads a single sanitizer file: join them into a temporary one.
     # (The demo file's keys continue the section before it: it goes right after the first.)
-    parts = [SANITIZE_FILE, DEMO_SANITIZE_FILE] + (
-        [WORKSHOP_POSE_SANITIZE_FILE] if _masking_message() == POSED_MISSING_MESSAGE else [])
+    parts = [SANITIZE_FILE, DEMO_SANITIZE_FILE]
     handle, combined = tempfile.mkstemp(prefix="nbval_sanitize_", suffix=".cfg")
     with os.fdopen(handle, "w") as out:
         out.write("\n".join(part.read_text() for part in parts))
@@ -97,12 +75,12 @@ _REAL_DATA = pytest.StashKey[bool]()
 
 def pytest_report_header(config):
     if _REAL_DATA in config.stash and not config.stash[_REAL_DATA]:
-        return _masking_message()
+        return DEMO_MESSAGE
 
 
 def pytest_terminal_summary(terminalreporter, config):
     if _REAL_DATA in config.stash and not config.stash[_REAL_DATA]:
-        terminalreporter.write_line(_masking_message())
+        terminalreporter.write_line(DEMO_MESSAGE)
 
 
 @contextmanager

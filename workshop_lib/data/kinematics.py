@@ -43,6 +43,8 @@ from math import gcd
 
 import numpy as np
 
+from ..errors import DataError, WorkshopError
+
 #: The recording software's convention: + Labels column 2 is extension, + column 1 radial.
 RECORDING = "recording"
 #: The workshop's Day-3 files: flexion = +cue, the mirror image of the recording's.
@@ -166,3 +168,57 @@ def deviation_angle_from_cue(labels, n_samples, peak_rad=PEAK_DEVIATION_RAD):
     if not np.isfinite(peak) or peak <= 0:
         return None
     return resample_cue(cue / peak * peak_rad, n_samples)
+
+
+#: What a recording's task may be: read from its cues ("auto"), or named.
+TASKS = ("auto", "flexion", "deviation")
+
+
+def cued_task(path, labels, task="auto"):
+    """The task a recording's cues drive: 'flexion' (Labels column 2) or 'deviation'
+    (column 1); 'auto' takes the column that is not all zero.
+
+    Raises
+    ------
+    DataError
+        Both columns all zero, both cued under 'auto', the named task's column all zero, or a
+        flexion cue with no positive value (one line naming ``path``).
+    """
+    cued = {"flexion": bool(np.any(labels[:, FLEXION_CUE_COLUMN] != 0)),
+            "deviation": bool(np.any(labels[:, DEVIATION_CUE_COLUMN] != 0))}
+    if task == "auto":
+        if not any(cued.values()):
+            raise DataError(f"{path}: variable 'RecInfo.Labels' is all zero in both columns, "
+                            f"expected the cue of a flexion (column 2) or deviation "
+                            f"(column 1) trial")
+        if all(cued.values()):
+            raise DataError(f"{path}: variable 'RecInfo.Labels' cues both flexion and "
+                            f"deviation; say which drives the wrist with --task")
+        task = "flexion" if cued["flexion"] else "deviation"
+    elif task not in cued:
+        raise WorkshopError(f"task must be one of {', '.join(TASKS)}, got {task!r}")
+    if not cued[task]:
+        column = (FLEXION_CUE_COLUMN if task == "flexion" else DEVIATION_CUE_COLUMN) + 1
+        raise DataError(f"{path}: variable 'RecInfo.Labels' column {column} ({task} cue) is "
+                        f"all zero, expected the cue of a {task} trial")
+    if task == "flexion" and np.max(labels[:, FLEXION_CUE_COLUMN]) <= 0:
+        raise DataError(f"{path}: variable 'RecInfo.Labels' column 2 (flexion/extension "
+                        f"cue) has no positive value, expected an extension (+) phase whose "
+                        f"peak scales to 1.2 rad")
+    return task
+
+
+def wrist_angles(labels, n_samples, task, flexion_peak_rad=PEAK_FLEXION_RAD,
+                 deviation_peak_rad=PEAK_DEVIATION_RAD, angle=DEFAULT_CONVENTION):
+    """Flexion (+) and ulnar deviation (+) angles (rad), each shape (N,), for every EMG
+    sample of a ``task`` (:func:`cued_task`) cued by ``labels``.
+
+    The cued coordinate follows its cue under the ``angle`` convention (:data:`CONVENTIONS`);
+    the other is 0.
+    """
+    flexion, deviation = np.zeros(n_samples), np.zeros(n_samples)
+    if task == "flexion":
+        flexion = flexion_angle_from_cue(labels, n_samples, flexion_peak_rad)
+    else:
+        deviation = deviation_angle_from_cue(labels, n_samples, deviation_peak_rad)
+    return apply_convention(flexion, angle), apply_convention(deviation, angle)

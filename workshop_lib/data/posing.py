@@ -1,18 +1,23 @@
-"""Which dataset the notebooks use: the workshop subject posed by the recording's convention
-when ``msk`` has built it beside the workshop's files, else the folder as found (issue 22).
+"""Which dataset the notebooks use: the subject posed by the recording's convention, always
+(issues 22 and 32).
 
 The workshop's own files (``lMT.mat``, ``L_flex.mat``, ``L_dev.mat``) were posed by its flip
 (flexion = +cue, :mod:`.kinematics`). ``Raw_EMG.mat`` is the subject's Day-2 recording, so
-``msk`` rebuilds the subject posed as the recording says (README, "The workshop's subject,
-posed right"); this module finds that folder, checks it was built from this very recording,
-and says in one phrase which dataset is used and why.
+the subject is posed again as the recording says: by ``msk`` with OpenSim where someone built
+that folder (README, "The workshop's subject, posed right"; it must have been built from this
+very recording), else here, from the folder's own ``Raw_EMG.mat`` cue and the wrist model's
+geometry that ships with the workbook (:mod:`.wrist_geometry`, checked against OpenSim), with
+no OpenSim and no extra step. It costs about 0.04 s (the cue's resampling and the table's
+interpolation), so nothing is cached. One phrase says which dataset is used and why.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
 
+from ..errors import DataError
 from .dataset import Dataset
 from .formats import PROVENANCE_FILE
 from .reading import load_dataset
@@ -98,12 +103,44 @@ def load_posed_dataset(path: str | os.PathLike | None = None, *,
             or dataset.notes:
         return dataset, convention_note(dataset)
     posed, reason = posed_dataset_dir(folder)
-    if posed is None:
-        # A posed folder that the user named but that does not fit is worth its reason.
-        named = os.environ.get(POSED_DATA_ENV_VAR)
-        why = f" ({reason.split('; ')[0]})" if named else ""
-        return dataset, (f"{convention_note(dataset)}; the subject posed as recorded is not "
-                         f"built{why}: README, 'The workshop's subject, posed right'")
-    posed_dataset = load_dataset(posed, cache=cache)
-    return posed_dataset, (f"the workshop subject {convention_note(posed_dataset)}, "
-                           f"{reason}")
+    if posed is not None:
+        posed_dataset = load_dataset(posed, cache=cache)
+        return posed_dataset, (f"the workshop subject {convention_note(posed_dataset)}, "
+                               f"{reason}")
+    # A posed folder that the user named but that does not fit is worth its reason.
+    why = f" ({reason.split('; ')[0]}: not used)" if os.environ.get(POSED_DATA_ENV_VAR) else ""
+    try:
+        posed_dataset, line = pose_by_recording(dataset)
+    except DataError as error:
+        return dataset, f"{convention_note(dataset)}; not posed as recorded: {error}{why}"
+    return posed_dataset, line + why
+
+
+#: The phrase naming the geometry a dataset posed here has (the model's citation in short).
+SHIPPED_GEOMETRY = ("the ARMS wrist model's geometry shipped with the workbook (fitted from "
+                    "OpenSim; McFarland et al. 2021)")
+
+
+def pose_by_recording(dataset: Dataset) -> tuple[Dataset, str]:
+    """``dataset`` posed by the recording's convention from its own cue, with the shipped
+    geometry (:mod:`.wrist_geometry`), and the phrase that says so.
+
+    Raises
+    ------
+    DataError
+        The recording has no cue to pose by, or one that gives no angle.
+    """
+    from .kinematics import RECORDING, cued_task, wrist_angles
+    from .wrist_geometry import wrist_geometry
+
+    recording = Path(dataset.source) / "Raw_EMG.mat"
+    if dataset.labels is None:
+        raise DataError(f"{recording}: variable 'RecInfo.Labels' not found, expected the Kx2 "
+                        f"cues that give the wrist's angle")
+    flexion, deviation = wrist_angles(dataset.labels, dataset.n_samples,
+                                      cued_task(recording, dataset.labels))
+    geometry = wrist_geometry()
+    values = geometry.evaluate(flexion, deviation)[:, :, geometry.columns(dataset.muscles)]
+    posed = dataclasses.replace(dataset, lMT=values[:, 0], L_flex=values[:, 1],
+                                L_dev=values[:, 2], angle_convention=RECORDING, derived={})
+    return posed, f"{convention_note(posed)} from its cue, with {SHIPPED_GEOMETRY}"

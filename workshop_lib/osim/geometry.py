@@ -43,6 +43,13 @@ DEVIATION_COORDINATE = "deviation"
 METHODS = ("grid", "distinct", "per-sample")
 
 
+def opensim_installed() -> bool:
+    """True when OpenSim's Python package can be imported (found, not imported: 1 s)."""
+    from importlib.util import find_spec
+
+    return find_spec("opensim") is not None
+
+
 def import_opensim():
     """Import and return the ``opensim`` module, or raise a one-line WorkshopError."""
     try:
@@ -135,6 +142,7 @@ class WristModel:
         OpenSim version that computes them."""
         return [self.path], [f"opensim {self._osim.GetVersion()}", " ".join(self.quantity_names)]
 
+    @property
     def properties(self):
         """F0M (N), l0M (m), lsT (m), each shape (43,), in :attr:`muscles` order."""
         return (np.array([m.getMaxIsometricForce() for m in self._muscles]),

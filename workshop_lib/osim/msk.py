@@ -49,15 +49,19 @@ from ..errors import DataError, WorkshopError
 from .geometry import (
     DEFAULT_TOLERANCE_M,
     METHODS,
+    OPENSIM_MISSING,
     Geometry,
     WristModel,
+    opensim_installed,
     trajectory_geometry,
 )
 
 #: The armband's sampling rate (Hz): the time base written to time.mat.
 EMG_RATE_HZ = 1000.0
 #: What a recording may be: its task read from the cues ("auto"), or named.
-TASKS = ("auto", "flexion", "deviation")
+TASKS = kinematics.TASKS
+#: The ``method`` of a geometry taken from the file shipped with the workbook (no OpenSim).
+SHIPPED = "shipped"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -95,28 +99,7 @@ def read_recording(path, task="auto"):
         raise DataError(f"{path}: variable 'RecInfo.Labels' not found: a recording without "
                         f"cues gives no wrist angles (expected Kx2 cues, column 1 deviation, "
                         f"column 2 flexion)")
-    cued = {"flexion": bool(np.any(labels[:, kinematics.FLEXION_CUE_COLUMN] != 0)),
-            "deviation": bool(np.any(labels[:, kinematics.DEVIATION_CUE_COLUMN] != 0))}
-    if task == "auto":
-        if not any(cued.values()):
-            raise DataError(f"{path}: variable 'RecInfo.Labels' is all zero in both columns, "
-                            f"expected the cue of a flexion (column 2) or deviation "
-                            f"(column 1) trial")
-        if all(cued.values()):
-            raise DataError(f"{path}: variable 'RecInfo.Labels' cues both flexion and "
-                            f"deviation; say which drives the wrist with --task")
-        task = "flexion" if cued["flexion"] else "deviation"
-    elif task not in cued:
-        raise WorkshopError(f"task must be one of {', '.join(TASKS)}, got {task!r}")
-    if not cued[task]:
-        column = (kinematics.FLEXION_CUE_COLUMN if task == "flexion"
-                  else kinematics.DEVIATION_CUE_COLUMN) + 1
-        raise DataError(f"{path}: variable 'RecInfo.Labels' column {column} ({task} cue) is "
-                        f"all zero, expected the cue of a {task} trial")
-    if task == "flexion" and np.max(labels[:, kinematics.FLEXION_CUE_COLUMN]) <= 0:
-        raise DataError(f"{path}: variable 'RecInfo.Labels' column 2 (flexion/extension "
-                        f"cue) has no positive value, expected an extension (+) phase whose "
-                        f"peak scales to 1.2 rad")
+    task = kinematics.cued_task(path, labels, task)
     return Recording(path=path, emg_raw=emg, labels=labels, task=task)
 
 
@@ -130,15 +113,9 @@ def wrist_angles(recording, flexion_peak_rad=kinematics.PEAK_FLEXION_RAD,
     (:data:`workshop_lib.data.kinematics.CONVENTIONS`: "recording", the default, "workshop"
     or "neutral"); the other is 0.
     """
-    n = recording.emg_raw.shape[0]
-    flexion, deviation = np.zeros(n), np.zeros(n)
-    if recording.task == "flexion":
-        flexion = kinematics.flexion_angle_from_cue(recording.labels, n, flexion_peak_rad)
-    else:
-        deviation = kinematics.deviation_angle_from_cue(recording.labels, n,
-                                                        deviation_peak_rad)
-    return (kinematics.apply_convention(flexion, angle),
-            kinematics.apply_convention(deviation, angle))
+    return kinematics.wrist_angles(recording.labels, recording.emg_raw.shape[0],
+                                   recording.task, flexion_peak_rad,
+                                   deviation_peak_rad, angle)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -177,8 +154,9 @@ def build_input_data(recording_path, model_path, out_dir, *, mvc_dir=None, task=
     ----------
     recording_path : str or Path
         Recording with cues (``RecInfo`` with EMGraw N x 12 at 1 kHz and Labels K x 2).
-    model_path : str or Path
-        The OpenSim wrist model (.osim).
+    model_path : str or Path or None
+        The OpenSim wrist model (.osim); None (and no ``model``): the wrist model's geometry
+        shipped with the workbook (:mod:`workshop_lib.data.wrist_geometry`), no OpenSim.
     out_dir : str or Path
         Folder to write the nine files into (created when missing).
     mvc_dir : str or Path, optional
@@ -221,11 +199,14 @@ def build_input_data(recording_path, model_path, out_dir, *, mvc_dir=None, task=
     else:
         mvc_flexion = mvc_extension = recording.emg_raw
         normalisation = own_peak_note()
-    model = model if model is not None else WristModel(model_path)
     flexion, deviation = wrist_angles(recording, flexion_peak_rad, deviation_peak_rad, angle)
-    geometry = trajectory_geometry(model, flexion, deviation, method, grid_step_rad,
-                                   tolerance_m, progress, workers, cache)
-    F0M, l0M, lsT = model.properties()
+    if model is None and model_path is None:
+        model, geometry = shipped_geometry(flexion, deviation)
+    else:
+        model = model if model is not None else WristModel(model_path)
+        geometry = trajectory_geometry(model, flexion, deviation, method, grid_step_rad,
+                                       tolerance_m, progress, workers, cache)
+    F0M, l0M, lsT = model.properties
     n = recording.emg_raw.shape[0]
     out_dir = Path(out_dir)
     files = write_input_data(
@@ -240,6 +221,17 @@ def build_input_data(recording_path, model_path, out_dir, *, mvc_dir=None, task=
                          seconds=time.perf_counter() - started, files=files)
     _write_provenance(out_dir / PROVENANCE_FILE, report, model.path)
     return report
+
+
+def shipped_geometry(flexion, deviation):
+    """The wrist model's geometry shipped with the workbook (no OpenSim:
+    :mod:`workshop_lib.data.wrist_geometry`) along a trajectory: (the surrogate, Geometry)."""
+    from ..data.wrist_geometry import wrist_geometry
+
+    surrogate = wrist_geometry()
+    values = surrogate.evaluate(flexion, deviation)
+    return surrogate, Geometry(values[:, 0], values[:, 1], values[:, 2], method=SHIPPED,
+                               poses=0)
 
 
 def _write_provenance(path, report, model_path):
@@ -316,14 +308,18 @@ def register(subparsers):
 
 
 def command_msk(args):
-    model_path = args.model
-    if model_path is None:
+    model_path, why_shipped = args.model, None
+    if not opensim_installed():
+        if model_path is not None:
+            raise WorkshopError(f"--model {model_path}: {OPENSIM_MISSING} (without --model, "
+                                f"msk uses the wrist model's geometry shipped with the "
+                                f"workbook)")
+        why_shipped = "OpenSim is not installed"
+    elif model_path is None:
         from ..data.places import opensim_model_file
 
         model_path, reason = opensim_model_file()
-        if model_path is None:
-            raise WorkshopError(f"msk needs the OpenSim wrist model: {reason} (or pass "
-                                f"--model MODEL.osim)")
+        why_shipped = None if model_path is not None else reason
     report = build_input_data(
         args.recording, model_path, args.out, mvc_dir=args.mvc, task=args.task,
         flexion_peak_rad=args.flexion_peak, deviation_peak_rad=args.deviation_peak,
@@ -341,7 +337,12 @@ def command_msk(args):
               f"{geometry.error_estimate_m:.1e} m, {geometry.refined_values} values at "
               f"refinement nodes, {geometry.direct_values} computed directly"
               if geometry.method == "grid" else "")
-    print(f"opensim:   {geometry.method}: {geometry.poses} poses{detail}")
+    if geometry.method == SHIPPED:
+        print(f"geometry:  the ARMS wrist model's geometry shipped with the workbook, not "
+              f"OpenSim ({why_shipped}): README, 'The wrist model's geometry without "
+              f"OpenSim'")
+    else:
+        print(f"opensim:   {geometry.method}: {geometry.poses} poses{detail}")
     print(f"wrote:     {len(report.files)} files in {report.out} in {report.seconds:.1f} s")
     say_convention_check(report.out)
     print(f"next:      python -m workshop_lib run --data {report.out} --out results.npz")
