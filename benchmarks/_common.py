@@ -75,3 +75,15 @@ def report(figures, argv=None):
         print(f"{f.name}: median {f.median:.2f} {f.unit} (min {f.minimum:.2f}, "
               f"max {f.maximum:.2f}, {f.runs} runs){target}"
               + (f"  [{f.note}]" if f.note else ""))
+
+
+def dataset_from_argv(argv):
+    """The dataset of ``--data DIR`` (default: the loader's own search), or exit with its
+    one-line error."""
+    from workshop_lib import DataError, load_dataset
+
+    data = argv[argv.index("--data") + 1] if "--data" in argv else None
+    try:
+        return load_dataset(data)
+    except DataError as error:
+        sys.exit(f"error: {error}")

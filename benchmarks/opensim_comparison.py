@@ -21,9 +21,9 @@ from pathlib import Path
 os.environ.setdefault("MPLBACKEND", "Agg")
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _common import figure, report  # noqa: E402
+from _common import dataset_from_argv, figure, report  # noqa: E402
 
-from workshop_lib import DataError, get_model_functions, load_dataset  # noqa: E402
+from workshop_lib import get_model_functions  # noqa: E402
 
 MODEL = Path(__file__).resolve().parents[2] / "shared" / "MSK_modelling" / "Wrist_Model.osim"
 COMPARISON_TARGET_S = 60.0
@@ -36,11 +36,7 @@ POSITIONS = [(20.0, -1.0), (50.0, -2.0), (100.0, -3.0), (10.0, -0.5), (0.0, -1.5
 def main(argv):
     from workshop_lib.teaching.sensitivity import DelayShapeExplorer, sensitivity_study
 
-    data = argv[argv.index("--data") + 1] if "--data" in argv else None
-    try:
-        dataset = load_dataset(data)
-    except DataError as error:
-        sys.exit(f"error: {error}")
+    dataset = dataset_from_argv(argv)
     model = get_model_functions("solution")
     note = f"{dataset.n_samples} samples, solution model, {os.cpu_count()} cores"
     figures = []

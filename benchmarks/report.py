@@ -31,10 +31,11 @@ from pathlib import Path
 BENCHMARKS_DIR = Path(__file__).resolve().parent
 NOT_BENCHMARKS = {"_common.py", "equivalence.py", Path(__file__).name}
 #: The benchmarks the issues ask for (loading and pipeline, slider callback, slider latency in
-#: the browser, grading per submission, msk per recording): a full report says so when one of
+#: the browser, grading per submission, msk per recording, the shipped wrist geometry against
+#: OpenSim): a full report says so when one of
 #: them is absent.
 EXPECTED_BENCHMARKS = ("pipeline.py", "sliders.py", "slider_latency.py", "grading.py", "msk.py",
-                       "startup.py", "test_run.py")
+                       "startup.py", "test_run.py", "wrist_geometry.py")
 #: Exit status of a benchmark that cannot run here and says why on stderr (no browser, no
 #: Pyodide folder): reported as not run, like a missing package. The same number as
 #: benchmarks/_common.py's NOT_RUN_EXIT (imported there by the scripts, not here: report.py

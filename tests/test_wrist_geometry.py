@@ -119,40 +119,24 @@ def _opensim_model():
 def test_within_the_promised_error_of_opensim_at_poses_the_fit_never_saw():
     """UNSEEN_POSES fresh random poses per path over the model's whole range (flexion at
     deviation 0, deviation at flexion 0), against OpenSim's own values."""
+    from workshop_lib.osim.surrogate_fit import largest_errors
+
     model = _opensim_model()
     geometry = wrist_geometry()
-    columns = geometry.columns(model.muscles)
     rng = np.random.default_rng()
     for path in PATHS:
-        angles = rng.uniform(*geometry.ranges[path], UNSEEN_POSES)
-        poses = [(a, 0.0) if path == "flexion" else (0.0, a) for a in angles]
-        truth = np.array([model.geometry(f, d, cache=False) for f, d in poses])
-        error = np.abs(geometry.along(path, angles)[:, :, columns] - truth)
-        assert error[:, 0].max() < LMT_TOLERANCE_M, (path, error[:, 0].max())
-        assert error[:, 1:].max() < MOMENT_ARM_TOLERANCE_M, (path, error[:, 1:].max())
+        errors = largest_errors(model, geometry, path,
+                                rng.uniform(*geometry.ranges[path], UNSEEN_POSES))
+        assert errors["lMT"] < LMT_TOLERANCE_M, (path, errors)
+        assert max(errors["L_flex"], errors["L_dev"]) < MOMENT_ARM_TOLERANCE_M, (path, errors)
 
 
 @pytest.mark.slow
 def test_the_workshop_subjects_torques_and_stiffness_match_the_opensim_posed_ones(
         real_data_dir, tmp_path):
     """msk with OpenSim against setup()'s posing with the shipped geometry: torques about
-    both axes and the joint stiffness within 0.5 % of their largest magnitude."""
-    from workshop_lib.data.posing import pose_by_recording
-    from workshop_lib.data.reading import load_dataset
-    from workshop_lib.model import simulate
-    from workshop_lib.model.functions import solution_functions
-    from workshop_lib.osim.msk import build_input_data
+    both axes and the default stiffness estimates within 0.5 % of their largest magnitude."""
+    from workshop_lib.osim.surrogate_fit import subject_differences
 
-    model = _opensim_model()
-    folder = Path(real_data_dir)
-    build_input_data(folder / "Raw_EMG.mat", model.path, tmp_path / "posed", mvc_dir=folder,
-                     model=model, cache=False)
-    by_opensim = simulate(load_dataset(tmp_path / "posed", cache=False), solution_functions())
-    shipped, _ = pose_by_recording(load_dataset(folder, cache=False))
-    by_shipped = simulate(shipped, solution_functions())
-    for name in ("torque_flexion", "torque_deviation", "stiffness_flexion_analytic",
-                 "stiffness_deviation_analytic", "stiffness_flexion_short_range",
-                 "stiffness_deviation_short_range"):
-        expected, got = getattr(by_opensim, name), getattr(by_shipped, name)
-        scale = np.nanmax(np.abs(expected))
-        assert np.nanmax(np.abs(got - expected)) <= TORQUE_STIFFNESS_TOLERANCE * scale, name
+    differences = subject_differences(_opensim_model(), Path(real_data_dir), tmp_path / "posed")
+    assert max(differences.values()) <= TORQUE_STIFFNESS_TOLERANCE, differences

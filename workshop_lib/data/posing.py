@@ -7,7 +7,7 @@ the subject is posed again as the recording says: by ``msk`` with OpenSim where 
 that folder (README, "The workshop's subject, posed right"; it must have been built from this
 very recording), else here, from the folder's own ``Raw_EMG.mat`` cue and the wrist model's
 geometry that ships with the workbook (:mod:`.wrist_geometry`, checked against OpenSim), with
-no OpenSim and no extra step. It costs about 0.04 s (the cue's resampling and the table's
+no OpenSim and no extra step. It costs about 25 ms (the cue's resampling and the table's
 interpolation), so nothing is cached. One phrase says which dataset is used and why.
 """
 

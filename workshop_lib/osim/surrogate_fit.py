@@ -92,6 +92,37 @@ def largest_errors(model: WristModel, surrogate: WristGeometry, path: str, angle
     return {name: float(error[:, k].max()) for k, name in enumerate(QUANTITIES)}
 
 
+#: The workshop subject's results compared with the OpenSim-posed ones
+#: (:func:`subject_differences`): torques about both axes, the two default stiffness estimates.
+COMPARED_RESULTS = ("torque_flexion", "torque_deviation", "stiffness_flexion_analytic",
+                    "stiffness_deviation_analytic", "stiffness_flexion_short_range",
+                    "stiffness_deviation_short_range")
+
+
+def subject_differences(model: WristModel, folder: Path, out: Path) -> dict:
+    """The subject of ``folder`` posed by the recording's convention twice, by ``msk`` with
+    OpenSim (into ``out``) and by ``setup()``'s shipped geometry, both run with the solution's
+    functions: for each of :data:`COMPARED_RESULTS`, the largest difference as a fraction of
+    the OpenSim-posed result's largest magnitude."""
+    from ..data.posing import pose_by_recording
+    from ..data.reading import load_dataset
+    from ..model import simulate
+    from ..model.functions import solution_functions
+    from .msk import build_input_data
+
+    build_input_data(folder / "Raw_EMG.mat", model.path, out, mvc_dir=folder, model=model,
+                     cache=False)
+    by_opensim = simulate(load_dataset(out, cache=False), solution_functions())
+    by_shipped = simulate(pose_by_recording(load_dataset(folder, cache=False))[0],
+                          solution_functions())
+    differences = {}
+    for name in COMPARED_RESULTS:
+        expected, got = getattr(by_opensim, name), getattr(by_shipped, name)
+        differences[name] = float(np.nanmax(np.abs(got - expected))
+                                  / np.nanmax(np.abs(expected)))
+    return differences
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", required=True, type=Path, help="Wrist_Model.osim")
