@@ -244,6 +244,7 @@ def student_loop(page, base_url, site, screenshots=None, timeout_ms=180_000):
     times["kernel_idle_to_first_check_s"] = time.perf_counter() - idle
     wait_for_kernel_idle(page, timeout_ms)
     seen["stub_check"] = output_text(check_cell)
+    seen["setup_line"] = output_text(cell_with(page, "dataset, model = setup()"))
     shot("1_stub_check")
 
     stub = (Path(site) / "files" / "workshop_lib" / "exercises.py").read_text(encoding="utf-8")

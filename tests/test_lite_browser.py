@@ -58,6 +58,9 @@ def test_exercise_1_end_to_end_offline(site):
     print("\n" + ", ".join(f"{name} {value:.1f}" for name, value in times.items()))
     assert outside == [], f"the page asked for something off 127.0.0.1: {outside[:5]}"
     assert "not implemented" in seen["stub_check"], seen["stub_check"]
+    # The subject posed as recorded in the browser too, by the geometry the site carries.
+    assert "posed by the recording's convention" in seen["setup_line"], seen["setup_line"]
+    assert "shipped with the workbook" in seen["setup_line"], seen["setup_line"]
     assert seen["fixed_check"].startswith("✓ activation_increment"), seen["fixed_check"]
     assert seen["activation_figures"] >= 1
     assert seen["slider_values"][0] != seen["slider_values"][1], seen["slider_values"]

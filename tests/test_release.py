@@ -37,7 +37,10 @@ def test_release_leaves_out_the_instructor_side(release):
     assert not any("hidden" in f for f in files)
     for needed in ("README.md", "requirements.txt", "pyproject.toml", "Input_data/README.md",
                    "workshop_lib/exercises.py", "workshop_lib/_reference.npz",
-                   "workshop_lib/checks/report.py", "MANIFEST.txt", "requirements-msk.txt"):
+                   "workshop_lib/checks/report.py", "MANIFEST.txt", "requirements-msk.txt",
+                   # the wrist model's geometry without OpenSim, and the model's notice
+                   "workshop_lib/data/wrist_geometry.npz",
+                   "workshop_lib/data/WRIST_MODEL_LICENSE.txt"):
         assert needed in files, needed
     assert sorted(files) == (release / "MANIFEST.txt").read_text().split()
     assert {p.name for p in NOTEBOOKS} == {Path(f).name for f in files
@@ -45,6 +48,7 @@ def test_release_leaves_out_the_instructor_side(release):
     readme = (release / "README.md").read_text()
     assert "For instructors" not in readme and "solutions" not in readme
     assert "!workshop_lib/_reference.npz" in (release / ".gitignore").read_text()
+    assert "!workshop_lib/data/wrist_geometry.npz" in (release / ".gitignore").read_text()
 
 
 def test_release_is_for_students(release):

@@ -439,3 +439,22 @@ def test_the_passive_part_is_the_active_equilibriums_not_the_relaxed_wrists(real
     assert np.abs(relaxed).max() - np.abs(at_active).max() > 0.1         # N·m: 2.00 vs 1.79
     # ~2 N·m at ±1.2 rad (69°), inside the central 150° of Delp et al. 1996's near-zero moments.
     assert np.abs(relaxed).max() > 1.5
+
+
+def test_kinematics_states_how_closely_msk_reproduces_the_workshops_files():
+    """Issue 32, finding 8: 'bit for bit' was false; the figures it states are within the
+    bounds tests/test_msk.py enforces on msk --angle workshop against the Day-3 files."""
+    import re
+
+    from workshop_lib.data import kinematics
+
+    text = " ".join(kinematics.__doc__.split())
+    assert "reproduces" in text and "not bit for bit" in text
+    stated = [float(x) for x in re.findall(r"within ([0-9.]+e-\d+) m \(lMT\), ([0-9.]+e-\d+) "
+                                           r"m \(L_flex\) and ([0-9.]+e-\d+) m", text)[0]]
+    bounds = {}
+    for line in (Path(__file__).with_name("test_msk.py")).read_text().splitlines():
+        found = re.match(r"(LMT|L_FLEX|L_DEV)_TOLERANCE_M = ([0-9.e-]+)", line)
+        if found:
+            bounds[found.group(1)] = float(found.group(2))
+    assert all(value <= bounds[name] for value, name in zip(stated, ("LMT", "L_FLEX", "L_DEV")))

@@ -26,9 +26,12 @@ software's own words decide; the EMG is the check.
 * ``recording`` (the default): the recording software's cue, + column 2 extension and
   + column 1 radial: flexion = -cue, deviation = -cue (each scaled as below);
 * ``workshop``: the workshop's Day-3 mapping, flexion = +cue (deviation = +cue), the mirror
-  image of what the subject did; it reproduces the workshop's ``lMT.mat``, ``L_flex.mat`` and
-  ``L_dev.mat`` (and so last year's figures, with ``run --matlab-compatible``) bit for bit,
-  and is what a folder without a provenance file (the workshop's own files) was posed by;
+  image of what the subject did; ``msk --angle workshop`` reproduces the workshop's
+  ``lMT.mat``, ``L_flex.mat`` and ``L_dev.mat`` to within 2.8e-6 m (lMT), 3.4e-5 m (L_flex)
+  and 2.6e-4 m (L_dev, EDCI), not bit for bit (which OpenSim version and settings the MATLAB
+  run used is not recorded; tests/test_msk.py holds the bounds), and it is what a folder
+  without a provenance file (the workshop's own files, which reproduce last year's figures
+  with ``run --matlab-compatible``) was posed by;
 * ``neutral``: the wrist held at 0 (an isometric task).
 
 The workshop has no angle file: its OpenSim inputs were made from the flexion cue divided by
