@@ -12,6 +12,7 @@ per-sample OpenSim 4.6 within 2e-9 m (twice its 1e-9 m tolerance).
 
 import importlib.util
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -267,6 +268,46 @@ def test_without_opensim_the_library_imports_and_msk_says_what_to_install(tmp_pa
     assert result.returncode == 2
     assert "pip install -r requirements-msk.txt" in result.stderr
     assert not (tmp_path / "out").exists()
+
+
+@needs_team
+def test_without_opensim_msk_builds_with_the_shipped_geometry_and_says_so(tmp_path):
+    """Issue 32: no OpenSim and no --model: msk poses the recording with the wrist model's
+    geometry shipped with the workbook, its geometry: line says so, and the folder loads."""
+    code = ("import sys; sys.modules['opensim'] = None\n"
+            "from workshop_lib.cli import main\n"
+            f"sys.exit(main(['msk', {str(TEAM_RECORDING)!r}, "
+            f"'--out', {str(tmp_path / 'out')!r}, '--no-progress']))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            timeout=300, env={**os.environ, "PYTHONPATH": str(REPO_ROOT)})
+    assert result.returncode == 0, result.stderr
+    line = next(x for x in result.stdout.splitlines() if x.startswith("geometry:"))
+    assert "shipped with the workbook" in line and "OpenSim is not installed" in line
+    from workshop_lib import load_dataset
+
+    dataset = load_dataset(tmp_path / "out", cache=False)
+    assert dataset.angle_convention == "recording"
+    assert np.isfinite(dataset.lMT).all() and dataset.lMT.shape == (dataset.n_samples, 43)
+
+
+@needs_team
+def test_the_workshop_repositorys_layout_takes_the_recordings_and_skips_the_rest(tmp_path):
+    """Issue 32: SSNR2023_WS5_Day2/Data holds other .mat files per team (CoefReg.mat, no
+    RecInfo): the recordings are taken, the rest named in one line, never read."""
+    import scipy.io
+
+    from workshop_lib.osim import msk
+
+    team = tmp_path / "Data" / "T1"
+    team.mkdir(parents=True)
+    shutil.copy(TEAM_RECORDING, team / TEAM_RECORDING.name)
+    scipy.io.savemat(team / "CoefReg.mat", {"Coef": np.eye(3)})
+    assert msk.team_recordings(tmp_path / "Data") == {"T1": [team / TEAM_RECORDING.name]}
+    line = msk.skipped_files_line(tmp_path / "Data")
+    assert line == ("skipped 1 file that is not a recording (FlexExt_rec*.mat or "
+                    "RadUl_rec*.mat): T1/CoefReg.mat")
+    (team / "CoefReg.mat").unlink()
+    assert msk.skipped_files_line(tmp_path / "Data") is None
 
 
 # --- the recording's convention by default (issue 22) ------------------------------------------

@@ -369,11 +369,34 @@ def say_convention_check(data_dir):
 # ---------------------------------------------------------------------------------------------
 # Notebook helpers: every team's recordings
 
+#: The Day-2 recordings' file names (the workshop repository's ``SSNR2023_WS5_Day2/Data``
+#: also holds other .mat files per team, e.g. ``CoefReg.mat``: not recordings).
+RECORDING_PATTERNS = ("FlexExt_rec*.mat", "RadUl_rec*.mat")
+
+
 def team_recordings(root):
-    """{team: [recording paths]} for ``root/<team>/*.mat`` (Day-2 layout), sorted; {} if absent."""
+    """{team: [recording paths]} for ``root/<team>/`` (Day-2 layout: the files named by
+    :data:`RECORDING_PATTERNS`), sorted; {} if absent."""
     root = Path(root)
     if not root.is_dir():
         return {}
-    teams = {folder.name: sorted(folder.glob("*.mat")) for folder in sorted(root.iterdir())
-             if folder.is_dir()}
+    teams = {folder.name: sorted({path for pattern in RECORDING_PATTERNS
+                                  for path in folder.glob(pattern)})
+             for folder in sorted(root.iterdir()) if folder.is_dir()}
     return {team: paths for team, paths in teams.items() if paths}
+
+
+def skipped_files_line(root):
+    """One line naming the .mat files of ``root/<team>/`` that are not recordings (skipped),
+    or None when there are none."""
+    root = Path(root)
+    taken = {path for paths in team_recordings(root).values() for path in paths}
+    skipped = sorted(path for path in root.glob("*/*.mat") if path not in taken) \
+        if root.is_dir() else []
+    if not skipped:
+        return None
+    names = ", ".join(path.relative_to(root).as_posix() for path in skipped[:4])
+    more = f" and {len(skipped) - 4} more" if len(skipped) > 4 else ""
+    return (f"skipped {len(skipped)} file{'s' if len(skipped) > 1 else ''} that "
+            f"{'are' if len(skipped) > 1 else 'is'} not a recording "
+            f"({' or '.join(RECORDING_PATTERNS)}): {names}{more}")
