@@ -83,13 +83,15 @@ def test_the_active_term_is_the_fibres_own_length_change():
 
 @pytest.fixture(scope="module")
 def osim(real_data_dir, solution_functions):
-    """The workshop's data run with OpenSim's slopes, and the OpenSim model for references."""
-    from workshop_lib import load_dataset, simulate
+    """The workshop's subject as the notebooks pose it (the recording's convention) run with
+    OpenSim's slopes, and the OpenSim model for references."""
+    from workshop_lib import simulate
+    from workshop_lib.data.posing import load_posed_dataset
     from workshop_lib.model.chain import use_moment_arm_slopes, wrist_pose
     from workshop_lib.osim.geometry import WristModel
     from workshop_lib.osim.slopes import moment_arm_slopes
 
-    dataset = load_dataset(real_data_dir)
+    dataset, _ = load_posed_dataset(real_data_dir)
     slopes = moment_arm_slopes(MODEL, *wrist_pose(dataset))
     use_moment_arm_slopes(dataset, slopes.slopes, source=str(MODEL))
     return dataset, simulate(dataset, solution_functions), WristModel(MODEL), slopes
@@ -142,8 +144,10 @@ def test_chain_rule_equals_opensims_own_stiffness_where_the_paths_are_smooth(
 def test_a_flagged_sample_is_one_where_opensims_own_slope_changes_with_the_step(
         osim, solution_functions, axis):
     """At the flagged samples with the largest disagreement OpenSim's own -dT/dθ also
-    changes between the steps h and 2h by more than the tolerance: the path, not the grid."""
+    changes between the step h and one of the checks' steps (2h, h/10) by more than the
+    tolerance: the path, not the grid."""
     from workshop_lib.model import stiffness as stiff
+    from workshop_lib.osim.slopes import CHECK_STEPS
 
     dataset, results, model, slopes = osim
     flagged = np.flatnonzero(getattr(results, f"stiffness_{axis}_flagged"))
@@ -152,9 +156,33 @@ def test_a_flagged_sample_is_one_where_opensims_own_slope_changes_with_the_step(
     worst = flagged[np.argsort(-np.abs(K[flagged]))[:3]]
     h = slopes.step_rad
     for i in worst:
-        at_h, at_2h = (_reference_stiffness(model, dataset, results, solution_functions, i,
-                                            axis, step) for step in (h, 2 * h))
-        assert abs(at_h - at_2h) > stiff.SMOOTHNESS_TOLERANCE_NM_PER_RAD, (i, at_h, at_2h)
+        at_h, *at_checks = (_reference_stiffness(model, dataset, results, solution_functions,
+                                                 i, axis, multiple * h)
+                            for multiple in (1.0, *CHECK_STEPS.values()))
+        assert max(abs(at_h - other) for other in at_checks) \
+            > stiff.SMOOTHNESS_TOLERANCE_NM_PER_RAD, (i, at_h, at_checks)
+
+
+@pytest.mark.slow
+@needs_opensim
+@needs_model
+@pytest.mark.parametrize("axis", ["flexion", "deviation"])
+def test_no_sample_left_unflagged_changes_its_stiffness_across_a_decade_of_steps(
+        osim, solution_functions, axis):
+    """Issue 32: at every sampled point that is not flagged, OpenSim's own -dT/dθ with the
+    steps h/10 and h agree within the tolerance (sample 1520 about deviation was 0.42
+    N·m/rad apart and unflagged when the flag compared h with 2h only)."""
+    from workshop_lib.model import stiffness as stiff
+
+    dataset, results, model, slopes = osim
+    flagged = getattr(results, f"stiffness_{axis}_flagged")
+    h = slopes.step_rad
+    for i in range(0, dataset.n_samples, EVERY):
+        if flagged[i]:
+            continue
+        at_h, at_tenth = (_reference_stiffness(model, dataset, results, solution_functions,
+                                               i, axis, step) for step in (h, h / 10))
+        assert abs(at_h - at_tenth) <= stiff.SMOOTHNESS_TOLERANCE_NM_PER_RAD, (i, at_h, at_tenth)
 
 
 @pytest.mark.slow

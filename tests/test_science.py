@@ -351,6 +351,18 @@ def _text(relative):
     ("workshop_lib/teaching/plots.py", "descending limb"),
     ("README.md", "Negative stiffness\n  comes from the geometric term"),
     ("notebooks/06_stiffness.ipynb", "**Negative stiffness comes from the geometric term**"),
+    # issue 32, finding 1: the workshop's flip's numbers, and claims the posed run disproves
+    ("notebooks/06_stiffness.ipynb", "−13.9 to +5.1"),
+    ("README.md", "−13.9 to +5.1"),
+    ("notebooks/06_stiffness.ipynb", "within 2 % of OpenSim"),
+    ("notebooks/06_stiffness.ipynb", "dips just below zero"),
+    ("notebooks/06_stiffness.ipynb", "it dips below 0 only near neutral"),
+    # finding 4: the grouping is the original code's assumption, not the armband's placement
+    ("notebooks/00_introduction.ipynb", "Channels 3–6 sit over the flexors"),
+    # finding 7: EDM peaks at 33.7 N, FCU at 48.8 N (during extension): not "small"
+    ("notebooks/04_muscle_force.ipynb", "EDM's force is small compared with FCU's"),
+    # the posed subject is no longer an extra step
+    ("notebooks/00_introduction.ipynb", "convention when it has been built"),
 ])
 def test_the_sentences_the_review_found_untrue_are_gone(relative, wrong):
     assert wrong not in _text(relative)

@@ -233,7 +233,8 @@ def use_moment_arm_slopes(dataset: Dataset, slopes: dict, source: str) -> None:
     dataset : Dataset
     slopes : dict
         Name -> (N, 43) array, the names of ``workshop_lib.osim.slopes.SLOPES`` with the
-        step h and the same with ``_2h`` (e.g. ``moment_arm_slopes(...).slopes``): every
+        step h and the same with each check's suffix (``_2h``, ``_tenth_h``: ``CHECK_STEPS``;
+        e.g. ``moment_arm_slopes(...).slopes``): every
         sample's dl^MT/dθ and dL/dθ about flexion and deviation. NaN is allowed for muscles
         no EMG group drives (their F^M is 0).
     source : str

@@ -137,16 +137,21 @@ def opensim_joint_stiffness(L, muscle_stiffness, F_M, slopes, axis):
     distrust it.
 
     ``slopes`` maps ``dlMT_d<axis>`` and ``dL_<flex|dev>_d<axis>`` (m/rad, shape like L) and
-    the same names + ``_2h`` (taken with twice the step) for the driven muscles.
-    Returns (K (N,) N·m/rad from the step h, flagged (N,) bool: True where K from the step
-    2h differs by more than :data:`SMOOTHNESS_TOLERANCE_NM_PER_RAD`).
+    the same names + a check's suffix (``_2h``, ``_tenth_h``: the slopes taken with other
+    steps, :data:`workshop_lib.osim.slopes.CHECK_STEPS`) for the driven muscles.
+    Returns (K (N,) N·m/rad from the step h, flagged (N,) bool: True where K from any of
+    the checks' steps differs by more than :data:`SMOOTHNESS_TOLERANCE_NM_PER_RAD`).
     """
     arm = "dL_flex_dflexion" if axis == "flexion" else "dL_dev_ddeviation"
     length = f"dlMT_d{axis}"
     K = chain_rule_joint_stiffness(L, slopes[length], muscle_stiffness, F_M, slopes[arm])
-    K_check = chain_rule_joint_stiffness(L, slopes[length + "_2h"], muscle_stiffness, F_M,
-                                         slopes[arm + "_2h"])
-    return K, np.abs(K - K_check) > SMOOTHNESS_TOLERANCE_NM_PER_RAD
+    flagged = np.zeros(K.shape, dtype=bool)
+    for suffix in {name[len(length):] for name in slopes
+                   if name.startswith(length) and name != length}:
+        K_check = chain_rule_joint_stiffness(L, slopes[length + suffix], muscle_stiffness,
+                                             F_M, slopes[arm + suffix])
+        flagged |= np.abs(K - K_check) > SMOOTHNESS_TOLERANCE_NM_PER_RAD
+    return K, flagged
 
 
 def robust_peak(K, flagged=None, percentile=ROBUST_PEAK_PERCENTILE):

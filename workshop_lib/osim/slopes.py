@@ -14,9 +14,12 @@ Each slope is a central difference of OpenSim's own length or moment arm, (q(θ 
 q(θ - h)) / 2h, with h = 1e-3 rad: below about 1e-3 rad the model's paths are not smooth
 (wrapping surfaces: FDPM's moment arm jumps from -0.66 to -7.2 mm within ±1e-4 rad, EDM's
 length by 0.08 mm at θ = 0.60304 rad), so a smaller step measures those jumps, not a slope.
-Every slope is also taken with the step 2h: where the stiffness from the two steps differs
-by more than the chain's stated tolerance the path is not smooth at that sample, and the
-sample is flagged rather than trusted (``model.chain``). The slopes are computed on the
+Every slope is also taken with the steps h/10 and 2h, a decade and more of steps (issue 32:
+a kink that both h and 2h straddle gives them the same slope, while h/10 sees it; at sample
+1520 of the workshop's data the deviation stiffness from h = 1e-4 and 1e-3 rad was 0.42
+N·m/rad apart, unflagged by h and 2h): where the stiffness from any of them differs from the
+step h's by more than the chain's stated tolerance, the path is not smooth at that sample,
+and the sample is flagged rather than trusted (``model.chain``). The slopes are computed on the
 checked grid of :func:`.geometry.checked_trajectory` (nodes every 0.01 rad of the angle that
 varies and their midpoints, cubic splines, checked at every midpoint, refined or computed
 directly where the check misses) and cached on disk, keyed by the model file's bytes, the
@@ -51,16 +54,19 @@ SLOPE_MUSCLES = tuple(name for name in ALL_MUSCLES
 #: 1 deviation)).
 SLOPES = (("dlMT_dflexion", 0, 0), ("dL_flex_dflexion", 1, 0),
           ("dlMT_ddeviation", 0, 1), ("dL_dev_ddeviation", 2, 1))
-#: Suffix of the same slopes taken with twice the step (the smoothness check).
+#: Suffix of the same slopes taken with twice the step (a smoothness check).
 CHECK_SUFFIX = "_2h"
+#: The smoothness checks: each suffix and its step as a multiple of h, across a decade.
+CHECK_STEPS = {CHECK_SUFFIX: 2.0, "_tenth_h": 0.1}
 #: Bump when the computation changes: older cache files are then ignored.
-CACHE_VERSION = 2
+CACHE_VERSION = 3
 
 
 class SlopeModel:
     """The wrist model seen through its slopes, in the interface of
     :class:`.geometry.WristModel` that :func:`checked_trajectory` uses: the quantities of
-    :data:`SLOPES` per muscle (m/rad), with the step h, then again with the step 2h."""
+    :data:`SLOPES` per muscle (m/rad), with the step h, then again with each step of
+    :data:`CHECK_STEPS`."""
 
     unit = "m/rad"
 
@@ -72,7 +78,10 @@ class SlopeModel:
         self._columns = [model.muscles.index(name) for name in self.muscles]
         self.step = step_rad
         self.quantity_names = tuple([name for name, _, _ in SLOPES]
-                                    + [name + CHECK_SUFFIX for name, _, _ in SLOPES])
+                                    + [name + suffix for suffix in CHECK_STEPS
+                                       for name, _, _ in SLOPES])
+        #: The step of each block of len(SLOPES) quantities, in h.
+        self._multiples = (1.0, *CHECK_STEPS.values())
         self._pose = (0.0, 0.0)
         self._cache: dict = {}
 
@@ -100,28 +109,30 @@ class SlopeModel:
 
     def quantity(self, kind, index):
         """One slope (m/rad) of muscle ``index`` at the pose of :meth:`set_pose`; ``kind`` 0-3
-        with the step h, 4-7 the same with 2h."""
-        step = self.step * (2 if kind >= len(SLOPES) else 1)
+        with the step h, then each block of four with a step of :data:`CHECK_STEPS`."""
+        step = self.step * self._multiples[kind // len(SLOPES)]
         return float(self._slope(kind % len(SLOPES), step, [index])[0])
 
     def geometry(self, flexion, deviation, cache=True):
-        """Every slope of the driven muscles at one pose, shape (8, len(muscles)), m/rad:
-        eight poses (θ ± h, θ ± 2h about each axis), each giving all lengths and arms."""
+        """Every slope of the driven muscles at one pose, shape (4 * 3, len(muscles)),
+        m/rad: twelve poses (θ ± h, ± 2h, ± h/10 about each axis), each giving all lengths and
+        arms."""
         key = (float(flexion), float(deviation))
         if cache and key in self._cache:
             return self._cache[key].copy()
         self.set_pose(flexion, deviation)
         values = np.empty((len(self.quantity_names), len(self.muscles)))
-        for multiple in (1, 2):
+        for block, multiple in enumerate(self._multiples):
             step = multiple * self.step
             for axis in (0, 1):
-                upper = self.model.geometry(*self._offset(axis, step), cache=False)
-                lower = self.model.geometry(*self._offset(axis, -step), cache=False)
+                f_up, d_up = self._offset(axis, step)
+                f_down, d_down = self._offset(axis, -step)
+                upper = self.model.geometry(f_up, d_up, cache=False)
+                lower = self.model.geometry(f_down, d_down, cache=False)
                 slope = (upper - lower)[:, self._columns] / (2 * step)
                 for kind, (_, quantity, slope_axis) in enumerate(SLOPES):
                     if slope_axis == axis:
-                        row = kind + (len(SLOPES) if multiple == 2 else 0)
-                        values[row] = slope[quantity]
+                        values[kind + block * len(SLOPES)] = slope[quantity]
         self._cache[key] = values
         return values.copy()
 
@@ -131,8 +142,8 @@ class MomentArmSlopes:
     """The geometry's slopes (m/rad) of the 43 muscles at every sample of a trajectory, and
     where they came from.
 
-    ``slopes`` maps each name of :data:`SLOPES` (step h) and the same name plus
-    :data:`CHECK_SUFFIX` (step 2h) to an (N, 43) array; columns of muscles outside
+    ``slopes`` maps each name of :data:`SLOPES` (step h) and the same name plus each suffix
+    of :data:`CHECK_STEPS` (the checks' steps) to an (N, 43) array; columns of muscles outside
     :data:`SLOPE_MUSCLES` (the intrinsic hand muscles) are NaN.
     """
 
@@ -176,7 +187,8 @@ def moment_arm_slopes(model_path, flexion, deviation, *, model: WristModel | Non
                       method="grid", tolerance=SLOPE_TOLERANCE_M_PER_RAD,
                       step_rad=SLOPE_STEP_RAD, cache_dir=None, progress=False
                       ) -> MomentArmSlopes:
-    """The slopes of :data:`SLOPES` (m/rad), with steps h and 2h, from OpenSim at every sample.
+    """The slopes of :data:`SLOPES` (m/rad), with the step h and those of :data:`CHECK_STEPS`,
+    from OpenSim at every sample.
 
     Parameters
     ----------
@@ -228,7 +240,8 @@ def moment_arm_slopes(model_path, flexion, deviation, *, model: WristModel | Non
                              info["method"], info["poses"], info.get("error_estimate_m", 0.0),
                              time.perf_counter() - started, False)
     if path is not None:             # an unwritable cache folder: the result, just not kept
-        keep_in_cache(path, lambda handle: np.savez(
-            handle, names=np.array(list(slopes)), method=result.method, poses=result.poses,
-            error_estimate=result.error_estimate, **slopes))
+        stored = {"names": np.array(list(slopes)), "method": np.array(result.method),
+                  "poses": np.array(result.poses),
+                  "error_estimate": np.array(result.error_estimate), **slopes}
+        keep_in_cache(path, lambda handle: np.savez(handle, **stored))
     return result

@@ -186,6 +186,61 @@ def print_stiffness_by_region(results, active, geometric):
           f"active {active[peak]:+.1f} + geometric {geometric[peak]:+.1f} N·m/rad")
 
 
+def print_deviation_geometric_term(dataset, results, slopes):
+    """The geometric term about deviation, -Σ F^M·dL_dev/dθ (N·m/rad, OpenSim's slopes), that
+    the estimate without OpenSim leaves out: its range, and at the flexor EMG's peak beside
+    the active part that estimate keeps (``results`` run without the slopes)."""
+    driven = dataset_geometry(dataset)["driven"]
+    geometric = -np.sum(results.muscle_force[:, driven]
+                        * slopes.dL_dev_ddeviation[:, driven], axis=1)
+    active = results.stiffness_deviation_analytic
+    K = active + geometric
+    peak = int(np.argmax(results.emg[:, 0]))
+    print(f"about deviation, the geometric term -sum F dL/dtheta is {geometric.min():+.1f} to "
+          f"{geometric.max():+.1f} N·m/rad; at the flexor EMG's peak it is "
+          f"{geometric[peak]:+.1f} ({100 * abs(geometric[peak]) / np.max(np.abs(K)):.0f} % of "
+          f"max |K|) beside the active part {active[peak]:+.1f} that the estimate without "
+          f"OpenSim keeps")
+
+
+def negative_stiffness_title(results, active, geometric):
+    """A title that says where the flexion K (active + geometric) is below 0 in this run:
+    the share of the sampled points, of those near neutral, and the median K there."""
+    points = np.arange(0, active.shape[0], EVERY)
+    K = (active + geometric)[points]
+    neutral = np.abs(results.wrist_angle[points]) <= REGION_ANGLE_RAD
+    negative = K < 0
+    if not negative.any():
+        return "K stays above 0 at every sampled point"
+    return (f"K < 0 at {100 * negative.mean():.0f} % of the sampled points "
+            f"({100 * negative[neutral].mean():.0f} % of those near neutral, median "
+            f"{np.median(K[negative]):+.2f} N·m/rad where negative)")
+
+
+#: The percentile of an MVC's envelope taken as its level (robust to a single spike).
+MVC_LEVEL_PERCENTILE = 95
+
+
+def print_channel_mvc_ratios(dataset):
+    """Per EMG channel, the flexion MVC's envelope level over the extension MVC's (95th
+    percentiles), beside the group the workshop assigns it to; then the channels whose
+    ratio says the other group (a flexor channel under 1, an extensor one over 1)."""
+    from ..data.formats import EXTENSOR_CHANNELS, FLEXOR_CHANNELS
+    from ..model.emg import envelope
+
+    fs = dataset.sampling_rate_hz
+    ratio = (np.percentile(envelope(dataset.mvc_flexion_raw, fs), MVC_LEVEL_PERCENTILE, axis=0)
+             / np.percentile(envelope(dataset.mvc_extension_raw, fs), MVC_LEVEL_PERCENTILE,
+                             axis=0))
+    group = {c: "flexor" for c in FLEXOR_CHANNELS} | {c: "extensor" for c in EXTENSOR_CHANNELS}
+    print("flexion/extension MVC envelope ratio per channel (workshop's group): " + ", ".join(
+        f"{c + 1}: {ratio[c]:.2f} ({group.get(c, 'unused')})" for c in range(ratio.size)))
+    odd = [c + 1 for c in range(ratio.size)
+           if (group.get(c) == "flexor" and ratio[c] < 1)
+           or (group.get(c) == "extensor" and ratio[c] > 1)]
+    print(f"channels whose MVCs say the other group: {', '.join(map(str, odd)) or 'none'}")
+
+
 def print_conventions(results_by_convention, datasets_by_convention):
     """One line per angle convention of one recording: who defines it, what the EMG says,
     and where the largest flexion torque falls."""
