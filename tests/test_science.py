@@ -470,3 +470,28 @@ def test_kinematics_states_how_closely_msk_reproduces_the_workshops_files():
         if found:
             bounds[found.group(1)] = float(found.group(2))
     assert all(value <= bounds[name] for value, name in zip(stated, ("LMT", "L_FLEX", "L_DEV")))
+
+
+def test_notebook_05_says_which_moment_arm_the_workshop_used_and_what_it_costs(real_data_dir):
+    """Issue 32, finding 5: the text names OpenSim's computeMomentArm as the files' L, and the
+    checked cell prints the torque that -dlMT/dθ would add at the flexion peak, as a share of
+    T there computed from the same run."""
+    import contextlib
+    import io
+
+    from workshop_lib.data.posing import load_posed_dataset
+    from workshop_lib.model import simulate
+    from workshop_lib.model.functions import solution_functions
+    from workshop_lib.teaching import science
+
+    assert "`computeMomentArm`" in _text("notebooks/05_joint_torque.ipynb")
+    dataset, _ = load_posed_dataset(real_data_dir)
+    results = simulate(dataset, solution_functions())
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        science.print_moment_arm_check(dataset, results)
+    found = re.search(r"T would be ([+-][0-9.]+) N·m \(([+-][0-9]+) % of T there\)",
+                      printed.getvalue())
+    assert found, printed.getvalue()
+    peak = float(np.max(results.torque_flexion))
+    assert abs(100 * float(found.group(1)) / peak - float(found.group(2))) <= 0.5

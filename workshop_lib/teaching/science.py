@@ -95,6 +95,15 @@ def print_moment_arm_check(dataset, results, spacing_rad=2e-3):
           f"< 0 on {100 * negative.mean():.0f} % of samples"
           + (f" (theta {theta[negative].min():+.2f} to {theta[negative].max():+.2f} rad) is "
              f"its path's artefact" if negative.any() else ""))
+    # The cost of the moment arm used, at the flexion torque's peak.
+    peak = int(np.argmax(results.torque_flexion))
+    virtual_work = float(np.interp(theta[peak], theta[keep], derivative[:, fpl]))
+    used = float(results.L_flex[peak, fpl])
+    missing = float(results.muscle_force[peak, fpl]) * (virtual_work - used)
+    print(f"at the flexion torque's peak (theta = {theta[peak]:+.2f} rad): FPL's L_flex (OpenSim's "
+          f"computeMomentArm, what the files hold) {1e3 * used:+.1f} mm, -dlMT/dtheta "
+          f"{1e3 * virtual_work:+.1f} mm: with the latter T would be {missing:+.2f} N·m "
+          f"({100 * missing / results.torque_flexion[peak]:+.0f} % of T there)")
 
 
 def print_l_norm_ranges(results, muscles=("FCU", "PL", "FPL", "EDCL")):
