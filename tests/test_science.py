@@ -495,3 +495,16 @@ def test_notebook_05_says_which_moment_arm_the_workshop_used_and_what_it_costs(r
     assert found, printed.getvalue()
     peak = float(np.max(results.torque_flexion))
     assert abs(100 * float(found.group(1)) / peak - float(found.group(2))) <= 0.5
+
+
+def test_notebook_05_says_why_extension_is_weak_where_the_torque_is_plotted():
+    """Issue 32, finding 6: right after the torques, the text compares extension with Delp et
+    al.'s measured moment and a checked cell prints the two groups' share at the extensor
+    EMG's peak."""
+    import nbformat
+
+    cells = nbformat.read(REPO_ROOT / "notebooks" / "05_joint_torque.ipynb", as_version=4).cells
+    plotted = next(i for i, cell in enumerate(cells) if "plots.total_torques" in cell.source)
+    after = "\n".join(cell.source for cell in cells[plotted:plotted + 6])
+    assert "How strong is extension here?" in after and "Delp" in after
+    assert "# NBVAL_CHECK_OUTPUT\nscience.print_extension_balance(results)" in after

@@ -106,6 +106,25 @@ def print_moment_arm_check(dataset, results, spacing_rad=2e-3):
           f"({100 * missing / results.torque_flexion[peak]:+.0f} % of T there)")
 
 
+def print_extension_balance(results):
+    """The most extending net flexion torque, and at the extensor EMG's peak the sums of the
+    extensor-group and the flexor-group muscles' torques that make the net one, with the
+    two groups' activations there."""
+    T = results.torque_flexion
+    low, peak = int(np.argmin(T)), int(np.argmax(results.emg[:, 1]))
+    per_group = {group: float(sum(results.torque_flexion_muscles[peak, i]
+                                  for i, name in enumerate(results.muscles)
+                                  if muscle_group(name) == group))
+                 for group in ("extensor", "flexor")}
+    print(f"most extending net torque {T[low]:+.2f} N·m (t = {results.time[low]:.3f} s, "
+          f"theta = {results.wrist_angle[low]:+.2f} rad)")
+    print(f"at the extensor EMG's peak (t = {results.time[peak]:.3f} s, theta = "
+          f"{results.wrist_angle[peak]:+.2f} rad): net {T[peak]:+.2f} = extensor group "
+          f"{per_group['extensor']:+.2f} + flexor group {per_group['flexor']:+.2f} N·m, with "
+          f"activations {results.activation[peak, 1]:.2f} (extensors) and "
+          f"{results.activation[peak, 0]:.2f} (flexors)")
+
+
 def print_l_norm_ranges(results, muscles=("FCU", "PL", "FPL", "EDCL")):
     for name in muscles:
         values = results.l_norm[:, results.muscle(name)]
