@@ -262,19 +262,20 @@ def test_the_recordings_convention_is_the_default_and_flips_both_coordinates():
 @pytest.mark.skipif(not list(RECORDINGS.glob("*/RadUl_*.mat")),
                     reason=f"no RadUl recording: {RECORDINGS_REASON}")
 def test_the_deviation_sign_is_the_recordings_and_the_emg_agrees(dataset):
-    """+ Labels column 1 is radial: corr(cue, e_ext - e_flex) > 0 in every RadUl recording
-    (own-peak envelopes, as msk normalises), and the model's extensors pull radially."""
+    """+ Labels column 1 is radial (the software's definition). The EMG, if anything: the
+    radial-side channels 1-3 against the ulnar-side 6-8 (own-peak; issue 32, finding 2: the
+    two groups' contrast was -0.15 to +0.61 over the workshop repository's 13 RadUl
+    recordings, each group holding radial and ulnar deviators) follow the cue in every RadUl
+    recording; the model's extensors pull radially."""
     from workshop_lib.data import kinematics
     from workshop_lib.data.formats import EXTENSOR_MUSCLES, FLEXOR_MUSCLES
     from workshop_lib.data.reading import read_emg_recording
-    from workshop_lib.model.emg import group_envelopes
+    from workshop_lib.model.cue_check import deviation_channel_contrast
 
     for path in sorted(RECORDINGS.glob("*/RadUl_*.mat")):
         emg_raw, labels = read_emg_recording(path, "EMGraw")
-        envelopes = group_envelopes(emg_raw, 1000.0)
-        envelopes = envelopes / envelopes.max(axis=0)
         cue = kinematics.resample_cue(labels[:, 0], emg_raw.shape[0])
-        assert np.corrcoef(cue, envelopes[:, 1] - envelopes[:, 0])[0, 1] > 0.05, path
+        assert deviation_channel_contrast(emg_raw, labels) > 0.5, path
         angle = kinematics.apply_convention(
             kinematics.deviation_angle_from_cue(labels, emg_raw.shape[0]), "recording")
         assert np.all(np.sign(angle[np.abs(cue) > 1]) == -np.sign(cue[np.abs(cue) > 1]))

@@ -14,12 +14,16 @@ The EMG agrees (:mod:`workshop_lib.model.cue_check`; normalised envelopes as the
 makes them, own-peak for the teams, who recorded no MVC): corr(Labels(:,2), e_ext - e_flex)
 is +0.90 in the workshop subject's recording and +0.81 to +0.93 in all five FlexExt
 recordings of Day2_recordings (+0.77 to +0.97 in all 18 of the original repository). For
-deviation the two EMG groups discriminate poorly (each side has a flexor and an extensor:
-FCR, ECRL, ECRB radial; FCU, ECU ulnar), but the sign agrees: corr(Labels(:,1), e_ext -
-e_flex) is +0.08 to +0.23 in all five RadUl recordings here, and in the model the extensor
-group pulls radially (sum of F0M * L_dev at the neutral pose: extensors -8.5 N·m, flexors
-+8.5 N·m), so the extensor-dominant EMG where column 1 is + is a radial effort there. The
-software's own words decide; the EMG is the check.
+deviation the sign rests on the software's definition. The two EMG groups cannot check it
+(each holds radial and ulnar deviators: FCR, ECRL, ECRB radial; FCU, ECU ulnar):
+corr(Labels(:,1), e_ext - e_flex) is +0.08 to +0.23 in the five RadUl recordings here, and an
+independent review (issue 32) found -0.15 to +0.61 over the workshop repository's 13, negative
+in two. The armband's channels 1-3 against 6-8 (own-peak envelopes,
+:func:`workshop_lib.model.cue_check.deviation_channel_contrast`) follow the cue: +0.74 to
++0.93 in all five here (+0.74 to +0.96 in the 13, by the review), a radial effort where
+column 1 is + if channels 1-3 lie over the radial side of the forearm and 6-8 over the ulnar
+side, which the armband's undocumented placement leaves an assumption. The software's own
+words decide; the EMG is the check.
 
 :data:`CONVENTIONS`, what ``msk --angle`` offers and the provenance file records:
 

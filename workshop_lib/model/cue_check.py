@@ -106,3 +106,27 @@ def convention_check(dataset) -> CueAgreement | None:
     if theta is None or np.ptp(theta) == 0:
         return None
     return cue_emg_agreement(theta, geometry["emg"], dataset.angle_convention)
+
+
+#: The armband's channels (0-based) taken as the radial and the ulnar side of the forearm for
+#: the deviation contrast (:func:`deviation_channel_contrast`): channels 1-3 and 6-8. An
+#: assumption: the armband's placement is not documented.
+RADIAL_SIDE_CHANNELS = (0, 1, 2)
+ULNAR_SIDE_CHANNELS = (5, 6, 7)
+
+
+def deviation_channel_contrast(emg_raw: np.ndarray, labels: np.ndarray,
+                               fs_hz: float = 1000.0) -> float:
+    """corr(Labels(:,1), radial-side minus ulnar-side EMG): each channel's envelope divided by
+    its own peak, channels 1-3 against 6-8 (:data:`RADIAL_SIDE_CHANNELS`). Positive when the
+    radial side works where the cue says radial (+), the software's definition; the two EMG
+    groups cannot show it (each holds radial and ulnar deviators)."""
+    from ..data.kinematics import DEVIATION_CUE_COLUMN, resample_cue
+    from .emg import envelope
+
+    envelopes = envelope(emg_raw, fs_hz)
+    envelopes = envelopes / envelopes.max(axis=0)
+    contrast = (envelopes[:, list(RADIAL_SIDE_CHANNELS)].mean(axis=1)
+                - envelopes[:, list(ULNAR_SIDE_CHANNELS)].mean(axis=1))
+    cue = resample_cue(labels[:, DEVIATION_CUE_COLUMN], emg_raw.shape[0])
+    return float(np.corrcoef(cue, contrast)[0, 1])
