@@ -509,3 +509,17 @@ def test_notebook_05_says_why_extension_is_weak_where_the_torque_is_plotted():
     after = "\n".join(cell.source for cell in cells[plotted:plotted + 6])
     assert "How strong is extension here?" in after and "Delp" in after
     assert "# NBVAL_CHECK_OUTPUT\nscience.print_extension_balance(results)" in after
+
+
+def test_notebook_07_asks_whose_torque_the_deviation_torque_is_before_the_questions():
+    """Issue 32, finding 3: the per-team deviation torques oppose the posed deviation (corr
+    -0.43 to -0.86): a checked cell prints that per trial, and the text says what a negative
+    correlation means, before question 2 asks which muscles produce it."""
+    import nbformat
+
+    cells = nbformat.read(REPO_ROOT / "notebooks" / "07_own_recording.ipynb", as_version=4).cells
+    printed = next(i for i, cell in enumerate(cells)
+                   if "science.print_deviation_restoring(" in cell.source)
+    questions = next(i for i, cell in enumerate(cells) if "## Questions" in cell.source)
+    assert cells[printed].source.startswith("# NBVAL_CHECK_OUTPUT") and printed < questions
+    assert "restoring torque" in cells[printed - 1].source

@@ -300,6 +300,27 @@ def print_recordings_agreement(datasets_by_name):
                   f"= {agreement.correlation:+.2f}")
 
 
+def print_deviation_restoring(results_by_name, datasets_by_name):
+    """For each deviation trial: corr(deviation torque, posed deviation angle), and in its
+    ulnar phase (the angle above half its maximum) the mean torque and the two muscles with
+    the largest radial (-) torque there, with their normalised fibre length."""
+    from ..data.kinematics import wrist_angles
+
+    for name, dataset in datasets_by_name.items():
+        results = results_by_name[name]
+        _, theta = wrist_angles(dataset.labels, dataset.n_samples, "deviation",
+                                angle=dataset.angle_convention)
+        T = results.torque_deviation
+        ulnar = theta > 0.5 * theta.max()
+        mean = results.torque_deviation_muscles[ulnar].mean(axis=0)
+        leaders = ", ".join(
+            f"{results.muscles[i]} {mean[i]:+.2f} N·m (l_norm {results.l_norm[ulnar, i].mean():.2f})"
+            for i in np.argsort(mean)[:2])
+        print(f"{name}: corr(T_dev, theta_dev) = {np.corrcoef(T, theta)[0, 1]:+.2f}; ulnar phase "
+              f"(theta_dev > {0.5 * theta.max():.2f} rad): mean T_dev {T[ulnar].mean():+.2f} "
+              f"N·m, most radial {leaders}")
+
+
 def print_sign_lesson(results_by_convention):
     """What the angle's sign changes, one line per convention (same EMG, same model): where
     the largest flexion torque falls and how stretched the flexors are there, and the share
