@@ -313,9 +313,9 @@ def print_deviation_restoring(results_by_name, datasets_by_name):
         T = results.torque_deviation
         ulnar = theta > 0.5 * theta.max()
         mean = results.torque_deviation_muscles[ulnar].mean(axis=0)
-        leaders = ", ".join(
-            f"{results.muscles[i]} {mean[i]:+.2f} N·m (l_norm {results.l_norm[ulnar, i].mean():.2f})"
-            for i in np.argsort(mean)[:2])
+        stretch = results.l_norm[ulnar].mean(axis=0)
+        leaders = ", ".join(f"{results.muscles[i]} {mean[i]:+.2f} N·m (l_norm {stretch[i]:.2f})"
+                            for i in np.argsort(mean)[:2])
         print(f"{name}: corr(T_dev, theta_dev) = {np.corrcoef(T, theta)[0, 1]:+.2f}; ulnar phase "
               f"(theta_dev > {0.5 * theta.max():.2f} rad): mean T_dev {T[ulnar].mean():+.2f} "
               f"N·m, most radial {leaders}")
