@@ -106,11 +106,13 @@ def moment_arm_slope(L, angle, degree=MOMENT_ARM_FIT_DEGREE):
     return cheb.chebvander(x, degree - 1) @ slope_coefficients
 
 
-#: Two stiffness values of one sample, from the OpenSim slopes with the steps h and 2h, that
-#: differ by more than this (N·m/rad) mean the muscle paths are not smooth there: the sample
-#: is flagged. On the workshop's data the two differ by a median 2e-6 and a 99th percentile
-#: 0.05 N·m/rad, and by up to 64 N·m/rad across a path's jump; 0.1 N·m/rad is 1-2 % of the
-#: 99th-percentile |K| and flags under 1 % of the samples (tests/test_osim_stiffness.py).
+#: Two stiffness values of one sample, from the OpenSim slopes with the step h and with one
+#: of the checks' steps (2h, h/10), that differ by more than this (N·m/rad) mean the muscle
+#: paths are not smooth there: the sample is flagged. On the workshop's own files h and 2h
+#: differed by a median 2e-6 and a 99th percentile 0.05 N·m/rad, and by up to 64 N·m/rad
+#: across a path's jump; 0.1 N·m/rad is 1-2 % of the 99th-percentile |K|. On the subject
+#: posed by the recording's convention it flags 29 flexion and 83 deviation samples of 8240
+#: (0.4 % and 1.0 %; tests/test_osim_stiffness.py).
 SMOOTHNESS_TOLERANCE_NM_PER_RAD = 0.1
 #: How close the chain-rule K from OpenSim's slopes is to OpenSim's own -dT/dθ at the same
 #: step, on the samples not flagged, in % of the 99th-percentile |K| (measured 0.02 % about
