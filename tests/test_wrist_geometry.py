@@ -91,14 +91,26 @@ def test_a_fresh_copy_of_the_workshop_files_is_posed_as_recorded_in_setup(
     # The workshop's own files are the mirror image: its lMT at +cue is the posed one at -cue.
     lmt = dataset.lMT[:, dataset.muscle_index("FCR")]
     assert np.corrcoef(lmt, as_found.lMT[:, as_found.muscle_index("FCR")])[0, 1] < -0.9
-    code = ("from workshop_lib.teaching.notebook import setup\nsetup()\n")
+    # Every notebook's own setup cell, in an interpreter where OpenSim cannot be imported.
+    import nbformat
+
+    cells = {path.name: next(cell.source for cell in nbformat.read(path, as_version=4).cells
+                             if cell.cell_type == "code" and "setup()" in cell.source)
+             for path in sorted((REPO_ROOT / "notebooks").glob("*.ipynb"))}
+    code = ("import sys; sys.modules['opensim'] = None\n"
+            "import matplotlib; matplotlib.use('Agg')\n"
+            f"for name, source in {cells!r}.items():\n"
+            "    print('notebook', name)\n"
+            "    exec(source, {})\n")
     env = {**os.environ, "WORKSHOP_DATA": str(folder), "WORKSHOP_MODEL": "solution",
            "WORKSHOP_CACHE": "0"}
     env.pop("WORKSHOP_POSED_DATA", None)
     ran = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         env=env, cwd=REPO_ROOT, timeout=300)
+                         env=env, cwd=REPO_ROOT / "notebooks", timeout=600)
     assert ran.returncode == 0, ran.stderr
-    assert "posed by the recording's convention" in ran.stdout.splitlines()[0]
+    lines = [line for line in ran.stdout.splitlines() if line.startswith("data: ")]
+    assert len(lines) == len(cells) >= 9, ran.stdout
+    assert all("posed by the recording's convention" in line for line in lines), lines
 
 
 # --- against OpenSim itself ------------------------------------------------------------------
