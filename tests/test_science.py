@@ -262,19 +262,20 @@ def test_the_recordings_convention_is_the_default_and_flips_both_coordinates():
 @pytest.mark.skipif(not list(RECORDINGS.glob("*/RadUl_*.mat")),
                     reason=f"no RadUl recording: {RECORDINGS_REASON}")
 def test_the_deviation_sign_is_the_recordings_and_the_emg_agrees(dataset):
-    """+ Labels column 1 is radial: corr(cue, e_ext - e_flex) > 0 in every RadUl recording
-    (own-peak envelopes, as msk normalises), and the model's extensors pull radially."""
+    """+ Labels column 1 is radial (the software's definition). The EMG, if anything: the
+    radial-side channels 1-3 against the ulnar-side 6-8 (own-peak; issue 32, finding 2: the
+    two groups' contrast was -0.15 to +0.61 over the workshop repository's 13 RadUl
+    recordings, each group holding radial and ulnar deviators) follow the cue in every RadUl
+    recording; the model's extensors pull radially."""
     from workshop_lib.data import kinematics
     from workshop_lib.data.formats import EXTENSOR_MUSCLES, FLEXOR_MUSCLES
     from workshop_lib.data.reading import read_emg_recording
-    from workshop_lib.model.emg import group_envelopes
+    from workshop_lib.model.cue_check import deviation_channel_contrast
 
     for path in sorted(RECORDINGS.glob("*/RadUl_*.mat")):
         emg_raw, labels = read_emg_recording(path, "EMGraw")
-        envelopes = group_envelopes(emg_raw, 1000.0)
-        envelopes = envelopes / envelopes.max(axis=0)
         cue = kinematics.resample_cue(labels[:, 0], emg_raw.shape[0])
-        assert np.corrcoef(cue, envelopes[:, 1] - envelopes[:, 0])[0, 1] > 0.05, path
+        assert deviation_channel_contrast(emg_raw, labels) > 0.5, path
         angle = kinematics.apply_convention(
             kinematics.deviation_angle_from_cue(labels, emg_raw.shape[0]), "recording")
         assert np.all(np.sign(angle[np.abs(cue) > 1]) == -np.sign(cue[np.abs(cue) > 1]))
@@ -299,7 +300,8 @@ def test_setup_takes_the_posed_subject_only_when_it_was_built_from_this_recordin
         real_data_dir, tmp_path, monkeypatch):
     """The choice, on real folders: a recording_pose/ inside the workshop's folder whose
     provenance names the recording's convention and this Raw_EMG.mat's digest is taken; one
-    of another recording or convention is not, and the line says why."""
+    of another recording or convention is not (the shipped geometry poses it instead), and
+    a named one that does not fit is said why."""
     import json
 
     from workshop_lib.data.posing import load_posed_dataset, recording_sha256
@@ -307,8 +309,8 @@ def test_setup_takes_the_posed_subject_only_when_it_was_built_from_this_recordin
     monkeypatch.delenv("WORKSHOP_POSED_DATA", raising=False)
     workshop = _workshop_copy(real_data_dir, tmp_path / "Input_data")
     dataset, line = load_posed_dataset(workshop)
-    assert dataset.source == str(workshop) and "workshop's flip" in line
-    assert "not built" in line
+    assert dataset.source == str(workshop) and dataset.angle_convention == "recording"
+    assert "shipped with the workbook" in line
     posed = _workshop_copy(real_data_dir, workshop / "recording_pose")
     record = {"angle_convention": "recording",
               "recording_sha256": recording_sha256(workshop / "Raw_EMG.mat")}
@@ -319,7 +321,8 @@ def test_setup_takes_the_posed_subject_only_when_it_was_built_from_this_recordin
     for wrong in ({**record, "recording_sha256": "0" * 64},
                   {**record, "angle_convention": "workshop"}):
         (posed / "msk_provenance.json").write_text(json.dumps(wrong))
-        assert load_posed_dataset(workshop)[0].source == str(workshop)
+        dataset, line = load_posed_dataset(workshop)
+        assert dataset.source == str(workshop) and "shipped with the workbook" in line
     monkeypatch.setenv("WORKSHOP_POSED_DATA", str(tmp_path / "elsewhere"))
     assert "(" + str(tmp_path / "elsewhere") in load_posed_dataset(workshop)[1]
 
@@ -349,6 +352,18 @@ def _text(relative):
     ("workshop_lib/teaching/plots.py", "descending limb"),
     ("README.md", "Negative stiffness\n  comes from the geometric term"),
     ("notebooks/06_stiffness.ipynb", "**Negative stiffness comes from the geometric term**"),
+    # issue 32, finding 1: the workshop's flip's numbers, and claims the posed run disproves
+    ("notebooks/06_stiffness.ipynb", "−13.9 to +5.1"),
+    ("README.md", "−13.9 to +5.1"),
+    ("notebooks/06_stiffness.ipynb", "within 2 % of OpenSim"),
+    ("notebooks/06_stiffness.ipynb", "dips just below zero"),
+    ("notebooks/06_stiffness.ipynb", "it dips below 0 only near neutral"),
+    # finding 4: the grouping is the original code's assumption, not the armband's placement
+    ("notebooks/00_introduction.ipynb", "Channels 3–6 sit over the flexors"),
+    # finding 7: EDM peaks at 33.7 N, FCU at 48.8 N (during extension): not "small"
+    ("notebooks/04_muscle_force.ipynb", "EDM's force is small compared with FCU's"),
+    # the posed subject is no longer an extra step
+    ("notebooks/00_introduction.ipynb", "convention when it has been built"),
 ])
 def test_the_sentences_the_review_found_untrue_are_gone(relative, wrong):
     assert wrong not in _text(relative)
@@ -437,3 +452,74 @@ def test_the_passive_part_is_the_active_equilibriums_not_the_relaxed_wrists(real
     assert np.abs(relaxed).max() - np.abs(at_active).max() > 0.1         # N·m: 2.00 vs 1.79
     # ~2 N·m at ±1.2 rad (69°), inside the central 150° of Delp et al. 1996's near-zero moments.
     assert np.abs(relaxed).max() > 1.5
+
+
+def test_kinematics_states_how_closely_msk_reproduces_the_workshops_files():
+    """Issue 32, finding 8: 'bit for bit' was false; the figures it states are within the
+    bounds tests/test_msk.py enforces on msk --angle workshop against the Day-3 files."""
+    import re
+
+    from workshop_lib.data import kinematics
+
+    text = " ".join(kinematics.__doc__.split())
+    assert "reproduces" in text and "not bit for bit" in text
+    stated = [float(x) for x in re.findall(r"within ([0-9.]+e-\d+) m \(lMT\), ([0-9.]+e-\d+) "
+                                           r"m \(L_flex\) and ([0-9.]+e-\d+) m", text)[0]]
+    bounds = {}
+    for line in (Path(__file__).with_name("test_msk.py")).read_text().splitlines():
+        found = re.match(r"(LMT|L_FLEX|L_DEV)_TOLERANCE_M = ([0-9.e-]+)", line)
+        if found:
+            bounds[found.group(1)] = float(found.group(2))
+    assert all(value <= bounds[name] for value, name in zip(stated, ("LMT", "L_FLEX", "L_DEV")))
+
+
+def test_notebook_05_says_which_moment_arm_the_workshop_used_and_what_it_costs(real_data_dir):
+    """Issue 32, finding 5: the text names OpenSim's computeMomentArm as the files' L, and the
+    checked cell prints the torque that -dlMT/dθ would add at the flexion peak, as a share of
+    T there computed from the same run."""
+    import contextlib
+    import io
+
+    from workshop_lib.data.posing import load_posed_dataset
+    from workshop_lib.model import simulate
+    from workshop_lib.model.functions import solution_functions
+    from workshop_lib.teaching import science
+
+    assert "`computeMomentArm`" in _text("notebooks/05_joint_torque.ipynb")
+    dataset, _ = load_posed_dataset(real_data_dir)
+    results = simulate(dataset, solution_functions())
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        science.print_moment_arm_check(dataset, results)
+    found = re.search(r"T would be ([+-][0-9.]+) N·m \(([+-][0-9]+) % of T there\)",
+                      printed.getvalue())
+    assert found, printed.getvalue()
+    peak = float(np.max(results.torque_flexion))
+    assert abs(100 * float(found.group(1)) / peak - float(found.group(2))) <= 0.5
+
+
+def test_notebook_05_says_why_extension_is_weak_where_the_torque_is_plotted():
+    """Issue 32, finding 6: right after the torques, the text compares extension with Delp et
+    al.'s measured moment and a checked cell prints the two groups' share at the extensor
+    EMG's peak."""
+    import nbformat
+
+    cells = nbformat.read(REPO_ROOT / "notebooks" / "05_joint_torque.ipynb", as_version=4).cells
+    plotted = next(i for i, cell in enumerate(cells) if "plots.total_torques" in cell.source)
+    after = "\n".join(cell.source for cell in cells[plotted:plotted + 6])
+    assert "How strong is extension here?" in after and "Delp" in after
+    assert "# NBVAL_CHECK_OUTPUT\nscience.print_extension_balance(results)" in after
+
+
+def test_notebook_07_asks_whose_torque_the_deviation_torque_is_before_the_questions():
+    """Issue 32, finding 3: the per-team deviation torques oppose the posed deviation (corr
+    -0.43 to -0.86): a checked cell prints that per trial, and the text says what a negative
+    correlation means, before question 2 asks which muscles produce it."""
+    import nbformat
+
+    cells = nbformat.read(REPO_ROOT / "notebooks" / "07_own_recording.ipynb", as_version=4).cells
+    printed = next(i for i, cell in enumerate(cells)
+                   if "science.print_deviation_restoring(" in cell.source)
+    questions = next(i for i, cell in enumerate(cells) if "## Questions" in cell.source)
+    assert cells[printed].source.startswith("# NBVAL_CHECK_OUTPUT") and printed < questions
+    assert "restoring torque" in cells[printed - 1].source

@@ -14,21 +14,28 @@ The EMG agrees (:mod:`workshop_lib.model.cue_check`; normalised envelopes as the
 makes them, own-peak for the teams, who recorded no MVC): corr(Labels(:,2), e_ext - e_flex)
 is +0.90 in the workshop subject's recording and +0.81 to +0.93 in all five FlexExt
 recordings of Day2_recordings (+0.77 to +0.97 in all 18 of the original repository). For
-deviation the two EMG groups discriminate poorly (each side has a flexor and an extensor:
-FCR, ECRL, ECRB radial; FCU, ECU ulnar), but the sign agrees: corr(Labels(:,1), e_ext -
-e_flex) is +0.08 to +0.23 in all five RadUl recordings here, and in the model the extensor
-group pulls radially (sum of F0M * L_dev at the neutral pose: extensors -8.5 N·m, flexors
-+8.5 N·m), so the extensor-dominant EMG where column 1 is + is a radial effort there. The
-software's own words decide; the EMG is the check.
+deviation the sign rests on the software's definition. The two EMG groups cannot check it
+(each holds radial and ulnar deviators: FCR, ECRL, ECRB radial; FCU, ECU ulnar):
+corr(Labels(:,1), e_ext - e_flex) is +0.08 to +0.23 in the five RadUl recordings here, and an
+independent review (issue 32) found -0.15 to +0.61 over the workshop repository's 13, negative
+in two. The armband's channels 1-3 against 6-8 (own-peak envelopes,
+:func:`workshop_lib.model.cue_check.deviation_channel_contrast`) follow the cue: +0.74 to
++0.93 in all five here (+0.74 to +0.96 in the 13, by the review), a radial effort where
+column 1 is + if channels 1-3 lie over the radial side of the forearm and 6-8 over the ulnar
+side, which the armband's undocumented placement leaves an assumption. The software's own
+words decide; the EMG is the check.
 
 :data:`CONVENTIONS`, what ``msk --angle`` offers and the provenance file records:
 
 * ``recording`` (the default): the recording software's cue, + column 2 extension and
   + column 1 radial: flexion = -cue, deviation = -cue (each scaled as below);
 * ``workshop``: the workshop's Day-3 mapping, flexion = +cue (deviation = +cue), the mirror
-  image of what the subject did; it reproduces the workshop's ``lMT.mat``, ``L_flex.mat`` and
-  ``L_dev.mat`` (and so last year's figures, with ``run --matlab-compatible``) bit for bit,
-  and is what a folder without a provenance file (the workshop's own files) was posed by;
+  image of what the subject did; ``msk --angle workshop`` reproduces the workshop's
+  ``lMT.mat``, ``L_flex.mat`` and ``L_dev.mat`` to within 2.8e-6 m (lMT), 3.4e-5 m (L_flex)
+  and 2.6e-4 m (L_dev, EDCI), not bit for bit (which OpenSim version and settings the MATLAB
+  run used is not recorded; tests/test_msk.py holds the bounds), and it is what a folder
+  without a provenance file (the workshop's own files, which reproduce last year's figures
+  with ``run --matlab-compatible``) was posed by;
 * ``neutral``: the wrist held at 0 (an isometric task).
 
 The workshop has no angle file: its OpenSim inputs were made from the flexion cue divided by
@@ -42,6 +49,8 @@ it so that the cue's largest magnitude maps to :data:`PEAK_DEVIATION_RAD`.
 from math import gcd
 
 import numpy as np
+
+from ..errors import DataError, WorkshopError
 
 #: The recording software's convention: + Labels column 2 is extension, + column 1 radial.
 RECORDING = "recording"
@@ -166,3 +175,57 @@ def deviation_angle_from_cue(labels, n_samples, peak_rad=PEAK_DEVIATION_RAD):
     if not np.isfinite(peak) or peak <= 0:
         return None
     return resample_cue(cue / peak * peak_rad, n_samples)
+
+
+#: What a recording's task may be: read from its cues ("auto"), or named.
+TASKS = ("auto", "flexion", "deviation")
+
+
+def cued_task(path, labels, task="auto"):
+    """The task a recording's cues drive: 'flexion' (Labels column 2) or 'deviation'
+    (column 1); 'auto' takes the column that is not all zero.
+
+    Raises
+    ------
+    DataError
+        Both columns all zero, both cued under 'auto', the named task's column all zero, or a
+        flexion cue with no positive value (one line naming ``path``).
+    """
+    cued = {"flexion": bool(np.any(labels[:, FLEXION_CUE_COLUMN] != 0)),
+            "deviation": bool(np.any(labels[:, DEVIATION_CUE_COLUMN] != 0))}
+    if task == "auto":
+        if not any(cued.values()):
+            raise DataError(f"{path}: variable 'RecInfo.Labels' is all zero in both columns, "
+                            f"expected the cue of a flexion (column 2) or deviation "
+                            f"(column 1) trial")
+        if all(cued.values()):
+            raise DataError(f"{path}: variable 'RecInfo.Labels' cues both flexion and "
+                            f"deviation; say which drives the wrist with --task")
+        task = "flexion" if cued["flexion"] else "deviation"
+    elif task not in cued:
+        raise WorkshopError(f"task must be one of {', '.join(TASKS)}, got {task!r}")
+    if not cued[task]:
+        column = (FLEXION_CUE_COLUMN if task == "flexion" else DEVIATION_CUE_COLUMN) + 1
+        raise DataError(f"{path}: variable 'RecInfo.Labels' column {column} ({task} cue) is "
+                        f"all zero, expected the cue of a {task} trial")
+    if task == "flexion" and np.max(labels[:, FLEXION_CUE_COLUMN]) <= 0:
+        raise DataError(f"{path}: variable 'RecInfo.Labels' column 2 (flexion/extension "
+                        f"cue) has no positive value, expected an extension (+) phase whose "
+                        f"peak scales to 1.2 rad")
+    return task
+
+
+def wrist_angles(labels, n_samples, task, flexion_peak_rad=PEAK_FLEXION_RAD,
+                 deviation_peak_rad=PEAK_DEVIATION_RAD, angle=DEFAULT_CONVENTION):
+    """Flexion (+) and ulnar deviation (+) angles (rad), each shape (N,), for every EMG
+    sample of a ``task`` (:func:`cued_task`) cued by ``labels``.
+
+    The cued coordinate follows its cue under the ``angle`` convention (:data:`CONVENTIONS`);
+    the other is 0.
+    """
+    flexion, deviation = np.zeros(n_samples), np.zeros(n_samples)
+    if task == "flexion":
+        flexion = flexion_angle_from_cue(labels, n_samples, flexion_peak_rad)
+    else:
+        deviation = deviation_angle_from_cue(labels, n_samples, deviation_peak_rad)
+    return apply_convention(flexion, angle), apply_convention(deviation, angle)

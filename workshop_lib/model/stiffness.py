@@ -106,11 +106,13 @@ def moment_arm_slope(L, angle, degree=MOMENT_ARM_FIT_DEGREE):
     return cheb.chebvander(x, degree - 1) @ slope_coefficients
 
 
-#: Two stiffness values of one sample, from the OpenSim slopes with the steps h and 2h, that
-#: differ by more than this (N·m/rad) mean the muscle paths are not smooth there: the sample
-#: is flagged. On the workshop's data the two differ by a median 2e-6 and a 99th percentile
-#: 0.05 N·m/rad, and by up to 64 N·m/rad across a path's jump; 0.1 N·m/rad is 1-2 % of the
-#: 99th-percentile |K| and flags under 1 % of the samples (tests/test_osim_stiffness.py).
+#: Two stiffness values of one sample, from the OpenSim slopes with the step h and with one
+#: of the checks' steps (2h, h/10), that differ by more than this (N·m/rad) mean the muscle
+#: paths are not smooth there: the sample is flagged. On the workshop's own files h and 2h
+#: differed by a median 2e-6 and a 99th percentile 0.05 N·m/rad, and by up to 64 N·m/rad
+#: across a path's jump; 0.1 N·m/rad is 1-2 % of the 99th-percentile |K|. On the subject
+#: posed by the recording's convention it flags 29 flexion and 83 deviation samples of 8240
+#: (0.4 % and 1.0 %; tests/test_osim_stiffness.py).
 SMOOTHNESS_TOLERANCE_NM_PER_RAD = 0.1
 #: How close the chain-rule K from OpenSim's slopes is to OpenSim's own -dT/dθ at the same
 #: step, on the samples not flagged, in % of the 99th-percentile |K| (measured 0.02 % about
@@ -137,16 +139,21 @@ def opensim_joint_stiffness(L, muscle_stiffness, F_M, slopes, axis):
     distrust it.
 
     ``slopes`` maps ``dlMT_d<axis>`` and ``dL_<flex|dev>_d<axis>`` (m/rad, shape like L) and
-    the same names + ``_2h`` (taken with twice the step) for the driven muscles.
-    Returns (K (N,) N·m/rad from the step h, flagged (N,) bool: True where K from the step
-    2h differs by more than :data:`SMOOTHNESS_TOLERANCE_NM_PER_RAD`).
+    the same names + a check's suffix (``_2h``, ``_tenth_h``: the slopes taken with other
+    steps, :data:`workshop_lib.osim.slopes.CHECK_STEPS`) for the driven muscles.
+    Returns (K (N,) N·m/rad from the step h, flagged (N,) bool: True where K from any of
+    the checks' steps differs by more than :data:`SMOOTHNESS_TOLERANCE_NM_PER_RAD`).
     """
     arm = "dL_flex_dflexion" if axis == "flexion" else "dL_dev_ddeviation"
     length = f"dlMT_d{axis}"
     K = chain_rule_joint_stiffness(L, slopes[length], muscle_stiffness, F_M, slopes[arm])
-    K_check = chain_rule_joint_stiffness(L, slopes[length + "_2h"], muscle_stiffness, F_M,
-                                         slopes[arm + "_2h"])
-    return K, np.abs(K - K_check) > SMOOTHNESS_TOLERANCE_NM_PER_RAD
+    flagged = np.zeros(K.shape, dtype=bool)
+    for suffix in {name[len(length):] for name in slopes
+                   if name.startswith(length) and name != length}:
+        K_check = chain_rule_joint_stiffness(L, slopes[length + suffix], muscle_stiffness,
+                                             F_M, slopes[arm + suffix])
+        flagged |= np.abs(K - K_check) > SMOOTHNESS_TOLERANCE_NM_PER_RAD
+    return K, flagged
 
 
 def robust_peak(K, flagged=None, percentile=ROBUST_PEAK_PERCENTILE):

@@ -95,6 +95,34 @@ def print_moment_arm_check(dataset, results, spacing_rad=2e-3):
           f"< 0 on {100 * negative.mean():.0f} % of samples"
           + (f" (theta {theta[negative].min():+.2f} to {theta[negative].max():+.2f} rad) is "
              f"its path's artefact" if negative.any() else ""))
+    # The cost of the moment arm used, at the flexion torque's peak.
+    peak = int(np.argmax(results.torque_flexion))
+    virtual_work = float(np.interp(theta[peak], theta[keep], derivative[:, fpl]))
+    used = float(results.L_flex[peak, fpl])
+    missing = float(results.muscle_force[peak, fpl]) * (virtual_work - used)
+    print(f"at the flexion torque's peak (theta = {theta[peak]:+.2f} rad): FPL's L_flex (OpenSim's "
+          f"computeMomentArm, what the files hold) {1e3 * used:+.1f} mm, -dlMT/dtheta "
+          f"{1e3 * virtual_work:+.1f} mm: with the latter T would be {missing:+.2f} N·m "
+          f"({100 * missing / results.torque_flexion[peak]:+.0f} % of T there)")
+
+
+def print_extension_balance(results):
+    """The most extending net flexion torque, and at the extensor EMG's peak the sums of the
+    extensor-group and the flexor-group muscles' torques that make the net one, with the
+    two groups' activations there."""
+    T = results.torque_flexion
+    low, peak = int(np.argmin(T)), int(np.argmax(results.emg[:, 1]))
+    per_group = {group: float(sum(results.torque_flexion_muscles[peak, i]
+                                  for i, name in enumerate(results.muscles)
+                                  if muscle_group(name) == group))
+                 for group in ("extensor", "flexor")}
+    print(f"most extending net torque {T[low]:+.2f} N·m (t = {results.time[low]:.3f} s, "
+          f"theta = {results.wrist_angle[low]:+.2f} rad)")
+    print(f"at the extensor EMG's peak (t = {results.time[peak]:.3f} s, theta = "
+          f"{results.wrist_angle[peak]:+.2f} rad): net {T[peak]:+.2f} = extensor group "
+          f"{per_group['extensor']:+.2f} + flexor group {per_group['flexor']:+.2f} N·m, with "
+          f"activations {results.activation[peak, 1]:.2f} (extensors) and "
+          f"{results.activation[peak, 0]:.2f} (flexors)")
 
 
 def print_l_norm_ranges(results, muscles=("FCU", "PL", "FPL", "EDCL")):
@@ -186,6 +214,61 @@ def print_stiffness_by_region(results, active, geometric):
           f"active {active[peak]:+.1f} + geometric {geometric[peak]:+.1f} N·m/rad")
 
 
+def print_deviation_geometric_term(dataset, results, slopes):
+    """The geometric term about deviation, -Σ F^M·dL_dev/dθ (N·m/rad, OpenSim's slopes), that
+    the estimate without OpenSim leaves out: its range, and at the flexor EMG's peak beside
+    the active part that estimate keeps (``results`` run without the slopes)."""
+    driven = dataset_geometry(dataset)["driven"]
+    geometric = -np.sum(results.muscle_force[:, driven]
+                        * slopes.dL_dev_ddeviation[:, driven], axis=1)
+    active = results.stiffness_deviation_analytic
+    K = active + geometric
+    peak = int(np.argmax(results.emg[:, 0]))
+    print(f"about deviation, the geometric term -sum F dL/dtheta is {geometric.min():+.1f} to "
+          f"{geometric.max():+.1f} N·m/rad; at the flexor EMG's peak it is "
+          f"{geometric[peak]:+.1f} ({100 * abs(geometric[peak]) / np.max(np.abs(K)):.0f} % of "
+          f"max |K|) beside the active part {active[peak]:+.1f} that the estimate without "
+          f"OpenSim keeps")
+
+
+def negative_stiffness_title(results, active, geometric):
+    """A title that says where the flexion K (active + geometric) is below 0 in this run:
+    the share of the sampled points, of those near neutral, and the median K there."""
+    points = np.arange(0, active.shape[0], EVERY)
+    K = (active + geometric)[points]
+    neutral = np.abs(results.wrist_angle[points]) <= REGION_ANGLE_RAD
+    negative = K < 0
+    if not negative.any():
+        return "K stays above 0 at every sampled point"
+    return (f"K < 0 at {100 * negative.mean():.0f} % of the sampled points "
+            f"({100 * negative[neutral].mean():.0f} % of those near neutral, median "
+            f"{np.median(K[negative]):+.2f} N·m/rad where negative)")
+
+
+#: The percentile of an MVC's envelope taken as its level (robust to a single spike).
+MVC_LEVEL_PERCENTILE = 95
+
+
+def print_channel_mvc_ratios(dataset):
+    """Per EMG channel, the flexion MVC's envelope level over the extension MVC's (95th
+    percentiles), beside the group the workshop assigns it to; then the channels whose
+    ratio says the other group (a flexor channel under 1, an extensor one over 1)."""
+    from ..data.formats import EXTENSOR_CHANNELS, FLEXOR_CHANNELS
+    from ..model.emg import envelope
+
+    fs = dataset.sampling_rate_hz
+    ratio = (np.percentile(envelope(dataset.mvc_flexion_raw, fs), MVC_LEVEL_PERCENTILE, axis=0)
+             / np.percentile(envelope(dataset.mvc_extension_raw, fs), MVC_LEVEL_PERCENTILE,
+                             axis=0))
+    group = {c: "flexor" for c in FLEXOR_CHANNELS} | {c: "extensor" for c in EXTENSOR_CHANNELS}
+    print("flexion/extension MVC envelope ratio per channel (workshop's group): " + ", ".join(
+        f"{c + 1}: {ratio[c]:.2f} ({group.get(c, 'unused')})" for c in range(ratio.size)))
+    odd = [c + 1 for c in range(ratio.size)
+           if (group.get(c) == "flexor" and ratio[c] < 1)
+           or (group.get(c) == "extensor" and ratio[c] > 1)]
+    print(f"channels whose MVCs say the other group: {', '.join(map(str, odd)) or 'none'}")
+
+
 def print_conventions(results_by_convention, datasets_by_convention):
     """One line per angle convention of one recording: who defines it, what the EMG says,
     and where the largest flexion torque falls."""
@@ -215,6 +298,27 @@ def print_recordings_agreement(datasets_by_name):
         if agreement is not None:
             print(f"{name}: {dataset.angle_convention} convention, corr(theta, e_flex - e_ext) "
                   f"= {agreement.correlation:+.2f}")
+
+
+def print_deviation_restoring(results_by_name, datasets_by_name):
+    """For each deviation trial: corr(deviation torque, posed deviation angle), and in its
+    ulnar phase (the angle above half its maximum) the mean torque and the two muscles with
+    the largest radial (-) torque there, with their normalised fibre length."""
+    from ..data.kinematics import wrist_angles
+
+    for name, dataset in datasets_by_name.items():
+        results = results_by_name[name]
+        _, theta = wrist_angles(dataset.labels, dataset.n_samples, "deviation",
+                                angle=dataset.angle_convention)
+        T = results.torque_deviation
+        ulnar = theta > 0.5 * theta.max()
+        mean = results.torque_deviation_muscles[ulnar].mean(axis=0)
+        stretch = results.l_norm[ulnar].mean(axis=0)
+        leaders = ", ".join(f"{results.muscles[i]} {mean[i]:+.2f} N·m (l_norm {stretch[i]:.2f})"
+                            for i in np.argsort(mean)[:2])
+        print(f"{name}: corr(T_dev, theta_dev) = {np.corrcoef(T, theta)[0, 1]:+.2f}; ulnar phase "
+              f"(theta_dev > {0.5 * theta.max():.2f} rad): mean T_dev {T[ulnar].mean():+.2f} "
+              f"N·m, most radial {leaders}")
 
 
 def print_sign_lesson(results_by_convention):
