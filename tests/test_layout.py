@@ -158,13 +158,13 @@ def test_contributing_says_how_to_add_a_command_and_an_exercise():
     assert "## Adding an exercise" in text and "ExerciseSpec(" in text
 
 
-def test_the_type_gate_covers_the_trusted_core_and_ci_runs_it():
-    """mypy --check-untyped-defs over at least workshop_lib/checks and workshop_lib/model
-    ([tool.mypy] in pyproject.toml), run by .ci/run (under set -e: an error fails CI). The
-    run itself is .ci/run's alone: no test runs mypy again after it."""
+def test_the_type_gate_covers_the_package_and_ci_runs_it():
+    """mypy --check-untyped-defs over the whole of workshop_lib ([tool.mypy] in
+    pyproject.toml), run by .ci/run (under set -e: an error fails CI). The run itself is
+    .ci/run's alone: no test runs mypy again after it."""
     tomllib = pytest.importorskip("tomllib", reason="tomllib is standard from Python 3.11")
     config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["mypy"]
-    assert set(config["files"]) >= {"workshop_lib/checks", "workshop_lib/model"}
+    assert config["files"] == ["workshop_lib"]
     assert config["check_untyped_defs"] is True
     ci = (ROOT / ".ci" / "run").read_text()
     assert "\nset -euo pipefail\n" in ci and "\nmypy\n" in ci

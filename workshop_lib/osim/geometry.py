@@ -129,7 +129,7 @@ class WristModel:
                 continue
             coupler = osim.CoordinateCouplerConstraint.safeDownCast(constraint)
             names = coupler.getIndependentCoordinateNames() if coupler else None
-            if coupler is None or names.getSize() != 1:
+            if coupler is None or names is None or names.getSize() != 1:
                 needs_assembly = True
                 continue
             couplers.append((coordinates.get(names.get(0)),

@@ -148,7 +148,10 @@ def _posed(along_flexion, fixed, value):
 
 def _node_part(part):
     """Worker: the model's values at the grid nodes ``part`` [(flexion, deviation), ...]."""
-    return np.array([_MODEL.geometry(flexion, deviation) for flexion, deviation in part])
+    model = _MODEL
+    if model is None:
+        raise RuntimeError("a grid worker without the model (it is set before the fork)")
+    return np.array([model.geometry(flexion, deviation) for flexion, deviation in part])
 
 
 def _refine_part(part):
@@ -270,8 +273,8 @@ def _node_values(model, workers, along_flexion, fixed, step, indices, kept, bar)
     if results:
         values[order] = np.concatenate(results)
     if memory is not None:
-        for i in missing:
-            memory[_posed(along_flexion, fixed, float(angles[i]))] = values[i].copy()
+        for node in missing:
+            memory[_posed(along_flexion, fixed, float(angles[node]))] = values[node].copy()
     if n_cached < len(indices):
         kept.add_nodes(indices, values)
     counts = ((n_cached, "from the cache"),
@@ -327,10 +330,11 @@ def grid_geometry(model, flexion, deviation, step, tolerance_m, progress, worker
         # columns whose checks passed in the same intervals together: one spline each run).
         interval = np.clip(np.floor(angle / step).astype(int) - low, 0, n_intervals - 1)
         out = np.empty((angle.shape[0], flat.shape[1]))
-        alike = {}
+        alike: dict[bytes, list[int]] = {}
         for column in range(flat.shape[1]):
             alike.setdefault(flagged[:, column].tobytes(), []).append(column)
-        for columns in alike.values():
+        for members in alike.values():
+            columns = np.array(members)
             good = ~flagged[:, columns[0]]
             start = 0
             while start < n_intervals:

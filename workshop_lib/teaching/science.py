@@ -74,11 +74,11 @@ def print_moment_arm_check(dataset, results, spacing_rad=2e-3):
     """L_flex against -dlMT/dθ from the data (distinct angles ≥ 2 mrad apart, sorted)."""
     theta = results.wrist_angle
     order = np.argsort(theta, kind="stable")
-    keep = [order[0]]
+    kept = [order[0]]
     for i in order[1:]:
-        if theta[i] - theta[keep[-1]] >= spacing_rad:
-            keep.append(i)
-    keep = np.array(keep)
+        if theta[i] - theta[kept[-1]] >= spacing_rad:
+            kept.append(i)
+    keep = np.array(kept)
     derivative = -np.gradient(dataset.lMT[keep], theta[keep], axis=0)
     gap = np.abs(results.L_flex[keep] - derivative)
     driven = dataset_geometry(dataset)["driven"]
