@@ -41,7 +41,12 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from urllib.parse import urlparse
 
-from jupyterhub.services.auth import HubAuthenticated, HubOAuthCallbackHandler, HubOAuthenticated
+from jupyterhub.services.auth import (
+    HubAuthenticated,
+    HubOAuth,
+    HubOAuthCallbackHandler,
+    HubOAuthenticated,
+)
 from jupyterhub.utils import url_path_join
 from tornado import web
 from tornado.httpserver import HTTPServer
@@ -69,6 +74,21 @@ RECENT_MINUTES = 10.0
 POLL_SECONDS = 2.0
 #: Controls removed from student text (C0, DEL, C1, and the bidirectional overrides).
 CONTROL = re.compile("[\x00-\x1f\x7f-\x9f\u202a-\u202e\u2066-\u2069]")
+
+
+#: Seconds the service keeps the hub's word on a token or a login (JupyterHub's default is
+#: 300): a stopped server's token, a logged-out instructor, are refused within this.
+AUTH_CACHE_S = 5
+
+
+class _HubAuth:
+    """Every handler's authentication by the hub: the application's one HubOAuth (tokens and
+    instructors' logins), made by :func:`make_app` with :data:`AUTH_CACHE_S`, instead of
+    JupyterHub's process-wide instance with its five-minute cache."""
+
+    @property
+    def hub_auth(self):
+        return self.settings["hub_auth"]
 
 
 class BadRecord(ValueError):
@@ -249,7 +269,7 @@ class ClassState:
                 "active_minutes": ACTIVE_MINUTES}
 
 
-class RecordsHandler(HubAuthenticated, web.RequestHandler):
+class RecordsHandler(_HubAuth, HubAuthenticated, web.RequestHandler):
     """POST api/records: a student's kernel reports its checks (token only)."""
 
     def check_xsrf_cookie(self):
@@ -267,7 +287,7 @@ class RecordsHandler(HubAuthenticated, web.RequestHandler):
         self.set_status(204)
 
 
-class SummaryHandler(HubOAuthenticated, web.RequestHandler):
+class SummaryHandler(_HubAuth, HubOAuthenticated, web.RequestHandler):
     """GET api/summary: the class now (instructors only)."""
 
     hub_scopes = [READ_SCOPE]
@@ -278,7 +298,7 @@ class SummaryHandler(HubOAuthenticated, web.RequestHandler):
         self.write(self.settings["state"].summary(time.time()))
 
 
-class SessionHandler(HubOAuthenticated, web.RequestHandler):
+class SessionHandler(_HubAuth, HubOAuthenticated, web.RequestHandler):
     """POST api/session: a new session starts now (instructors only; the page's button)."""
 
     hub_scopes = [READ_SCOPE]
@@ -289,7 +309,7 @@ class SessionHandler(HubOAuthenticated, web.RequestHandler):
         self.set_status(204)
 
 
-class PageHandler(HubOAuthenticated, web.RequestHandler):
+class PageHandler(_HubAuth, HubOAuthenticated, web.RequestHandler):
     """GET /: the page (instructors only)."""
 
     hub_scopes = [READ_SCOPE]
@@ -310,14 +330,19 @@ class PageHandler(HubOAuthenticated, web.RequestHandler):
         self.write(page)
 
 
+class OAuthCallbackHandler(_HubAuth, HubOAuthCallbackHandler):
+    """The end of an instructor's OAuth login, with the application's HubOAuth."""
+
+
 def make_app(prefix: str, state: ClassState) -> web.Application:
     return web.Application(
         [(prefix, PageHandler),
          (url_path_join(prefix, "api/summary"), SummaryHandler),
          (url_path_join(prefix, "api/records"), RecordsHandler),
          (url_path_join(prefix, "api/session"), SessionHandler),
-         (url_path_join(prefix, "oauth_callback"), HubOAuthCallbackHandler)],
-        cookie_secret=os.urandom(32), xsrf_cookies=True, state=state)
+         (url_path_join(prefix, "oauth_callback"), OAuthCallbackHandler)],
+        cookie_secret=os.urandom(32), xsrf_cookies=True, state=state,
+        hub_auth=HubOAuth(cache_max_age=AUTH_CACHE_S))
 
 
 def main() -> None:

@@ -47,7 +47,7 @@ chmod 755 "$CLASS/data" && chmod 444 "$CLASS/data"/*.mat
 # The hub's config and its one source of settings, JupyterLab's overrides, its spawner and the
 # grader's cgroup code that the spawner uses (the shared environment holds the student
 # release, which leaves the grader out).
-cp "$HUB/jupyterhub_config.py" "$HUB/hub_settings.py" "$HUB/overrides.json" "$HUB/workbook_spawner.py" "$CLASS/"
+cp "$HUB/jupyterhub_config.py" "$HUB/hub_settings.py" "$HUB/overrides.json" "$HUB/workbook_spawner.py" "$HUB/sessions.py" "$CLASS/"
 cp "$HUB/../workshop_lib/grading/limits.py" "$CLASS/workbook_limits.py"
 # The live class view, a service the hub runs (hub/class_view.py).
 cp "$HUB/class_view.py" "$HUB/class_view.html" "$HUB/class_view_config.py" "$CLASS/"

@@ -34,6 +34,9 @@ from pathlib import Path
 from urllib.parse import quote
 
 c = get_config()  # noqa: F821 (JupyterHub's config loader defines get_config)
+# The modules beside this file (hub/install.sh copies them there): the authenticator's
+# sessions, the spawner and the grader's cgroup code, the class view's settings.
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 #: The class's folder: data, release, bare repository, password, hub state.
 CLASS_DIR = Path(os.environ.get("WORKBOOK_CLASS_DIR", "/srv/workbook"))
@@ -95,7 +98,11 @@ c.JupyterHub.active_server_limit = 0
 # --- each student's own password, the listed students ---------------------------------
 # PAM checks the system password hub/add_students.sh set (its roster: root's only); the
 # instructors are system users of their own, with their own passwords (WORKBOOK_ADMINS).
-c.JupyterHub.authenticator_class = "pam"
+# Sessions end at logout: every copy of the login cookie and every token of the student is
+# void afterwards, and each login gets a new session id (hub/sessions.py, beside this file).
+from sessions import ClassPAMAuthenticator  # noqa: E402 (beside this file)
+
+c.JupyterHub.authenticator_class = ClassPAMAuthenticator
 c.PAMAuthenticator.check_account = True
 ADMINS = set(os.environ.get("WORKBOOK_ADMINS", "").split()) - {""}
 c.Authenticator.allowed_users = {
@@ -108,7 +115,6 @@ c.JupyterHub.shutdown_on_logout = True
 
 # --- one system user per student, the shared environment --------------------------------
 # The spawner and the grader's cgroup code sit beside this file (hub/install.sh copies them).
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 c.JupyterHub.spawner_class = "workbook_spawner.WorkbookSpawner"
 c.Spawner.cmd = [str(ENV_BIN / "jupyterhub-singleuser")]
 # The server reads no configuration from the student's home (~/.jupyter: extra static paths,
@@ -186,7 +192,6 @@ c.Spawner.pre_spawn_hook = pre_spawn_hook
 # --- the instructor's live view of the class (hub/class_view.py) -------------------------
 # Each check() in a student's kernel posts its outcome with the student's own server token;
 # only the admin_users may open /services/class-view/ (README, "The class, live").
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 from class_view_config import configure_class_view  # noqa: E402 (beside this file)
 
 configure_class_view(c, c.Authenticator.admin_users, STATE_DIR / "class_view",
