@@ -41,9 +41,11 @@ MEM_LIMIT_MB, PIDS_LIMIT = 900, 200
 
 
 def _authenticator_classes(config_file):
+    """What the config assigns to c.JupyterHub.authenticator_class: a string's value, or
+    the name of a class."""
     tree = ast.parse(config_file.read_text(encoding="utf-8"))
-    return [ast.literal_eval(node.value) for node in ast.walk(tree)
-            if isinstance(node, ast.Assign)
+    return [node.value.value if isinstance(node.value, ast.Constant) else ast.unparse(node.value)
+            for node in ast.walk(tree) if isinstance(node, ast.Assign)
             and any(ast.unparse(t) == "c.JupyterHub.authenticator_class" for t in node.targets)]
 
 
@@ -59,7 +61,16 @@ def _keys(tree):
 
 def test_no_config_lets_a_student_log_in_as_another():
     yaml = pytest.importorskip("yaml", reason="PyYAML (jupyter_events needs it) is missing")
-    assert _authenticator_classes(HUB_DIR / "jupyterhub_config.py") == ["pam"]
+    assert _authenticator_classes(HUB_DIR / "jupyterhub_config.py") == ["ClassPAMAuthenticator"]
+    import sys
+
+    from jupyterhub.auth import PAMAuthenticator
+    sys.path.insert(0, str(HUB_DIR))
+    try:
+        from sessions import ClassPAMAuthenticator
+    finally:
+        sys.path.remove(str(HUB_DIR))
+    assert issubclass(ClassPAMAuthenticator, PAMAuthenticator)   # each student's own password
     values = yaml.safe_load((HUB_DIR / "kubernetes" / "config.yaml").read_text())
     config = values["hub"]["config"]
     chosen = config["JupyterHub"]["authenticator_class"]
@@ -209,6 +220,53 @@ def test_nothing_of_a_student_outlives_logout_or_stop_my_server(class_hub):
         assert left == [], f"after {ending}: {left} still run (escaped: {escaped})"
         assert requests.get(f"{hub.url}/hub/api/user", timeout=30,
                             headers={"Authorization": f"token {token}"}).status_code == 403
+
+
+@pytest.mark.slow
+def test_a_session_ends_at_logout_wherever_its_cookie_went(class_hub):
+    """Issue 34: a login cookie copied before the logout (by a page on the hub's origin, on
+    a shared machine) is refused after it, a token minted with it is gone, a session id
+    planted before a login is replaced at the login, and the class view refuses a stopped
+    server's token within seconds."""
+    import requests
+
+    hub = class_hub
+    name = hub.names[1]
+    student = Student(hub, name)
+    student.http.cookies.set("jupyterhub-session-id", "planted-by-a-classmate",
+                             path="/")
+    student.login()
+    assert student.http.cookies.get("jupyterhub-session-id", path="/") != \
+        "planted-by-a-classmate"
+    thief = requests.Session()
+    for cookie in student.http.cookies:
+        thief.cookies.set_cookie(cookie)
+    assert thief.get(f"{hub.url}/hub/api/user", timeout=30).status_code == 200
+    minted = thief.post(f"{hub.url}/hub/api/users/{name}/tokens", json={"note": "stolen"},
+                        headers={"X-XSRFToken": student._xsrf("/hub/")}, timeout=30)
+    assert minted.status_code == 201, minted.text
+    stolen_token = minted.json()["token"]
+    server_token = _server_token(hub.uids()[name])
+    records = f"{hub.url}/services/class-view/api/records"
+    record = [{"exercise": "muscle_torques", "status": "failed", "points": 0,
+               "max_points": 5, "diagnosis": "probe"}]
+    assert requests.post(records, json=record, timeout=30, headers={
+        "Authorization": f"token {server_token}"}).status_code == 204
+    student.logout()
+    assert thief.get(f"{hub.url}/hub/api/user", timeout=30,
+                     allow_redirects=False).status_code in (302, 403)
+    assert requests.get(f"{hub.url}/hub/api/user", timeout=30, headers={
+        "Authorization": f"token {stolen_token}"}).status_code == 403
+    refused_after = None
+    started = time.monotonic()
+    while time.monotonic() - started < 30:
+        answer = requests.post(records, json=record, timeout=30,
+                               headers={"Authorization": f"token {server_token}"})
+        if answer.status_code == 403:
+            refused_after = time.monotonic() - started
+            break
+        time.sleep(0.5)
+    assert refused_after is not None and refused_after < 10, refused_after
 
 
 def _cgroups_here():
