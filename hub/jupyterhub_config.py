@@ -171,6 +171,11 @@ c.Spawner.environment = {
     # under 108 bytes: the runtime folder is a short one in the mode-700 home.
     "JUPYTER_RUNTIME_DIR": lambda spawner: f"{_home(spawner)}/.kernels",
 }
+if HANDOUT != "copy":
+    # What a pull link may take: the class's repository into the copy, nothing else
+    # (workshop_lib/delivery/pull_guard.py; without them every pull is refused).
+    c.Spawner.environment.update({"WORKBOOK_PULL_REPO": f"file://{REPO}",
+                                  "WORKBOOK_PULL_TARGET": COPY})
 
 
 def pre_spawn_hook(spawner):
