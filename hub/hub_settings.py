@@ -49,14 +49,14 @@ CULL_ARGS = (
 #:   with the server's), which carries over classic notebook configuration: the server reads
 #:   none but the environment's (``disable_user_config``).
 #: And nbgitpuller behind the workbook's guard: a pull link takes only the class's repository
-#: into the class's folder (workshop_lib/delivery/pull_guard.py; the repository and the
+#: into the class's folder (workshop_lib/teaching/pull_guard.py; the repository and the
 #: folder are the server's $WORKBOOK_PULL_REPO and $WORKBOOK_PULL_TARGET).
 SERVER_ARGS = (
     "--LabApp.extension_manager=readonly",
     "--ServerApp.jpserver_extensions=jupyter_lsp=False",
     "--ServerApp.jpserver_extensions=notebook_shim=False",
     "--ServerApp.jpserver_extensions=nbgitpuller=False",
-    "--ServerApp.jpserver_extensions=workshop_lib.delivery.pull_guard=True",
+    "--ServerApp.jpserver_extensions=workshop_lib.teaching.pull_guard=True",
 )
 
 #: One machine: kernels on unix sockets. At 45 students on one host TCP kernels raced for

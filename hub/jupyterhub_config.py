@@ -173,7 +173,7 @@ c.Spawner.environment = {
 }
 if HANDOUT != "copy":
     # What a pull link may take: the class's repository into the copy, nothing else
-    # (workshop_lib/delivery/pull_guard.py; without them every pull is refused).
+    # (workshop_lib/teaching/pull_guard.py; without them every pull is refused).
     c.Spawner.environment.update({"WORKBOOK_PULL_REPO": f"file://{REPO}",
                                   "WORKBOOK_PULL_TARGET": COPY})
 

@@ -41,7 +41,7 @@ hub:
           "--ServerApp.jpserver_extensions=jupyter_lsp=False",
           "--ServerApp.jpserver_extensions=notebook_shim=False",
           "--ServerApp.jpserver_extensions=nbgitpuller=False",
-          "--ServerApp.jpserver_extensions=workshop_lib.delivery.pull_guard=True",
+          "--ServerApp.jpserver_extensions=workshop_lib.teaching.pull_guard=True",
           "--MappingKernelManager.cull_idle_timeout=1200",
           "--MappingKernelManager.cull_interval=60",
           "--MappingKernelManager.cull_connected=True",
@@ -92,7 +92,7 @@ singleuser:
         readOnly: true
   extraEnv:
     WORKSHOP_DATA: /srv/data
-    # What a pull link may take (workshop_lib/delivery/pull_guard.py): the repository and
+    # What a pull link may take (workshop_lib/teaching/pull_guard.py): the repository and
     # the folder of defaultUrl above, exactly.
     WORKBOOK_PULL_REPO: https://git.example.org/course/workbook
     WORKBOOK_PULL_TARGET: workbook

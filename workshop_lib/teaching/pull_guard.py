@@ -69,7 +69,7 @@ def _guarded(handler_class: type) -> type:
 
 
 def _jupyter_server_extension_points() -> list[dict[str, str]]:
-    return [{"module": "workshop_lib.delivery.pull_guard"}]
+    return [{"module": "workshop_lib.teaching.pull_guard"}]
 
 
 def _load_jupyter_server_extension(app: Any) -> None:
