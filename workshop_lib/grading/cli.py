@@ -65,6 +65,10 @@ def register(subparsers):
     grade.add_argument("--seed", metavar="HEX",
                        help="the seed of the hidden inputs, to reproduce a past run's grades "
                             "(its hidden_seed.txt has it); default: a fresh secret seed")
+    grade.add_argument("--release-feedback", action="store_true",
+                       help="also write each student's feedback into the home collect took "
+                            "their work from (<home>/workbook/FEEDBACK.md), as that student, "
+                            "0600")
     grade.add_argument("--no-progress", action="store_true", help="no progress bar")
     grade.add_argument("--no-sandbox", action="store_true",
                        help="where bubblewrap cannot run: grade with only a Python-level guard "
@@ -149,9 +153,31 @@ def command_grade(args: argparse.Namespace) -> int:
     print(f"wrote:  {path} and {out / 'feedback'}/")
     for line in lookalike_lines(submissions):
         print(line)
+    if args.release_feedback:
+        _release_feedback(submissions_dir, out, grades)
     for lms in dict.fromkeys(args.export or []):
         _export(out, lms, grades, roster, args.assignment, grader.max_total)
     return 0
+
+
+def _release_feedback(submissions_dir: Path, out: Path, grades) -> None:
+    """Each graded student's feedback file, just written, into their recorded home."""
+    from .feedback_release import release_feedback
+    from .gradebook import FEEDBACK_DIR
+    from .lookalike import file_stems
+
+    stems = file_stems(grade.student for grade in grades)
+    feedback = {}
+    for grade in grades:
+        path = out / FEEDBACK_DIR / f"{stems[grade.student]}.md"
+        if path.is_file():
+            feedback[grade.student] = path.read_bytes()
+    lines = release_feedback(submissions_dir, feedback)
+    released = sum(" feedback released to " in line for line in lines)
+    print(f"feedback: released to {released} of {len(grades)} students' homes")
+    for line in lines:
+        if " feedback released to " not in line:
+            print(line)
 
 
 def _roster_for_export(args: argparse.Namespace):
