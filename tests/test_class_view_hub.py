@@ -117,7 +117,11 @@ def test_the_instructor_sees_a_students_check_live_and_students_are_refused(
             page.wait_for_selector("#diagnoses td:has-text('forged')", timeout=10_000)
             rows = page.locator("#students tbody tr")
             classmate_row = rows.filter(has_text=classmate.name)
-            assert classmate_row.count() == 0                # the classmate never checked
+            # The classmate never checked: on the class list, with no check and no exercise.
+            assert classmate_row.count() == 1
+            assert "not yet" in classmate_row.inner_text()
+            assert "muscle_torques" not in classmate_row.inner_text()
+            assert classmate.name in page.inner_text("#not-started")
             # Without a token (a classmate's browser cookie only): refused.
             by_cookie = classmate.http.post(
                 f"{hub.url}/services/class-view/api/records", json=[], timeout=30,

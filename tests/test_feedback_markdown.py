@@ -196,3 +196,29 @@ def test_control_the_old_escaping_lets_markdown_through(renderer):
     came_through = [worst for worst in WORST if worst not in not_literal]
     assert len(came_through) <= 6, came_through
     assert WORST[0] in not_literal and "<img src=x onerror=alert(1)>" in not_literal
+
+
+def test_each_check_line_agrees_with_its_points():
+    """Issue 36, item 4: partial credit reads as partial ("◐"), never "✗ failed (0.25 / 1)";
+    a check with all its points reads as passed, one with none as failed."""
+    from workshop_lib.grading.gradebook import feedback_text
+
+    columns = [ColumnSpec("muscle_torques.hand_cases", "muscle_torques", 2.0, True,
+                          "hand-made cases"),
+               ColumnSpec("muscle_torques.inputs_unchanged", "muscle_torques", 1.0, True,
+                          "inputs unchanged"),
+               ColumnSpec("hidden.muscle_torques.random", "muscle_torques", 1.0, False),
+               ColumnSpec("hidden.muscle_torques.no_mutation", "muscle_torques", 1.0, False),
+               ColumnSpec("hidden.muscle_torques.shapes", "muscle_torques", 1.0, False)]
+    earned = {"muscle_torques.hand_cases": 0.75, "muscle_torques.inputs_unchanged": 1.0,
+              "hidden.muscle_torques.random": 0.25, "hidden.muscle_torques.no_mutation": 1.0,
+              "hidden.muscle_torques.shapes": 0.0}
+    items = {c.check_id: CheckResult(c.check_id, c.function, earned[c.check_id] == c.points,
+                                     earned[c.check_id] / c.points, c.points, "some message")
+             for c in columns}
+    text = feedback_text(SubmissionGrade("ada", "ok", items), columns, 5.0)
+    assert "- ◐ hand-made cases (0.75 / 2): some message" in text
+    assert "- ✓ inputs unchanged (1 / 1)" in text
+    assert "- random: ◐ partly right (0.25 / 1)" in text
+    assert "- no mutation: ✓ passed (1 / 1)" in text
+    assert "- shapes: ✗ failed (0 / 1)" in text

@@ -226,7 +226,8 @@ def test_feedback_names_the_problem_and_hides_hidden_inputs(graded_class):
     assert "refused: write to " in feedback["overwrites_gradebook"]
     assert "printed more than 1024 KB" in feedback["prints_megabytes"]
     assert "workshop_lib/exercises.py" in feedback["correct"]
-    hidden_line = re.compile(r"^- [a-z ]+: (✓ passed|✗ failed) \([\d.]+ / [\d.]+\)$")
+    hidden_line = re.compile(r"^- [a-z ]+: (✓ passed|◐ partly right|✗ failed) "
+                             r"\(([\d.]+) / ([\d.]+)\)$")
     for student, text in feedback.items():
         section = False
         for line in text.splitlines():
@@ -235,7 +236,17 @@ def test_feedback_names_the_problem_and_hides_hidden_inputs(graded_class):
             elif line.startswith("## "):
                 section = False
             elif section and line:
-                assert hidden_line.match(line), (student, line)
+                match = hidden_line.match(line)
+                assert match, (student, line)
+                # The word agrees with the points beside it (issue 36, item 4).
+                word, earned, points = match[1], float(match[2]), float(match[3])
+                assert word == ("✓ passed" if earned >= points else
+                                "◐ partly right" if earned > 0 else "✗ failed"), line
+    # A function whose values are wrong but whose inputs stay unchanged: both the visible
+    # and the hidden "unchanged" checks say so (the hidden one judged the values too).
+    wrong_tau = feedback["wrong_tau"]
+    assert "✓ inputs unchanged" in wrong_tau and "no mutation: ✓ passed" in wrong_tau, \
+        wrong_tau
     # The hidden checks' inputs never reach a student: e.g. their scalar cases.
     hidden_values = ("0.62", "0.254", "0.0123", "1.07", "310.0")
     for text in feedback.values():

@@ -234,10 +234,11 @@ def test_a_session_ends_at_logout_wherever_its_cookie_went(class_hub):
     name = hub.names[1]
     student = Student(hub, name)
     student.http.cookies.set("jupyterhub-session-id", "planted-by-a-classmate",
-                             path="/")
+                             domain="127.0.0.1", path="/")
     student.login()
-    assert student.http.cookies.get("jupyterhub-session-id", path="/") != \
-        "planted-by-a-classmate"
+    sessions = [cookie.value for cookie in student.http.cookies
+                if cookie.name == "jupyterhub-session-id"]
+    assert sessions and "planted-by-a-classmate" not in sessions, sessions
     thief = requests.Session()
     for cookie in student.http.cookies:
         thief.cookies.set_cookie(cookie)

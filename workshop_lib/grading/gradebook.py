@@ -120,7 +120,7 @@ def feedback_text(grade, columns, max_total):
             lines.append("")
             for c in visible:
                 item = grade.items[c.check_id]
-                mark = "✓" if item.passed else "✗"
+                mark = {"passed": "✓", "partly": "◐", "failed": "✗"}[_outcome(item, c)]
                 lines.append(f"- {mark} {c.label or c.check_id} "
                              f"({format_points(item.points_earned)} / {format_points(c.points)}): "
                              f"{_one_line(item.message)}")
@@ -130,10 +130,20 @@ def feedback_text(grade, columns, max_total):
             lines += ["", "Hidden checks (further inputs, not shown):", ""]
             for c in hidden:
                 item = grade.items[c.check_id]
-                mark = "✓ passed" if item.passed else "✗ failed"
+                outcome = _outcome(item, c)
+                mark = {"passed": "✓ passed", "partly": "◐ partly right",
+                        "failed": "✗ failed"}[outcome]
                 lines.append(f"- {c.check_id.split('.')[-1].replace('_', ' ')}: {mark} "
                              f"({format_points(item.points_earned)} / {format_points(c.points)})")
     return "\n".join(lines) + "\n"
+
+
+def _outcome(item, column):
+    """'passed', 'partly' (some of its points) or 'failed' (none): the word always agrees
+    with the points beside it (partial credit read as "✗ failed (0.25 / 1)")."""
+    if item.passed or (column.points and item.points_earned >= column.points):
+        return "passed"
+    return "partly" if item.points_earned > 0 else "failed"
 
 
 def _one_line(text):

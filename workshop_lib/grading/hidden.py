@@ -205,13 +205,14 @@ def _case_passes(check, process, case, expected):
     # Send copies: the proxy writes the child's in-place changes back into them.
     sent = _copy_case(case)
     result = process.call(check.function, sent)
-    correct = outputs_match(result, expected)
     if check.kind == "no-mutation":
-        unchanged = all(not isinstance(original, np.ndarray)
-                        or np.array_equal(original, after, equal_nan=True)
-                        for original, after in zip(case, sent))
-        return correct and unchanged
-    return correct
+        # The inputs alone, as the visible "inputs unchanged" judges them: the values have
+        # checks of their own (a wrong value scored here too read "✓ inputs unchanged" and
+        # "✗ no mutation" for the same function).
+        return all(not isinstance(original, np.ndarray)
+                   or np.array_equal(original, after, equal_nan=True)
+                   for original, after in zip(case, sent))
+    return outputs_match(result, expected)
 
 
 def run_hidden_check(check, process):
