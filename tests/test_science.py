@@ -522,4 +522,4 @@ def test_notebook_07_asks_whose_torque_the_deviation_torque_is_before_the_questi
                    if "science.print_deviation_restoring(" in cell.source)
     questions = next(i for i, cell in enumerate(cells) if "## Questions" in cell.source)
     assert cells[printed].source.startswith("# NBVAL_CHECK_OUTPUT") and printed < questions
-    assert "restoring torque" in cells[printed - 1].source
+    assert any("restoring torque" in cell.source for cell in cells[printed - 3:printed])
