@@ -219,7 +219,9 @@ class WorkbookSpawner(LocalProcessSpawner):
             return
 
     def make_preexec_fn(self, name):
-        """Enter the server's cgroup (as root, before the uid changes), then become the user."""
+        """Enter the server's cgroup (as root, before the uid changes), then become the user
+        with umask 077: every file the server and its kernels make (in /tmp too) is the
+        student's alone (with the hub's 022 a classmate read a kernel's /tmp files)."""
         become_user = super().make_preexec_fn(name)
         procs_files = list(getattr(self, "_procs_files", []))
 
@@ -227,6 +229,7 @@ class WorkbookSpawner(LocalProcessSpawner):
             for procs in procs_files:
                 with open(procs, "w") as handle:
                     handle.write(str(os.getpid()))
+            os.umask(0o077)
             become_user()
         return preexec
 

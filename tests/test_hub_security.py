@@ -270,6 +270,28 @@ def test_a_session_ends_at_logout_wherever_its_cookie_went(class_hub):
     assert refused_after is not None and refused_after < 10, refused_after
 
 
+@pytest.mark.slow
+def test_what_a_kernel_writes_is_its_students_alone(class_hub):
+    """Issue 34, finding 5: the server and its kernels run with umask 077, so a file a
+    kernel makes in the shared /tmp is mode 0600 (a classmate read them at 0644)."""
+    hub = class_hub
+    name = hub.names[2]
+    student = Student(hub, name)
+    student.login()
+    kernel = student.open_notebook("umask_probe.ipynb")
+    probe = f"/tmp/wtb-umask-{name}"
+    status, text, error = kernel.execute(
+        f"import os\nopen({probe!r}, 'w').write('mine')\n"
+        f"print(oct(os.stat({probe!r}).st_mode & 0o777))", timeout=120)
+    kernel.close()
+    try:
+        assert status == "ok", error
+        assert text.strip() == "0o600", text
+    finally:
+        Path(probe).unlink(missing_ok=True)
+        student.logout()
+
+
 def _cgroups_here():
     import sys
     sys.path.insert(0, str(ROOT / "workshop_lib" / "grading"))
