@@ -178,3 +178,59 @@ def test_grade_exports_canvas_for_a_real_class(tmp_path):
     assert canvas["1002"][-1] == gradebook["bob"]["total"] == "0"
     assert float(gradebook["alice"]["total"]) > 0
     assert (out / "lms_grades.csv").is_file()
+
+
+#: Canvas's own gradebook export (Grades > Export), as it comes: its five leading columns, an
+#: assignment already there, the "Points Possible" row and the test student Canvas adds.
+CANVAS_EXPORT = ('Student,ID,SIS User ID,SIS Login ID,Section,Quiz 1 (881)\n'
+                 '    Points Possible,,,,,10.00\n'
+                 '"Lovelace, Ada",4411,S1,ada,Lab 1,9.00\n'
+                 '"Turing, Alan",4412,S2,alan,Lab 2,7.00\n'
+                 '"Student, Test",4499,,a1b2c3,,\n')
+#: Moodle's own user export (Site administration > Users > Bulk user actions > Download).
+MOODLE_EXPORT = ("id,username,email,firstname,lastname,idnumber\n"
+                 "12,ada,ada@uni.example,Ada,Lovelace,S1\n"
+                 "13,alan,alan@uni.example,Alan,Turing,S2\n")
+
+
+def test_the_lms_own_exports_are_rosters_as_they_come(tmp_path):
+    """Issue 36, item 5: Canvas's gradebook export and Moodle's user export read as rosters
+    without hand work: the submission's name is the login (SIS Login ID, username), the
+    LMS's identity its own id; the rows the LMS adds itself are no students."""
+    from workshop_lib.grading.lms_export import read_roster
+
+    canvas = read_roster(_write(tmp_path / "canvas.csv", CANVAS_EXPORT))
+    assert sorted(canvas) == ["ada", "alan"]
+    assert (canvas["ada"].lms_id, canvas["ada"].name, canvas["ada"].sis_user_id,
+            canvas["ada"].section) == ("4411", "Lovelace, Ada", "S1", "Lab 1")
+    moodle = read_roster(_write(tmp_path / "moodle.csv", MOODLE_EXPORT))
+    assert sorted(moodle) == ["ada", "alan"]
+    assert (moodle["alan"].email, moodle["alan"].lms_id) == ("alan@uni.example", "S2")
+
+
+def test_canvas_gets_its_assignment_by_id_and_every_lms_what_it_lacks(tmp_path):
+    """The Canvas column "Name (ID)" matches an existing assignment; a name with 'final' is
+    warned about (Canvas ignores it on import); Moodle's file says it carries no maximum."""
+    from workshop_lib.grading.hidden import GradingError
+    from workshop_lib.grading.lms_export import (
+        assignment_column,
+        export_notes,
+        read_roster,
+        write_export,
+    )
+
+    out, rows = _graded(tmp_path / "graded", [("ada", "18", "90.0", "ok")])
+    roster = read_roster(_write(tmp_path / "canvas.csv", CANVAS_EXPORT))
+    column = assignment_column("canvas", "Workbook", "12345")
+    path, _, _ = write_export(out, "canvas", rows, roster, column, "20")
+    header, points, ada = list(csv.reader(open(path, newline="")))
+    assert header[-1] == "Workbook (12345)" and points[-1] == "20" and ada[1] == "4411"
+    assert assignment_column("moodle", "Workbook", "12345") == "Workbook"
+    with pytest.raises(GradingError, match="expected Canvas's number for the assignment"):
+        assignment_column("canvas", "Workbook", "12a")
+    assert export_notes("canvas", "Workbook", "20") == []
+    assert "ignores a column whose name contains 'final'" in export_notes(
+        "canvas", "Final project", "20")[0]
+    assert export_notes("moodle", "Workbook", "20") == [
+        "note: moodle_grades.csv carries no maximum: create the grade item with a maximum of "
+        "20 points before importing, and map the grade column to it"]

@@ -86,6 +86,9 @@ def register(subparsers):
     grade.add_argument("--assignment", default="wrist-torque workbook", metavar="NAME",
                        help="the assignment's column name in the LMS file (default: "
                             "'wrist-torque workbook')")
+    grade.add_argument("--assignment-id", metavar="ID",
+                       help="Canvas's number of the assignment (in its URL): the column "
+                            "becomes 'NAME (ID)', which Canvas matches to that assignment")
     grade.set_defaults(handler=command_grade)
 
 
@@ -108,6 +111,9 @@ def command_grade(args: argparse.Namespace) -> int:
     refuse_if_private_files_are_readable(project, [out], command="grade")
     seed = parse_seed(args.seed) if args.seed is not None else None
     roster = _roster_for_export(args)           # a bad roster is refused before any grading
+    if args.assignment_id is not None:          # and so is a bad assignment id
+        from .lms_export import assignment_column
+        assignment_column("canvas", args.assignment, args.assignment_id)
     if not args.no_sandbox:
         from .seccomp_filter import SeccompUnavailable, build_filter
         from .site import SandboxUnavailable, find_bwrap
@@ -156,7 +162,8 @@ def command_grade(args: argparse.Namespace) -> int:
     if args.release_feedback:
         _release_feedback(submissions_dir, out, grades)
     for lms in dict.fromkeys(args.export or []):
-        _export(out, lms, grades, roster, args.assignment, grader.max_total)
+        _export(out, lms, grades, roster, args.assignment, grader.max_total,
+                args.assignment_id)
     return 0
 
 
@@ -192,16 +199,20 @@ def _roster_for_export(args: argparse.Namespace):
     return read_roster(args.roster)
 
 
-def _export(out: Path, lms: str, grades, roster, assignment: str, max_total: float) -> None:
+def _export(out: Path, lms: str, grades, roster, assignment: str, max_total: float,
+            assignment_id: str | None = None) -> None:
     """Write one LMS file beside the gradebook and say whom it left out, in one line each."""
     from .escaping import name_text
     from .gradebook import format_points, percent_text
-    from .lms_export import GradedRow, write_export
+    from .lms_export import GradedRow, assignment_column, export_notes, write_export
 
     rows = [GradedRow(g.student, format_points(g.total), percent_text(g.total, max_total),
                       g.status) for g in grades]
-    path, unmapped, without = write_export(out, lms, rows, roster, assignment,
+    column = assignment_column(lms, assignment, assignment_id)
+    path, unmapped, without = write_export(out, lms, rows, roster, column,
                                            format_points(max_total))
+    for note in export_notes(lms, assignment, format_points(max_total)):
+        print(note)
     unmapped = [name_text(name) for name in unmapped]     # submissions' names: student text
     without = [name_text(name) for name in without]
     print(f"wrote:  {path} ({lms})")

@@ -66,6 +66,38 @@ class RosterEntry:
     section: str = ""
 
 
+#: The LMSs' own exports, taken as rosters as they come: {kind: {our column: theirs}}.
+#: Canvas's gradebook export (Grades > Export): a student is named by their SIS Login ID
+#: (the university login, which is their hub user name), identified in the import by its ID.
+#: Moodle's user export (Site administration > Users > Bulk user actions > Download):
+#: username, email and idnumber (the "ID number" its grade import maps from).
+LMS_ROSTERS = {
+    "canvas": {"student": "sis login id", "lms_id": "id", "email": "email", "name": "student",
+               "sis_user_id": "sis user id", "sis_login_id": "sis login id",
+               "section": "section"},
+    "moodle": {"student": "username", "lms_id": "idnumber", "email": "email"},
+}
+#: Rows of Canvas's export that are no student: its points row and its test student.
+CANVAS_NON_STUDENTS = ("points possible", "student, test", "test student")
+
+
+def _roster_kind(header: list[str]) -> str:
+    """'ours' (student, lms_id, email), 'canvas' or 'moodle', from the header's columns."""
+    if all(name in header for name in ROSTER_REQUIRED):
+        return "ours"
+    for kind, columns in LMS_ROSTERS.items():
+        needed = {theirs for ours, theirs in columns.items() if ours in ("student", "lms_id")}
+        if needed <= set(header):
+            return kind
+    return "ours"
+
+
+def _not_a_student(row: dict) -> bool:
+    """Canvas's 'Points Possible' row and its test student (rows the LMS adds itself)."""
+    name = (row.get("student") or "").strip().lower()
+    return name in CANVAS_NON_STUDENTS
+
+
 def read_roster(path: str | os.PathLike) -> dict[str, RosterEntry]:
     """``{student: RosterEntry}`` from the roster CSV; a GradingError naming the file, the
     row and the column for anything else."""
@@ -86,16 +118,21 @@ def read_roster(path: str | os.PathLike) -> dict[str, RosterEntry]:
         raise GradingError(f"{path}: cannot read the roster ({error.strerror})") from None
     rows = csv.DictReader(io.StringIO(text))
     header = [name.strip().lower() for name in rows.fieldnames or []]
-    missing = [name for name in ROSTER_REQUIRED if name not in header]
+    as_ours = LMS_ROSTERS.get(_roster_kind(header), {})
+    missing = [name for name in ROSTER_REQUIRED if name not in header and name not in as_ours]
     if missing:
         raise GradingError(f"{path}: the roster's header lacks {', '.join(missing)} (expected "
-                           f"at least {', '.join(ROSTER_REQUIRED)}; got "
+                           f"at least {', '.join(ROSTER_REQUIRED)}, or Canvas's gradebook "
+                           f"export, or Moodle's user export; got "
                            f"{', '.join(header) or 'no header'})")
     rows.fieldnames = header
     roster: dict[str, RosterEntry] = {}
     seen: dict[str, dict[str, str]] = {"lms_id": {}, "email": {}}
     for number, row in enumerate(rows, start=2):
-        values = {key: (row.get(key) or "").strip() for key in ROSTER_REQUIRED + ROSTER_OPTIONAL}
+        values = {key: (row.get(as_ours.get(key, key)) or "").strip()
+                  for key in ROSTER_REQUIRED + ROSTER_OPTIONAL}
+        if _not_a_student(row):
+            continue
         if not values["student"]:
             raise GradingError(f"{path}: row {number}: column 'student' is empty (expected the "
                                f"submission's name, as in gradebook.csv)")
@@ -116,6 +153,30 @@ def read_roster(path: str | os.PathLike) -> dict[str, RosterEntry]:
     if not roster:
         raise GradingError(f"{path}: the roster has no students")
     return roster
+
+
+def assignment_column(lms: str, assignment: str, assignment_id: str | None) -> str:
+    """The assignment's column title: Canvas matches "Name (ID)" to its existing assignment
+    of that id (else a column of an unknown name creates a new assignment)."""
+    if assignment_id is None or lms != "canvas":      # Canvas's alone: the others ignore it
+        return assignment
+    if not assignment_id.isdigit():
+        raise GradingError(f"--assignment-id {assignment_id}: expected Canvas's number for "
+                           f"the assignment (in its URL: .../assignments/12345)")
+    return f"{assignment} ({assignment_id})"
+
+
+def export_notes(lms: str, assignment: str, max_points: str) -> list[str]:
+    """What an instructor must know before importing the file, one line each."""
+    notes = []
+    if lms == "canvas" and "final" in assignment.lower():
+        notes.append(f"warning: Canvas ignores a column whose name contains 'final' on import "
+                     f"(canvas-lms issue 2134): rename --assignment {assignment!r}")
+    if lms == "moodle":
+        notes.append(f"note: {EXPORT_FILES['moodle']} carries no maximum: create the grade "
+                     f"item with a maximum of {max_points} points before importing, and map "
+                     f"the grade column to it")
+    return notes
 
 
 @dataclass(frozen=True)
