@@ -108,7 +108,28 @@ ADMINS = set(os.environ.get("WORKBOOK_ADMINS", "").split()) - {""}
 c.Authenticator.allowed_users = {
     line.strip() for line in STUDENTS_FILE.read_text(encoding="utf-8").splitlines()
     if line.strip() and not line.startswith("#")} | ADMINS
-c.Authenticator.admin_users = ADMINS
+# Instructors see the class (the admin page's list, each server's state, start and stop it,
+# the live class view) but reach no student's server and mint no student's token: JupyterHub's
+# admins have access:servers and tokens, so an admin could read any student's files.
+# WORKBOOK_INSTRUCTOR_ACCESS=servers makes them admins after all (README: what that opens).
+INSTRUCTOR_SCOPES = ["admin-ui", "list:users", "read:users", "read:servers", "servers",
+                     "read:groups", "list:groups"]
+if os.environ.get("WORKBOOK_INSTRUCTOR_ACCESS", "") == "servers":
+    c.Authenticator.admin_users = ADMINS
+else:
+    c.Authenticator.admin_users = set()
+    c.JupyterHub.load_roles.append({"name": "instructor", "scopes": INSTRUCTOR_SCOPES,
+                                    "users": sorted(ADMINS)})
+
+
+def _landing(handler):
+    """After login: an instructor on the class view (they have no server of their own), a
+    student where JupyterHub sends them (their server, started if needed)."""
+    user = handler.current_user
+    return "/services/class-view/" if user is not None and user.name in ADMINS else ""
+
+
+c.JupyterHub.default_url = _landing
 c.Authenticator.blocked_users = {"root"}
 # Logging out stops the server (and so every process of the student, below); its token goes.
 c.JupyterHub.shutdown_on_logout = True
@@ -179,7 +200,14 @@ if HANDOUT != "copy":
 
 
 def pre_spawn_hook(spawner):
-    """With WORKBOOK_HANDOUT=copy: copy the release into the student's home at first spawn."""
+    """No server for an instructor (they have no home, and the class's link would pull into
+    none); with WORKBOOK_HANDOUT=copy: copy the release into the student's home at first
+    spawn."""
+    if spawner.user.name in ADMINS:
+        from tornado import web
+
+        raise web.HTTPError(403, "instructors have no workbook server: the class is at "
+                                 "/hub/admin and /services/class-view/")
     account = pwd.getpwnam(spawner.user.name)
     copy = Path(account.pw_dir) / COPY
     if HANDOUT != "copy" or os.path.lexists(copy):
@@ -199,5 +227,5 @@ c.Spawner.pre_spawn_hook = pre_spawn_hook
 # only the admin_users may open /services/class-view/ (README, "The class, live").
 from class_view_config import configure_class_view  # noqa: E402 (beside this file)
 
-configure_class_view(c, c.Authenticator.admin_users, STATE_DIR / "class_view",
+configure_class_view(c, ADMINS, STATE_DIR / "class_view",
                      roster=STUDENTS_FILE)

@@ -102,6 +102,7 @@ def class_hub(real_data_dir, hub_env, hub_release):
     if reason:
         pytest.skip(reason)
     hub = ClassHub(3, handout="git", env=hub_env, data=real_data_dir, release=hub_release,
+                   instructors=1,
                    extra_env={"WORKBOOK_MEM_LIMIT": f"{MEM_LIMIT_MB}M",
                               "WORKBOOK_PIDS_LIMIT": str(PIDS_LIMIT)})
     try:
@@ -290,6 +291,45 @@ def test_what_a_kernel_writes_is_its_students_alone(class_hub):
     finally:
         Path(probe).unlink(missing_ok=True)
         student.logout()
+
+
+@pytest.mark.slow
+def test_an_instructor_sees_the_class_and_reaches_no_students_server(class_hub):
+    """Issue 34: instructors have a role of their own, not JupyterHub's admin: the class's
+    list and servers' state, the class view; no access to a student's server, no token in a
+    student's name, and no workbook server of their own (the login lands on the class
+    view)."""
+    hub = class_hub
+    instructor, student_name = hub.admins[0], hub.names[0]
+    student = Student(hub, student_name)
+    student.login()
+    teacher = Student(hub, instructor)
+    url = f"{hub.url}/hub/login"
+    teacher.http.get(url, timeout=60)
+    landed = teacher.http.post(url, data={"username": instructor,
+                                          "password": hub.passwords[instructor],
+                                          "_xsrf": teacher._xsrf("/hub/")},
+                               timeout=60, allow_redirects=False)
+    assert landed.is_redirect and "/services/class-view/" in landed.headers["Location"], \
+        landed.headers.get("Location")
+    xsrf = {"X-XSRFToken": teacher._xsrf("/hub/")}
+    users = teacher.http.get(f"{hub.url}/hub/api/users", headers=xsrf, timeout=60)
+    assert users.status_code == 200 and student_name in users.text
+    minted = teacher.http.post(f"{hub.url}/hub/api/users/{student_name}/tokens", json={},
+                               headers=xsrf, timeout=60)
+    assert minted.status_code == 403, minted.text
+    own = teacher.http.post(f"{hub.url}/hub/api/users/{instructor}/tokens",
+                            json={"scopes": [f"access:servers!user={student_name}"]},
+                            headers=xsrf, timeout=60)
+    assert own.status_code in (400, 403), own.text
+    contents = teacher.http.get(f"{hub.url}/user/{student_name}/api/contents", timeout=60,
+                                allow_redirects=True)
+    assert contents.status_code == 403 or "/hub/login" in contents.url, contents.url
+    teacher.http.get(f"{hub.url}/hub/spawn", timeout=60)
+    model = teacher.http.get(f"{hub.url}/hub/api/users/{instructor}", headers=xsrf,
+                             timeout=60).json()
+    assert not model.get("servers"), model
+    student.logout()
 
 
 def _cgroups_here():
