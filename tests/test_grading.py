@@ -207,7 +207,8 @@ def test_every_row_and_status(graded_class):
                                                result.stderr[-2000:])
 
 
-def test_feedback_names_the_problem_and_hides_hidden_inputs(graded_class):
+def test_feedback_names_the_problem_and_hides_hidden_inputs(graded_class, dataset,
+                                                           solution_functions):
     root, submissions, out, expected, _, _ = graded_class
     feedback = {p.stem: p.read_text() for p in (out / "feedback").glob("*.md")}
     assert sorted(feedback) == sorted(expected)
@@ -236,10 +237,18 @@ def test_feedback_names_the_problem_and_hides_hidden_inputs(graded_class):
                 section = False
             elif section and line:
                 assert hidden_line.match(line), (student, line)
-    # The hidden checks' inputs never reach a student: e.g. their scalar cases.
-    hidden_values = ("0.62", "0.254", "0.0123", "1.07", "310.0")
-    for text in feedback.values():
-        assert not any(value in text for value in hidden_values)
+    # The hidden checks' inputs never reach a student: e.g. their scalar cases, as this run
+    # drew them for each (its seed is in hidden_seed.txt): no leading 6 digits of one.
+    from workshop_lib.grading.hidden import HiddenChecks, parse_seed
+
+    seed = (out / "hidden_seed.txt").read_text().splitlines()[0].split(": ", 1)[1]
+    hidden = HiddenChecks(dataset, solution_functions, parse_seed(seed))
+    for student, text in feedback.items():
+        drawn = hidden.draw(student.encode())
+        scalars = {repr(value)[:8] for check in drawn if check.check_id.endswith(".scalars")
+                   for case in check.cases for value in case if value not in (0.0, 1.0)}
+        assert len(scalars) > 10
+        assert not [value for value in scalars if value in text], student
 
 
 def test_gradebook_was_not_overwritten_and_logs_stay_with_instructor(graded_class):
