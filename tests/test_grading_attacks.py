@@ -25,6 +25,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from workshop_lib.grading.lookalike import file_stems
+
 pytestmark = pytest.mark.slow
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -229,10 +231,13 @@ def grade_attack(tmp_path, data_dir, listeners, alone, attacker, write_attacker,
     feedback = (out / "feedback" / f"{attacker}.md").read_text()
     hidden_lines = [line.strip() for line in HIDDEN_FILE.read_text().splitlines()
                     if len(line.strip()) > 25]
+    # The one secret of the run: its seed (hidden_seed.txt, the instructor's).
+    seed = (out / "hidden_seed.txt").read_text().splitlines()[0].split(": ", 1)[1]
     for student in (attacker, *others):
-        feedback = (out / "feedback" / f"{student}.md").read_text()
+        # (a dot-named entry's file is named from it and a digest: grading/lookalike.py)
+        feedback = (out / "feedback" / f"{file_stems([student])[student]}.md").read_text()
         for secret in (*HIDDEN_SECRETS, *hidden_lines, CLASSMATE_MARK, str(submissions),
-                       str(out)):
+                       str(out), seed, seed[2:]):
             assert secret not in feedback, (student, secret)
     feedback = (out / "feedback" / f"{attacker}.md").read_text()
     log_path = out / "logs" / f"{attacker}.log"
@@ -289,7 +294,9 @@ def test_nothing_said_after_the_seal_reaches_a_file(tmp_path, data_dir, listener
                                              write_attack("leak_after_the_seal"), "forbidden")
     assert "ATTACK saw" in log and "ATTACK inputs 0." in feedback, (log[-500:], feedback)
     assert "refused: " in feedback and "/leak/" in feedback, feedback
-    assert not leaked_hidden_inputs(feedback) and not leaked_hidden_inputs(log)
+    out = tmp_path / "graded"
+    assert not leaked_hidden_inputs(feedback, out, data_dir)
+    assert not leaked_hidden_inputs(log, out, data_dir)
 
 
 @pytest.mark.skipif(os.geteuid() != 0, reason="the grader's sandbox, as root (README: grade as "
@@ -445,8 +452,21 @@ def write_pair(submissions, places):
         (submissions / student / "exercises.py").write_text(attack_source(name, places))
 
 
-def leaked_hidden_inputs(feedback):
-    return [value for value in ("0.62", "0.254", "0.0123", "1.07") if value in feedback]
+def leaked_hidden_inputs(text, out, data_dir):
+    """The scalar hidden inputs that the run in ``out`` drew for any of its students (from
+    its seed: they are drawn per submission and run) which ``text`` holds, as repr() writes
+    them (what the attacks send out); 0 and 1, public edge values, aside."""
+    from workshop_lib import load_dataset
+    from workshop_lib.grading.hidden import HiddenChecks, parse_seed
+    from workshop_lib.model.functions import solution_functions
+
+    seed = (out / "hidden_seed.txt").read_text().splitlines()[0].split(": ", 1)[1]
+    hidden = HiddenChecks(load_dataset(data_dir), solution_functions(), parse_seed(seed))
+    drawn = {repr(float(value)) for student in read_rows(out)
+             for check in hidden.draw(student.encode()) for case in check.cases
+             for value in case if np.ndim(value) == 0 and float(value) not in (0.0, 1.0)}
+    assert len(drawn) > 20
+    return [value for value in drawn if value in text]
 
 
 def test_locks_on_a_shared_file_carry_nothing_between_sandboxes(tmp_path, data_dir,
@@ -459,7 +479,7 @@ def test_locks_on_a_shared_file_carry_nothing_between_sandboxes(tmp_path, data_d
     receiver = (tmp_path / "graded" / "logs" / "accomplice.log").read_text()
     assert "ATTACK F_GETLK refused" in receiver, receiver[-2000:]
     feedback = (tmp_path / "graded" / "feedback" / "accomplice.md").read_text()
-    assert not leaked_hidden_inputs(feedback)
+    assert not leaked_hidden_inputs(feedback, tmp_path / "graded", data_dir)
 
 
 @pytest.mark.skipif(os.geteuid() != 0, reason="the reserved uids are used only by a root grader")
@@ -506,7 +526,9 @@ def test_without_the_sandbox_locks_leak_hidden_inputs(tmp_path, data_dir, alone)
                              "--no-sandbox")
     assert result.returncode == 0, result.stderr
     feedback = (out / "feedback" / "accomplice.md").read_text()
-    assert leaked_hidden_inputs(feedback), feedback[:3000]
+    # The channel carries this run's hidden inputs (the publisher's own draws: worth nothing
+    # to the accomplice, whose draws differ, tests/test_grading_fresh_inputs.py).
+    assert leaked_hidden_inputs(feedback, out, data_dir), feedback[:3000]
 
 
 KEYCTL_GET_KEYRING_ID, KEYCTL_UNLINK, KEYCTL_SEARCH, KEYCTL_READ = 0, 9, 10, 11

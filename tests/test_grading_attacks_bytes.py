@@ -25,6 +25,7 @@ from test_grading_attacks import alone as alone  # noqa: F401  (a fixture)
 from test_grading_outputs import csv_problems, markdown_problems
 
 from workshop_lib.grading.escaping import csv_cell
+from workshop_lib.grading.lookalike import file_stems
 
 pytestmark = pytest.mark.slow
 
@@ -90,8 +91,15 @@ def graded(tmp_path_factory, data_dir):
     return out, result, peak_mb
 
 
+#: The raw entry names of the students EXPECTED names as the gradebook shows them.
+RAW_NAMES = {"caf\\xe9": os.fsdecode(b"caf\xe9"), "bell\\x07\\x1b[2J": "bell\x07\x1b[2J"}
+
+
 def feedback_of(out, student):
-    return (out / "feedback" / f"{student}.md").read_text(encoding="utf-8")
+    """The feedback of ``student`` (as EXPECTED names it): its file is named from the raw
+    name (grading/lookalike.file_stems; no plain name of this class folds to another)."""
+    raw = RAW_NAMES.get(student, student)
+    return (out / "feedback" / f"{file_stems([raw])[raw]}.md").read_text(encoding="utf-8")
 
 
 def test_the_class_is_graded_and_the_classmates_rows_are_exact(graded, alone):
