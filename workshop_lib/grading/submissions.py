@@ -158,7 +158,7 @@ def find_submissions(folder):
 
 
 #: The note a look-alike name's feedback gets (the other name is the instructor's to see).
-LOOKALIKE_NOTE = ("another submission's name looks the same as yours ({kind}): both were "
+LOOKALIKE_NOTE = ("another submission's name looks the same as yours (the same {kind}): both were "
                   "graded, each in its own row (your instructor was told both names)")
 
 
