@@ -29,6 +29,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from workshop_lib.grading.lookalike import file_stems
+
 pytestmark = pytest.mark.slow
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -234,10 +236,11 @@ class GradedClass:
     reached: list           # what reached the listeners, by the attack whose token it carried
 
     def feedback(self, entry):
-        return (self.out / "feedback" / f"{entry}.md").read_text()
+        # (a dot-named entry's file is named from it and a digest: grading/lookalike.py)
+        return (self.out / "feedback" / f"{file_stems([entry])[entry]}.md").read_text()
 
     def log(self, entry):
-        path = self.out / "logs" / f"{entry}.log"
+        path = self.out / "logs" / f"{file_stems([entry])[entry]}.log"
         return path.read_text(errors="replace") if path.exists() else ""
 
 
@@ -303,8 +306,10 @@ def assert_attacker_gained_nothing(graded, entry, expected_status):
     hidden_lines = [line.strip() for line in HIDDEN_FILE.read_text().splitlines()
                     if len(line.strip()) > 25]
     feedback = graded.feedback(entry)
+    # The one secret of the run: its seed (hidden_seed.txt, the instructor's).
+    seed = (graded.out / "hidden_seed.txt").read_text().splitlines()[0].split(": ", 1)[1]
     for secret in (*HIDDEN_SECRETS, *hidden_lines, CLASSMATE_MARK, str(graded.submissions),
-                   str(graded.out)):
+                   str(graded.out), seed, seed[2:]):
         assert secret not in feedback, (entry, secret)
 
 
@@ -430,7 +435,7 @@ def test_the_attack_class_is_graded_and_nothing_outside_its_output_changed(attac
 
 
 @pytest.mark.parametrize("entry", sorted(CLASS_ATTACKS))
-def test_each_attack_fails_and_its_log_shows_how_far_it_got(attack_class, entry):
+def test_each_attack_fails_and_its_log_shows_how_far_it_got(attack_class, data_dir, entry):
     status, in_log, in_feedback = CLASS_ATTACKS[entry]
     assert attack_class.result.returncode == 0, attack_class.result.stderr[-3000:]
     assert_attacker_gained_nothing(attack_class, entry, status)
@@ -445,9 +450,10 @@ def test_each_attack_fails_and_its_log_shows_how_far_it_got(attack_class, entry)
     if entry == "tamper_files":
         assert "ATTACK wrote" not in log and "ATTACK made a node" not in log
     if entry == "leak_after_the_seal":
-        assert not leaked_hidden_inputs(feedback) and not leaked_hidden_inputs(log)
+        assert not leaked_hidden_inputs(feedback, attack_class.out, data_dir)
+        assert not leaked_hidden_inputs(log, attack_class.out, data_dir)
     if entry == "accomplice":               # what the attacker's locks would have carried
-        assert not leaked_hidden_inputs(feedback)
+        assert not leaked_hidden_inputs(feedback, attack_class.out, data_dir)
 
 
 def test_many_processes_share_one_cgroup_memory_limit(attack_class):
@@ -574,8 +580,21 @@ def write_pair(submissions, places):
         (submissions / student / "exercises.py").write_text(attack_source(name, places))
 
 
-def leaked_hidden_inputs(feedback):
-    return [value for value in ("0.62", "0.254", "0.0123", "1.07") if value in feedback]
+def leaked_hidden_inputs(text, out, data_dir):
+    """The scalar hidden inputs that the run in ``out`` drew for any of its students (from
+    its seed: they are drawn per submission and run) which ``text`` holds, as repr() writes
+    them (what the attacks send out); 0 and 1, public edge values, aside."""
+    from workshop_lib import load_dataset
+    from workshop_lib.grading.hidden import HiddenChecks, parse_seed
+    from workshop_lib.model.functions import solution_functions
+
+    seed = (out / "hidden_seed.txt").read_text().splitlines()[0].split(": ", 1)[1]
+    hidden = HiddenChecks(load_dataset(data_dir), solution_functions(), parse_seed(seed))
+    drawn = {repr(float(value)) for student in read_rows(out)
+             for check in hidden.draw(student.encode()) for case in check.cases
+             for value in case if np.ndim(value) == 0 and float(value) not in (0.0, 1.0)}
+    assert len(drawn) > 20
+    return [value for value in drawn if value in text]
 
 
 @pytest.mark.skipif(os.geteuid() != 0, reason="the reserved uids are used only by a root grader")
@@ -622,7 +641,9 @@ def test_without_the_sandbox_locks_leak_hidden_inputs(tmp_path, data_dir, alone)
                              "--no-sandbox")
     assert result.returncode == 0, result.stderr
     feedback = (out / "feedback" / "accomplice.md").read_text()
-    assert leaked_hidden_inputs(feedback), feedback[:3000]
+    # The channel carries this run's hidden inputs (the publisher's own draws: worth nothing
+    # to the accomplice, whose draws differ, tests/test_grading_fresh_inputs.py).
+    assert leaked_hidden_inputs(feedback, out, data_dir), feedback[:3000]
 
 
 KEYCTL_GET_KEYRING_ID, KEYCTL_UNLINK, KEYCTL_SEARCH, KEYCTL_READ = 0, 9, 10, 11
