@@ -215,8 +215,12 @@ def force_length_factor_checks(draw, dataset, reference):
         (u(0.5, 1.6, (n, N_MUSCLES)), u(0, 1, (1, N_MUSCLES))),
         (u(0.5, 1.6, (1, N_MUSCLES)), u(0, 1, (n, N_MUSCLES))),
     ]))
+    # Near the optimum l0(a) = 1 + 0.15 (1 - a), but never at it: at the optimum every width
+    # gives F_FL = 1, so a wrong width passed or failed with the draw.
+    a_near = u(0.25, 0.45)
     checks.append(check(f"hidden.{name}.scalars", name, 1, "values", [
-        (u(1.0, 1.15), u(0.25, 0.45)), (u(1.25, 1.38), 0.0), (u(0.75, 0.9), 1.0),
+        (1.0 + 0.15 * (1.0 - a_near) + u(0.02, 0.06), a_near), (u(1.25, 1.38), 0.0),
+        (u(0.75, 0.9), 1.0),
     ]))
     n = draw.rows(20, 40)
     checks.append(check(f"hidden.{name}.no_mutation", name, 1, "no-mutation", [
