@@ -135,3 +135,29 @@ def test_control_the_detector_sees_the_graders_own_fault(dataset):
     assert all(INTERNAL in result.message for result in results)
     with pytest.raises(OverflowError):
         np.array(10**399, dtype=np.float64)
+
+
+@pytest.mark.slow
+def test_a_right_answer_as_a_0_d_array_is_graded_right(tmp_path, dataset, solution_functions):
+    """np.array(x) returned for a scalar input is a 0-d array: the notebook's checks take it,
+    and so must the sandbox's reply (np.ascontiguousarray made it 1-d, and every scalar check
+    of a right answer failed)."""
+    from pathlib import Path
+
+    solution = (Path(__file__).resolve().parents[1] / "solutions" / "exercises.py").read_text()
+    names = ("activation_increment", "normalized_fibre_length", "force_length_factor",
+             "muscle_torques")
+    source = solution + "\n\nimport numpy as _np\n\n\ndef _zero_d(function):\n" \
+        "    return lambda *args: _np.array(function(*args))\n\n\n" + \
+        "".join(f"{name} = _zero_d({name})\n" for name in names)
+    (tmp_path / "zero_d").mkdir()
+    (tmp_path / "zero_d" / "exercises.py").write_text(source)
+    grader = ClassGrader(dataset, solution_functions, timeout_s=20, memory_mb=1024)
+    try:
+        grade, = grader.grade_all([Submission("zero_d", tmp_path / "zero_d")], jobs=1)
+    finally:
+        grader.close()
+    assert grade.status == Status.OK, (grade.status, grade.notes)
+    lost = {check_id: item.message for check_id, item in grade.items.items()
+            if item.points_earned < item.points}
+    assert not lost, lost

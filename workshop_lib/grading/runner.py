@@ -138,7 +138,11 @@ def encode_value(np, value, payloads):
                 array = array.astype(np.float64)
             elif array.dtype.byteorder == ">":
                 array = array.astype(array.dtype.newbyteorder("<"))
-            array = np.ascontiguousarray(array)
+            if not array.flags.c_contiguous:
+                # (np.ascontiguousarray makes a 0-d array 1-d: np.array(x) returned for a
+                # scalar input would have failed the scalar checks, which it passes in the
+                # notebook; a 0-d array is contiguous as it is)
+                array = np.ascontiguousarray(array)
             payloads.append(_array_payload(array))
             return {"t": "array", "dtype": array.dtype.str, "shape": list(array.shape),
                     "p": len(payloads) - 1, "scalar": isinstance(value, np.generic)}
