@@ -26,7 +26,10 @@ if [ ! -x "$ENV/bin/jupyterhub" ]; then
     "$PYTHON" -m venv "$ENV"
     "$ENV/bin/python" -m pip install -q --upgrade pip
 fi
-grep -v '^-e' "$RELEASE/requirements.txt" > "$ENV/requirements-release.txt"
+# The release's requirements, its local folders (./jupyterlab_settings: JupyterLab's, the
+# server's and the kernels' settings for the workbook) named by their full path: pip reads a
+# relative one from the caller's working folder, and the class got no workbook settings.
+grep -v '^-e' "$RELEASE/requirements.txt" | sed "s#^\./#$RELEASE/#" > "$ENV/requirements-release.txt"
 "$ENV/bin/python" -m pip install -q -r "$ENV/requirements-release.txt" -r "$HUB/requirements-hub.txt"
 # What only slows every server's start (hub/requirements-hub-remove.txt says why).
 "$ENV/bin/python" -m pip uninstall -q -y -r "$HUB/requirements-hub-remove.txt"
