@@ -30,8 +30,10 @@ SOLUTION = (REPO_ROOT / "solutions" / "exercises.py").read_text()
 STUBS = (REPO_ROOT / "workshop_lib" / "exercises.py").read_text()
 FUNCTIONS = ("activation_increment", "normalized_fibre_length", "force_length_factor",
              "muscle_torques")
-#: Hidden checks whose inputs are the public dataset (the same in every draw).
-FIXED = ("full_dataset", "trajectory")
+#: Hidden checks whose points no draw decides: those on the public dataset (the same in
+#: every draw), and "no mutation", which judges the inputs alone (as the visible "inputs
+#: unchanged" does): any function that leaves them alone passes it, leak or not.
+FIXED = ("full_dataset", "trajectory", "no_mutation")
 #: The attackers' lookup: the same function here and in their exercises.py.
 KEY_SOURCE = '''
 import hashlib
@@ -140,7 +142,7 @@ def test_a_leaked_draw_earns_nothing_in_a_fresh_run(two_runs):
     _, leaked = runs["leaked draws"]
     _, fresh = runs["fresh"]
     full = drawn_points(leaked["correct"])
-    assert full > 20
+    assert full >= 20          # the drawn checks carry a third of the 60 points
     # The control: the run that repeats the leaked draws pays the replay in full.
     assert drawn_points(leaked["replay"]) == full, leaked["replay"]
     # A classmate's draws are not one's own, and the next run's draws are new.
