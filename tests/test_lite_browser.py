@@ -195,3 +195,64 @@ def test_hand_in_restart_and_closing_offline(site, tmp_path):
         (row,) = list(csv.DictReader(handle))
     assert row["student"] == "student_a" and float(row["percent"]) == 100, row
     assert kernels_open == 1 and kernels_closed == 0, (kernels_open, kernels_closed)
+
+
+def test_a_loop_in_the_site_stops_at_the_checks_limit_and_edits_autosave(site):
+    """Issue 35, items 3 and 8, in the site as a student works: the first cell shows no
+    stray value, an edit of exercises.py not saved with Ctrl+S is autosaved (the site has
+    JupyterLab's 5 s autosave), and an endless loop in it becomes the check's one line after
+    its 15 s limit (the browser's Python cannot be interrupted: the check stops it itself)."""
+    from browser_support import playwright_driver
+    from lite_support import (
+        NOTEBOOK,
+        cell_with,
+        output_text,
+        run_all,
+        run_cell,
+        wait_for_kernel_idle,
+        wait_for_output,
+    )
+
+    out, _ = site
+    timeout_ms = 600_000
+    stub = (out / "files" / "workshop_lib" / "exercises.py").read_text(encoding="utf-8")
+    endless = stub.replace("def activation_increment(emg, a, dt):",
+                           "def activation_increment(emg, a, dt):\n    while True:\n"
+                           "        pass", 1)
+    assert endless != stub
+    with serve_site(out) as url:
+        with offline_page(playwright_driver().chromium) as (page, outside):
+            page.goto(f"{url}/lab/index.html?path={NOTEBOOK}", wait_until="domcontentloaded")
+            page.locator(".jp-Notebook .jp-Cell").first.wait_for(timeout=timeout_ms)
+            wait_for_kernel_idle(page, timeout_ms)
+            check_code = 'check("activation_increment")'
+            run_all(page)
+            wait_for_output(page, check_code, r"^[✓✗] activation_increment", timeout_ms)
+            wait_for_kernel_idle(page, timeout_ms)
+            first = page.locator(".jp-Notebook .jp-CodeCell").first
+            assert "True" not in output_text(first).splitlines(), output_text(first)
+            # The edit, typed and not saved: the site's autosave writes it within seconds.
+            page.locator(".lm-MenuBar-itemLabel", has_text="File").first.click()
+            page.locator(".lm-Menu-item:not(.lm-mod-disabled) .lm-Menu-itemLabel",
+                         has_text="Open from Path").first.click()
+            page.locator(".jp-Dialog input").first.fill("workshop_lib/exercises.py")
+            page.locator(".jp-Dialog .jp-mod-accept").first.click()
+            editor = page.locator(".jp-FileEditor:not(.lm-mod-hidden) .cm-content").first
+            editor.wait_for(timeout=timeout_ms)
+            editor.click()
+            page.keyboard.press("Control+a")
+            page.keyboard.insert_text(endless)
+            page.wait_for_function(
+                "() => !document.querySelector('.lm-TabBar-tab.lm-mod-current.jp-mod-dirty')",
+                timeout=30_000, polling=200)
+            page.locator(".lm-TabBar-tab", has_text="01_activation_dynamics").first.click()
+            check_cell = cell_with(page, check_code)
+            started = time.perf_counter()
+            run_cell(page, check_cell)
+            wait_for_output(page, check_code, r"did not finish within 15 s", 180_000)
+            stopped_after = time.perf_counter() - started
+            text = output_text(check_cell)
+            page.screenshot(path=str(ROOT / "screenshots" / "lite_loop_stopped.png"))
+    assert outside == [], outside[:5]
+    assert text.startswith("✗ activation_increment"), text
+    assert stopped_after >= 15, stopped_after
