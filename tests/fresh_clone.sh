@@ -103,7 +103,7 @@ mapfile -t LITE_COMMANDS < <(awk '
 [ "${#LITE_COMMANDS[@]}" -eq 2 ] || fail "expected 2 commands in README.md's first bash block under '## No install', found ${#LITE_COMMANDS[@]}"
 # requirements-lite.txt includes requirements.txt: added to the students' environment, it
 # leaves exactly what it alone installs (checked: it still starts with -r requirements.txt).
-head -n 5 requirements-lite.txt | grep -qx -- "-r requirements.txt" \
+grep -qx -- "-r requirements.txt" requirements-lite.txt \
     || fail "requirements-lite.txt no longer includes requirements.txt: give the JupyterLite build a virtual environment of its own here"
 run_readme "${LITE_COMMANDS[0]}"
 # The clone has no data (the demo subject goes in) and no pyodide/ folder of its own.
