@@ -36,7 +36,7 @@ cleanup() {
 }
 trap cleanup EXIT
 
-step() { echo "fresh-clone: $*"; }
+step() { echo "fresh-clone: $* (at ${SECONDS} s)"; }
 fail() { echo "fresh-clone: FAILED: $*" >&2; exit 1; }
 
 CLONE="$WORK/clone"
