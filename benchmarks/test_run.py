@@ -7,7 +7,8 @@
 ``--set fast`` (default): ``python -m pytest``, the README's test command. ``--set slow``:
 ``python -m pytest -m slow``, the end-to-end tests (about 20 min). ``--set ci``: ``bash
 .ci/run`` with ``CI=true``, always in a fresh clone (it makes its own virtual environment,
-installs, lints, type-checks and runs both sets; it also prints each step's wall time).
+installs, lints, type-checks and runs both sets; it also prints each step's wall time; with
+the data, export ``WORKSHOP_DATA`` and the other variables .ci/run sets from ../shared).
 Figures: the run's wall time and its CPU time (user + sys of the process and of every process
 it started and waited for: subprocesses, kernels, browsers, the hub), each over N runs
 (default 1). Targets: the fast set at most 60 s (issue 21), the slow set and .ci/run at most
@@ -85,9 +86,9 @@ def main(argv=None):
     walls, cpus, outcome = [], [], ""
     for _ in range(args.runs):
         if fresh_clone:
-            # Beside this checkout, as CI clones: .ci/run finds ../shared from there.
-            with tempfile.TemporaryDirectory(prefix="test-run-clone-",
-                                             dir=ROOT.parent) as folder:
+            # A temporary folder, as CI clones (.ci/run finds no ../shared there: it takes the
+            # data from $WORKSHOP_DATA, $WORKSHOP_OSIM_MODEL, ... as exported by the caller).
+            with tempfile.TemporaryDirectory(prefix="test-run-clone-") as folder:
                 clone = Path(folder) / "workbook"
                 subprocess.run(["git", "clone", "--quiet", str(ROOT), str(clone)], check=True)
                 # The clone's own package, not the venv's editable install of this checkout
