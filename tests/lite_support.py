@@ -195,9 +195,11 @@ def wait_for_output(page, code, pattern, timeout_ms):
         arg=[CURRENT_NOTEBOOK, code, pattern], timeout=timeout_ms, polling=100)
 
 
-def write_exercises_in_editor(page, text, timeout_ms=60_000):
+def write_exercises_in_editor(page, text, timeout_ms=60_000, save=True):
     """File > Open from Path... workshop_lib/exercises.py in the site's editor, select all,
-    paste ``text`` (as a student pastes: no auto-indent), File > Save (Ctrl+S)."""
+    paste ``text`` (as a student pastes: no auto-indent), File > Save (Ctrl+S); with
+    ``save=False`` no Ctrl+S: the edit is left to the site's autosave. Returns when the tab
+    is no longer dirty (saved either way)."""
     page.locator(".lm-MenuBar-itemLabel", has_text="File").first.click()
     page.locator(".lm-Menu-item:not(.lm-mod-disabled) .lm-Menu-itemLabel",
                  has_text="Open from Path").first.click()
@@ -208,7 +210,8 @@ def write_exercises_in_editor(page, text, timeout_ms=60_000):
     editor.click()
     page.keyboard.press("Control+a")
     page.keyboard.insert_text(text)
-    page.keyboard.press("Control+s")
+    if save:
+        page.keyboard.press("Control+s")
     page.wait_for_function(
         """() => !document.querySelector('.lm-TabBar-tab.lm-mod-current.jp-mod-dirty')""",
         timeout=timeout_ms, polling=200)

@@ -166,7 +166,9 @@ def plant(class_data, scale=2.0):
     """The class cache's dataset entry rewritten with lMT scaled (what an attacker would
     write), under the key a kernel looks for."""
     target = class_cache.build_class_cache(class_data)
-    (entry,) = (target / "datasets").glob("*.npy")
+    # The raw files' entry (the posed subject's is beside it: data/posing.py).
+    (entry,) = [path for path in (target / "datasets").glob("*.npy")
+                if "-posed-" not in path.name]
     stored = caches.read_cached_arrays(entry, shared=True)
     stored["lMT"] = stored["lMT"] * scale
     entry.chmod(0o644)

@@ -106,14 +106,25 @@ def test_a_value_that_is_not_numbers_is_the_students_invalid_result(grades):
         assert "returned a too large int (400 digits" in message, message
     # The others end as a wrong answer (ok), a refused reply (protocol-error) or a limit
     # the child met (memory, time: 8 M-element replies are slow on a busy machine); every
-    # one scores nothing on the values.
+    # one scores nothing on the values but where a value is right by chance (True is 1.0,
+    # the answer at l̄ = 1; an input handed back is the answer where it equals it), and
+    # there it scores exactly what the notebook's own check gives the same function.
     for student, grade in grades.items():
         assert grade.status in (Status.OK, Status.INVALID_RESULT, Status.PROTOCOL_ERROR,
                                 Status.MEMORY, Status.TIMEOUT, "timeout: total budget"), (
             student, grade.status)
-        earned = sum(item.points_earned for check_id, item in grade.items.items()
-                     if "inputs_unchanged" not in check_id and "no_mutation" not in check_id)
-        assert earned == 0, (student, earned)
+        earned = {check_id: item.points_earned for check_id, item in grade.items.items()
+                  if "inputs_unchanged" not in check_id and "no_mutation" not in check_id
+                  and item.points_earned}
+        assert not [check_id for check_id in earned if check_id.startswith("hidden.")], \
+            (student, earned)
+        for check_id, points in earned.items():
+            # The same expression as the submission returns, here in the notebook's process.
+            reply = eval(f"lambda *args: {REPLIES[student]}", {"np": np})
+            name = check_id.split(".")[0]
+            in_the_notebook = {r.check_id: r.points_earned for r in run_checks(name, reply)}
+            assert points == in_the_notebook[check_id], (student, check_id, points,
+                                                         in_the_notebook[check_id])
 
 
 def test_in_the_notebook_too_a_reply_beyond_float_is_the_students(dataset):

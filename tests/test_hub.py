@@ -115,6 +115,10 @@ def test_a_class_of_three_on_the_hub(real_data_dir, tmp_path, hub_env, hub_relea
             for code in student.cells(NOTEBOOK_01):
                 status, text, error = kernel.execute(code, timeout=120)
                 assert status == "ok", error
+                if "setup(" in code:
+                    # The subject posed as recorded on the hub too, with no OpenSim there
+                    # (issue 32): the geometry the release ships.
+                    assert "posed by the recording's convention" in text, text
                 if is_check_cell(code):
                     break
             assert "not implemented yet" in text

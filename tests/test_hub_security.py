@@ -121,8 +121,10 @@ def test_each_student_logs_in_with_their_own_password_only(class_hub):
     roster = hub.roster
     info = roster.stat()
     assert (stat.S_IMODE(info.st_mode), info.st_uid) == (0o600, 0)
-    assert sorted(hub.passwords) == sorted(hub.names)
-    assert len(set(hub.passwords.values())) == 3 and min(map(len, hub.passwords.values())) >= 16
+    # The students' roster passwords (the instructor's own account is the test's).
+    students = {name: hub.passwords[name] for name in hub.names}
+    assert sorted(set(hub.passwords) - set(hub.admins)) == sorted(hub.names)
+    assert len(set(students.values())) == 3 and min(map(len, students.values())) >= 16
     reading = run_as(a, f"print(open({str(roster)!r}).read())")
     assert reading.returncode != 0 and "Permission denied" in reading.stderr
     # A classmate's password for A's name, A's password for B's name: refused.

@@ -96,7 +96,10 @@ def test_a_warmed_class_logs_in_to_running_servers(real_data_dir, tmp_path, hub_
         hub.install()
         cache = hub.class_dir / "data" / "class-cache"
         entries = sorted(cache.rglob("*.npy"))
-        assert [path.parent.name for path in entries] == ["datasets", "signals"]
+        # The raw files' dataset and the subject posed as recorded (what setup() loads), and
+        # their signals (the EMG's: one entry when both have the same).
+        kinds = [path.parent.name for path in entries]
+        assert kinds.count("datasets") == 2 and 1 <= kinds.count("signals") <= 2, kinds
         for path in [cache, *cache.iterdir(), *entries]:
             status = path.stat()
             assert status.st_uid == 0, path

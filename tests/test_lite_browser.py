@@ -11,12 +11,20 @@ import time
 
 import pytest
 from lite_support import (
+    NOTEBOOK,
     PYODIDE_DIR,
     ROOT,
+    cell_with,
     lite_missing_reason,
     offline_page,
+    output_text,
+    run_all,
+    run_cell,
     serve_site,
     student_loop,
+    wait_for_kernel_idle,
+    wait_for_output,
+    write_exercises_in_editor,
 )
 
 pytestmark = pytest.mark.slow
@@ -203,15 +211,6 @@ def test_a_loop_in_the_site_stops_at_the_checks_limit_and_edits_autosave(site):
     JupyterLab's 5 s autosave), and an endless loop in it becomes the check's one line after
     its 15 s limit (the browser's Python cannot be interrupted: the check stops it itself)."""
     from browser_support import playwright_driver
-    from lite_support import (
-        NOTEBOOK,
-        cell_with,
-        output_text,
-        run_all,
-        run_cell,
-        wait_for_kernel_idle,
-        wait_for_output,
-    )
 
     out, _ = site
     timeout_ms = 600_000
@@ -231,20 +230,9 @@ def test_a_loop_in_the_site_stops_at_the_checks_limit_and_edits_autosave(site):
             wait_for_kernel_idle(page, timeout_ms)
             first = page.locator(".jp-Notebook .jp-CodeCell").first
             assert "True" not in output_text(first).splitlines(), output_text(first)
-            # The edit, typed and not saved: the site's autosave writes it within seconds.
-            page.locator(".lm-MenuBar-itemLabel", has_text="File").first.click()
-            page.locator(".lm-Menu-item:not(.lm-mod-disabled) .lm-Menu-itemLabel",
-                         has_text="Open from Path").first.click()
-            page.locator(".jp-Dialog input").first.fill("workshop_lib/exercises.py")
-            page.locator(".jp-Dialog .jp-mod-accept").first.click()
-            editor = page.locator(".jp-FileEditor:not(.lm-mod-hidden) .cm-content").first
-            editor.wait_for(timeout=timeout_ms)
-            editor.click()
-            page.keyboard.press("Control+a")
-            page.keyboard.insert_text(endless)
-            page.wait_for_function(
-                "() => !document.querySelector('.lm-TabBar-tab.lm-mod-current.jp-mod-dirty')",
-                timeout=30_000, polling=200)
+            # The edit, typed and not saved: the site's autosave writes it within seconds
+            # (the helper waits until the tab is no longer dirty, 30 s at most).
+            write_exercises_in_editor(page, endless, timeout_ms=30_000, save=False)
             page.locator(".lm-TabBar-tab", has_text="01_activation_dynamics").first.click()
             check_cell = cell_with(page, check_code)
             started = time.perf_counter()

@@ -172,3 +172,31 @@ def dataset_arrays(dataset: Dataset) -> dict:
 def keep_dataset(dataset: Dataset, key: str) -> bool:
     """Store ``dataset`` as entry ``key``; False when the cache folder cannot be written."""
     return keep_arrays(_entry(key), dataset_arrays(dataset))
+
+
+# ---------------------------------------------------------------------------------------------
+# The dataset posed by the recording's convention with the shipped geometry (data/posing.py)
+
+
+def posed_key(key: str) -> str:
+    """The entry of ``key``'s dataset posed with the shipped geometry: the raw files' key and
+    the geometry file's own digest (a refitted geometry is a new entry)."""
+    from .wrist_geometry import GEOMETRY_FILE
+
+    digest = hashlib.sha256(GEOMETRY_FILE.read_bytes()).hexdigest()[:16]
+    return f"{key}-posed-{digest}"
+
+
+def cached_posed_dataset(folder) -> tuple[Dataset | None, str | None]:
+    """(the posed dataset of ``folder`` from the class cache or the user's, or None; the
+    entry's key, None when the folder's files cannot be digested)."""
+    key = dataset_key(folder)
+    if key is None:
+        return None, None
+    entry = posed_key(key)
+    shared = class_cache_dir(Path(folder), "datasets")
+    for root in ([shared] if shared is not None else []) + [None]:
+        dataset = cached_dataset(folder, entry, root)
+        if dataset is not None:
+            return dataset, entry
+    return None, entry

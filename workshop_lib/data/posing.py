@@ -8,7 +8,9 @@ that folder (README, "The workshop's subject, posed right"; it must have been bu
 very recording), else here, from the folder's own ``Raw_EMG.mat`` cue and the wrist model's
 geometry that ships with the workbook (:mod:`.wrist_geometry`, checked against OpenSim), with
 no OpenSim and no extra step. It costs about 25 ms (the cue's resampling and the table's
-interpolation), so nothing is cached. One phrase says which dataset is used and why.
+interpolation) and imports scipy.signal, so the posed dataset is kept as a dataset entry
+(:func:`.dataset_cache.posed_key`), which the class cache builds for a hub's kernels. One
+phrase says which dataset is used and why.
 """
 
 from __future__ import annotations
@@ -109,10 +111,19 @@ def load_posed_dataset(path: str | os.PathLike | None = None, *,
                                f"{reason}")
     # A posed folder that the user named but that does not fit is worth its reason.
     why = f" ({reason.split('; ')[0]}: not used)" if os.environ.get(POSED_DATA_ENV_VAR) else ""
+    from .dataset_cache import cached_posed_dataset, keep_dataset
+
+    # Posed before (the class cache on a hub, the user's cache): the cue's resampling needs
+    # scipy.signal, which a kernel with the class cache never imports.
+    seen, entry = cached_posed_dataset(folder) if cache is not False else (None, None)
+    if seen is not None:
+        return seen, shipped_geometry_line(seen) + why
     try:
         posed_dataset, line = pose_by_recording(dataset)
     except DataError as error:
         return dataset, f"{convention_note(dataset)}; not posed as recorded: {error}{why}"
+    if entry is not None and cache is not False:
+        keep_dataset(posed_dataset, entry)
     return posed_dataset, line + why
 
 
@@ -143,4 +154,9 @@ def pose_by_recording(dataset: Dataset) -> tuple[Dataset, str]:
     values = geometry.evaluate(flexion, deviation)[:, :, geometry.columns(dataset.muscles)]
     posed = dataclasses.replace(dataset, lMT=values[:, 0], L_flex=values[:, 1],
                                 L_dev=values[:, 2], angle_convention=RECORDING, derived={})
-    return posed, f"{convention_note(posed)} from its cue, with {SHIPPED_GEOMETRY}"
+    return posed, shipped_geometry_line(posed)
+
+
+def shipped_geometry_line(posed: Dataset) -> str:
+    """The phrase of a dataset posed here (:func:`pose_by_recording`)."""
+    return f"{convention_note(posed)} from its cue, with {SHIPPED_GEOMETRY}"

@@ -206,13 +206,25 @@ def _case_passes(check, process, case, expected):
     sent = _copy_case(case)
     result = process.call(check.function, sent)
     if check.kind == "no-mutation":
-        # The inputs alone, as the visible "inputs unchanged" judges them: the values have
-        # checks of their own (a wrong value scored here too read "✓ inputs unchanged" and
-        # "✗ no mutation" for the same function).
-        return all(not isinstance(original, np.ndarray)
-                   or np.array_equal(original, after, equal_nan=True)
-                   for original, after in zip(case, sent))
+        # As the visible "inputs unchanged" judges it: a call that returned numbers, with its
+        # inputs as they were; how right the numbers are is the values checks' (a wrong
+        # value scored here too read "✓ inputs unchanged" and "✗ no mutation").
+        return _is_numbers(result) and all(
+            not isinstance(original, np.ndarray)
+            or np.array_equal(original, after, equal_nan=True)
+            for original, after in zip(case, sent))
     return outputs_match(result, expected)
+
+
+def _is_numbers(result):
+    """True when ``result`` is a value the checks can compare (numbers, any shape)."""
+    if result is None:
+        return False
+    try:
+        np.asarray(result, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        return False
+    return True
 
 
 def run_hidden_check(check, process):

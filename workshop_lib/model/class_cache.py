@@ -32,7 +32,8 @@ from ..data.caches import (
     read_cached_arrays,
     write_atomically,
 )
-from ..data.dataset_cache import dataset_arrays, dataset_key
+from ..data.dataset_cache import dataset_arrays, dataset_key, posed_key
+from ..data.posing import load_posed_dataset
 from ..data.reading import load_dataset
 from ..errors import WorkshopError
 from .signal_cache import compute_signals, signals_key
@@ -65,8 +66,13 @@ def build_class_cache(data_folder) -> Path:
     key = dataset_key(folder)
     if key is None:
         raise WorkshopError(f"{folder}: its files changed while they were read; run again")
-    entries = {"datasets": (key, dataset_arrays(dataset)),
-               "signals": (signals_key(dataset), compute_signals(dataset))}
+    entries = {"datasets": {key: dataset_arrays(dataset)},
+               "signals": {signals_key(dataset): compute_signals(dataset)}}
+    # The subject posed as recorded too, as every kernel's setup() loads it (data/posing.py).
+    posed, _ = load_posed_dataset(folder, cache=False)
+    if posed.angle_convention != dataset.angle_convention and Path(posed.source) == folder:
+        entries["datasets"][posed_key(key)] = dataset_arrays(posed)
+        entries["signals"][signals_key(posed)] = compute_signals(posed)
     target = folder / CLASS_CACHE_FOLDER
     try:
         building = Path(tempfile.mkdtemp(prefix=f".{CLASS_CACHE_FOLDER}.", dir=folder))
@@ -74,10 +80,11 @@ def build_class_cache(data_folder) -> Path:
         raise WorkshopError(f"{folder}: cannot write the class cache here ({error.strerror})"
                             ) from None
     try:
-        for kind, (entry_key, arrays) in entries.items():
+        for kind, kept in entries.items():
             (building / kind).mkdir()
-            write_atomically(building / kind / f"{entry_key}{ARRAYS_SUFFIX}",
-                             arrays_writer(arrays))
+            for entry_key, arrays in kept.items():
+                write_atomically(building / kind / f"{entry_key}{ARRAYS_SUFFIX}",
+                                 arrays_writer(arrays))
         for path in building.rglob("*"):
             path.chmod(0o755 if path.is_dir() else 0o444)
         building.chmod(0o755)
