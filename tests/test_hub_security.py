@@ -441,12 +441,15 @@ def test_a_memory_hog_and_a_fork_bomb_harm_only_their_owner(class_hub, tmp_path)
     assert status == "ok" and "not implemented yet" in text, results
     assert hog.api("GET", "status").status_code == 200      # the hog's server is still up
     deadline = time.monotonic() + 60
+    from websocket import WebSocketTimeoutException
+
     while time.monotonic() < deadline:                       # the kernel came back
         kernel = hog.open_notebook("hog.ipynb")
         try:
             status, text, _ = kernel.execute("print(6 * 7)", timeout=30)
             break
-        except (StudentError, TimeoutError, OSError):
+        except (StudentError, TimeoutError, OSError, WebSocketTimeoutException):
+            # (still restarting after the OOM kill, on a loaded machine: try again)
             kernel.close()
             time.sleep(1)
     assert (status, text.strip()) == ("ok", "42")
