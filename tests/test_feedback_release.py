@@ -50,7 +50,7 @@ def test_feedback_goes_home_as_the_student_and_never_through_a_link(class_homes)
     (homes / "bob" / "workbook" / FEEDBACK_FILE).symlink_to(victim)
     feedback = {"ada": b"# Feedback for ada\n\n**20 / 20 points**\n",
                 "bob": b"# Feedback for bob\n", "zoe": b"# Feedback for zoe\n"}
-    lines = release_feedback(out, feedback)
+    lines = [line for line, _ in release_feedback(out, feedback)]
     ada = homes / "ada" / "workbook" / FEEDBACK_FILE
     assert lines == [
         f"ada: feedback released to {homes / 'ada'}/workbook/{FEEDBACK_FILE}",
@@ -63,11 +63,13 @@ def test_feedback_goes_home_as_the_student_and_never_through_a_link(class_homes)
                                                                      STUDENT_GID, 0o600)
     assert victim.read_text() == "root's file\n"
     # Again, with a shorter text: the same one file, nothing of the longer left.
-    assert release_feedback(out, {"ada": b"# again\n"})[0].startswith("ada: feedback released")
+    (line, released), = release_feedback(out, {"ada": b"# again\n"})
+    assert released and line.startswith("ada: feedback released")
     assert ada.read_bytes() == b"# again\n"
     # A copy folder swapped for a link to a classmate's: refused, the classmate untouched.
     shutil.rmtree(homes / "bob" / "workbook")
     (homes / "bob" / "workbook").symlink_to(homes / "ada" / "workbook")
-    line, = release_feedback(out, {"bob": b"# bob's\n"})
+    (line, released), = release_feedback(out, {"bob": b"# bob's\n"})
+    assert not released
     assert line.endswith("Too many levels of symbolic links") or "Not a directory" in line
     assert ada.read_bytes() == b"# again\n"

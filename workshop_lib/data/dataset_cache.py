@@ -18,6 +18,7 @@ inodes. The hint only picks that order: what is served is always chosen by the d
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import threading
 from pathlib import Path
@@ -178,13 +179,18 @@ def keep_dataset(dataset: Dataset, key: str) -> bool:
 # The dataset posed by the recording's convention with the shipped geometry (data/posing.py)
 
 
+@functools.lru_cache(maxsize=1)
+def _geometry_digest() -> str:
+    """The shipped geometry file's digest, read once per process (it is package data)."""
+    from .wrist_geometry import GEOMETRY_FILE
+
+    return hashlib.sha256(GEOMETRY_FILE.read_bytes()).hexdigest()[:16]
+
+
 def posed_key(key: str) -> str:
     """The entry of ``key``'s dataset posed with the shipped geometry: the raw files' key and
     the geometry file's own digest (a refitted geometry is a new entry)."""
-    from .wrist_geometry import GEOMETRY_FILE
-
-    digest = hashlib.sha256(GEOMETRY_FILE.read_bytes()).hexdigest()[:16]
-    return f"{key}-posed-{digest}"
+    return f"{key}-posed-{_geometry_digest()}"
 
 
 def cached_posed_dataset(folder) -> tuple[Dataset | None, str | None]:

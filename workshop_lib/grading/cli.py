@@ -179,11 +179,11 @@ def _release_feedback(submissions_dir: Path, out: Path, grades) -> None:
         path = out / FEEDBACK_DIR / f"{stems[grade.student]}.md"
         if path.is_file():
             feedback[grade.student] = path.read_bytes()
-    lines = release_feedback(submissions_dir, feedback)
-    released = sum(" feedback released to " in line for line in lines)
-    print(f"feedback: released to {released} of {len(grades)} students' homes")
-    for line in lines:
-        if " feedback released to " not in line:
+    results = release_feedback(submissions_dir, feedback)
+    print(f"feedback: released to {sum(released for _, released in results)} of "
+          f"{len(grades)} students' homes")
+    for line, released in results:
+        if not released:
             print(line)
 
 

@@ -96,20 +96,20 @@ def _write_as_owner(home: str, copy: str, data: bytes) -> str | None:
     return None
 
 
-def release_feedback(submissions: Path, feedback: dict[str, bytes]) -> list[str]:
+def release_feedback(submissions: Path, feedback: dict[str, bytes]) -> list[tuple[str, bool]]:
     """Write each student's feedback (``feedback``: {raw name: the Markdown's bytes}) into
-    their recorded home; one line per student, in name order."""
+    their recorded home; (one line, whether it was released) per student, in name order."""
     homes = recorded_homes(submissions)
-    lines = []
+    results = []
     for student in sorted(feedback):
         shown = name_text(student)
         if student not in homes:
-            lines.append(f"{shown}: feedback not released: collect recorded no home for it "
-                         f"(hand it over yourself)")
+            results.append((f"{shown}: feedback not released: collect recorded no home for "
+                            f"it (hand it over yourself)", False))
             continue
         home, copy = homes[student]
         problem = _write_as_owner(home, copy, feedback[student])
         target = f"{home}/{copy}/{FEEDBACK_FILE}"
-        lines.append(f"{shown}: feedback not released to {target}: {problem}" if problem
-                     else f"{shown}: feedback released to {target}")
-    return lines
+        results.append((f"{shown}: feedback not released to {target}: {problem}", False)
+                       if problem else (f"{shown}: feedback released to {target}", True))
+    return results
